@@ -1,0 +1,55 @@
+"""Broad phase: candidate particle pairs and particle-wall pairs (MODEL.md section 2, step 1).
+
+The interface
+-------------
+A :class:`BroadPhase` receives the frozen centres (m) and enveloping radii
+``R_p = max_i l_probe_i`` (m) and returns every particle pair ``{p, q}`` with
+``|c_p - c_q| <= R_p + R_q``. It may return more candidates, never fewer. An
+implementation may keep state between steps (a cell list with a skin).
+"""
+
+from __future__ import annotations
+
+import abc
+
+import numpy as np
+
+from hedgehog.geometry.segments import point_segment_distance
+
+
+class BroadPhase(abc.ABC):
+    """Interface of a broad phase."""
+
+    @abc.abstractmethod
+    def particle_pairs(self, centers: np.ndarray, radii: np.ndarray) -> np.ndarray:
+        """Candidate pairs as an ``(P, 2)`` int64 array with ``p < q`` in each row, each pair once."""
+
+    def wall_pairs(self, centers: np.ndarray, radii: np.ndarray,
+                   wall_p0: np.ndarray, wall_p1: np.ndarray) -> np.ndarray:
+        """Candidate ``(particle, wall)`` rows whose enveloping circle touches the wall segment.
+
+        Walls are few, so the default tests every particle against every wall at once.
+        """
+        if len(wall_p0) == 0 or len(centers) == 0:
+            return np.empty((0, 2), dtype=np.int64)
+        dist = point_segment_distance(centers[:, None, :], wall_p0[None], wall_p1[None])
+        p, w = np.nonzero(dist <= radii[:, None])
+        return np.stack([p, w], axis=1).astype(np.int64)
+
+    def reset(self) -> None:  # noqa: B027 - optional hook
+        """Forget cached state (called when particles are moved by hand)."""
+
+
+def brute_force_pairs(centers: np.ndarray, radii: np.ndarray) -> np.ndarray:
+    """Every pair with touching enveloping circles, by testing all ``N (N-1) / 2`` pairs."""
+    n = len(centers)
+    i, j = np.triu_indices(n, k=1)
+    d2 = np.sum((centers[i] - centers[j]) ** 2, axis=1)
+    r = radii[i] + radii[j]
+    keep = d2 <= r * r
+    return np.stack([i[keep], j[keep]], axis=1).astype(np.int64)
+
+
+from hedgehog.broadphase.nsquared import NSquared  # noqa: E402
+
+__all__ = ["BroadPhase", "NSquared", "brute_force_pairs"]

@@ -1,0 +1,250 @@
+"""Assemble particles, walls and operations into a :class:`~hedgehog.simulation.Simulation`."""
+
+from __future__ import annotations
+
+from collections.abc import Iterable
+from typing import Any
+
+import numpy as np
+
+from hedgehog import registry
+from hedgehog.broadphase import BroadPhase
+from hedgehog.constraints import Constraint
+from hedgehog.errors import ValidationError
+from hedgehog.geometry.narrowphase import binding_crossings
+from hedgehog.geometry.polygon import frozen_geometry, next_spike_index
+from hedgehog.integrators import Integrator
+from hedgehog.laws import SpikeLaw
+from hedgehog.particles import Particle
+from hedgehog.simulation import LawGroup, Simulation
+from hedgehog.state import State, WallArrays
+from hedgehog.walls import Die, Wall
+
+TWO_PI = 2.0 * np.pi
+
+
+def _check_particle(i: int, p: Particle, law: SpikeLaw | None) -> None:
+    """Raise a ValidationError naming particle ``i``, the spike and the field."""
+    pre = f"particle[{i}]"
+    n = p.n_spikes
+    if n < 3:
+        raise ValidationError(f"{pre}.angles", f"needs at least 3 spikes, got {n}")
+    for name in ("ref_lengths", "cross_sections"):
+        arr = getattr(p, name)
+        if len(arr) != n:
+            raise ValidationError(f"{pre}.{name}", f"has {len(arr)} values for {n} spikes")
+        bad = ~(np.isfinite(arr) & (arr > 0))
+        if bad.any():
+            k = int(np.flatnonzero(bad)[0])
+            raise ValidationError(f"{pre}.spike[{k}].{name}",
+                                  f"must be finite and > 0, got {arr[k]!r}")
+    a = p.angles
+    if not np.all(np.isfinite(a)) or np.any(a < 0) or np.any(a >= TWO_PI):
+        k = int(np.flatnonzero(~(np.isfinite(a) & (a >= 0) & (a < TWO_PI)))[0])
+        raise ValidationError(f"{pre}.spike[{k}].angles", f"must be in [0, 2 pi), got {a[k]!r}")
+    gaps = np.diff(np.append(a, a[0] + TWO_PI))
+    if np.any(gaps[:-1] <= 0):
+        k = int(np.flatnonzero(gaps[:-1] <= 0)[0])
+        raise ValidationError(f"{pre}.spike[{k + 1}].angles", "must be strictly increasing")
+    if np.any(gaps >= np.pi):
+        k = int(np.flatnonzero(gaps >= np.pi)[0])
+        raise ValidationError(f"{pre}.spike[{k}].angles",
+                              f"gap to the next spike is {gaps[k]:.6g} rad >= pi: the particle "
+                              "is not star-shaped about its centre (every gap must be < pi)")
+    if not (np.all(np.isfinite(p.center)) and len(p.center) == 2):
+        raise ValidationError(f"{pre}.center", f"must be 2 finite numbers, got {p.center!r}")
+    if not np.isfinite(p.rotation):
+        raise ValidationError(f"{pre}.rotation", f"must be finite, got {p.rotation!r}")
+    if law is None:
+        raise ValidationError(f"{pre}.law", "no spike law: give one to the particle or the builder")
+    law.validate(f"{pre}.law")
+    nv = law.n_values()
+    if nv is not None and nv != n:
+        raise ValidationError(f"{pre}.law", f"per-spike parameters have {nv} values for {n} spikes")
+    if p.plastic_strain is not None:
+        e = p.plastic_strain
+        if len(e) != n or not np.all(np.isfinite(e)) or np.any(e >= 1.0):
+            raise ValidationError(f"{pre}.plastic_strain",
+                                  f"must be {n} finite values < 1, got {e!r}")
+    if p.lengths is not None:
+        ln = p.lengths
+        if len(ln) != n or not np.all(np.isfinite(ln)) or np.any(ln <= 0):
+            raise ValidationError(f"{pre}.lengths", f"must be {n} finite values > 0, got {ln!r}")
+
+
+class SimulationBuilder:
+    """Collects particles, walls and operations, validates everything, builds a Simulation.
+
+    Every operation is an instance or a registered name with parameters, e.g.
+    ``builder.broad_phase("cell_list")`` or ``builder.integrator("overdamped_euler", dt=1e-3,
+    translational_resistance=1.0, rotational_resistance=1.0)``.
+    """
+
+    def __init__(self) -> None:
+        self._particles: list[Particle] = []
+        self._walls: list[Wall] = []
+        self._law: SpikeLaw | None = None
+        self._broad_phase: Any = ("nsquared", {})
+        self._integrator: Any = None
+        self._constraint: Any = ("none", {})
+        self._allow_overlaps = False
+        self._external: np.ndarray | None = None
+        self._sector = True
+        self._metadata: dict[str, Any] = {}
+
+    # -- content -----------------------------------------------------------------------
+    def add_particle(self, particle: Particle) -> SimulationBuilder:
+        self._particles.append(particle)
+        return self
+
+    def add_particles(self, particles: Iterable[Particle]) -> SimulationBuilder:
+        self._particles.extend(particles)
+        return self
+
+    def add_wall(self, wall: Wall) -> SimulationBuilder:
+        self._walls.append(wall)
+        return self
+
+    def add_die(self, die: Die) -> SimulationBuilder:
+        """The four walls of a rectangular die (bottom, right, top = punch, left)."""
+        self._walls.extend(die.walls())
+        return self
+
+    # -- operations --------------------------------------------------------------------
+    def spike_law(self, law: SpikeLaw | str, **params: Any) -> SimulationBuilder:
+        """Default law of particles built without one."""
+        self._law = registry.create("spike_law", law, **params)
+        return self
+
+    def broad_phase(self, bp: BroadPhase | str, **params: Any) -> SimulationBuilder:
+        self._broad_phase = (bp, params)
+        return self
+
+    def integrator(self, integ: Integrator | str, **params: Any) -> SimulationBuilder:
+        self._integrator = (integ, params)
+        return self
+
+    def constraint(self, c: Constraint | str, **params: Any) -> SimulationBuilder:
+        self._constraint = (c, params)
+        return self
+
+    def allow_overlaps(self, allow: bool = True) -> SimulationBuilder:
+        """Accept initial overlaps between particles or with walls (rejected by default)."""
+        self._allow_overlaps = allow
+        return self
+
+    def external_force(self, force: np.ndarray) -> SimulationBuilder:
+        """A constant per-particle force (N/m), shape (N, 2) or (2,), added before motion."""
+        self._external = np.asarray(force, dtype=float)
+        return self
+
+    def sector_pruning(self, on: bool = True) -> SimulationBuilder:
+        """Test only the edges in the spike's angular sector (default; off is the reference path)."""
+        self._sector = on
+        return self
+
+    def metadata(self, **items: Any) -> SimulationBuilder:
+        self._metadata.update(items)
+        return self
+
+    # -- build -------------------------------------------------------------------------
+    def build(self) -> Simulation:
+        """Validate all input, pack the arrays and return the simulation."""
+        if not self._particles:
+            raise ValidationError("particles", "at least one particle is needed")
+        if self._integrator is None:
+            raise ValidationError("integrator", "no integrator: call builder.integrator(...)")
+        integrator = registry.create("integrator", self._integrator[0], **self._integrator[1])
+        broad = registry.create("broad_phase", self._broad_phase[0], **self._broad_phase[1])
+        constraint = registry.create("constraint", self._constraint[0], **self._constraint[1])
+        laws = [p.law if p.law is not None else self._law for p in self._particles]
+        for i, (p, law) in enumerate(zip(self._particles, laws, strict=True)):
+            _check_particle(i, p, law)
+        walls = self._wall_arrays()
+        state = self._pack(laws)
+        groups = self._groups(laws, state)
+        ext = None
+        if self._external is not None:
+            ext = np.broadcast_to(self._external, (state.n_particles, 2)).copy()
+            if not np.all(np.isfinite(ext)):
+                raise ValidationError("external_force", "must be finite")
+        sim = Simulation(state, walls, groups, broad, integrator, constraint, external_force=ext,
+                         sector_pruning=self._sector, metadata=self._metadata)
+        if not self._allow_overlaps:
+            self._check_overlaps(sim)
+        return sim
+
+    def _wall_arrays(self) -> WallArrays:
+        ws = self._walls
+        for k, w in enumerate(ws):
+            for name in ("p0", "p1", "velocity"):
+                if not np.all(np.isfinite(getattr(w, name))):
+                    raise ValidationError(f"wall[{k}].{name}", "must be finite")
+            if np.allclose(w.p0, w.p1):
+                raise ValidationError(f"wall[{k}]", "has zero length (p0 == p1)")
+        return WallArrays(p0=np.array([w.p0 for w in ws]).reshape(-1, 2),
+                          p1=np.array([w.p1 for w in ws]).reshape(-1, 2),
+                          velocity=np.array([w.velocity for w in ws]).reshape(-1, 2),
+                          names=[w.name for w in ws], force=np.zeros((len(ws), 2)))
+
+    def _pack(self, laws: list[SpikeLaw | None]) -> State:
+        ps = self._particles
+        counts = np.array([p.n_spikes for p in ps], dtype=np.int64)
+        first = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
+        owner = np.repeat(np.arange(len(ps), dtype=np.int64), counts)
+        angle = np.concatenate([p.angles for p in ps])
+        ref = np.concatenate([p.ref_lengths for p in ps])
+        eps_p = np.concatenate([p.plastic_strain if p.plastic_strain is not None
+                                else np.zeros(p.n_spikes) for p in ps])
+        length = np.concatenate([p.lengths if p.lengths is not None
+                                 else p.ref_lengths * (1.0 - (p.plastic_strain if p.plastic_strain
+                                                              is not None else 0.0)) for p in ps])
+        s = int(first[-1])
+        return State(center=np.array([p.center for p in ps]), rotation=np.array([p.rotation for p in ps]),
+                     first=first, owner=owner, angle=angle, ref_length=ref,
+                     cross_section=np.concatenate([p.cross_sections for p in ps]), length=length,
+                     plastic_strain=eps_p, force=np.zeros(s), partner=np.full(s, -1, dtype=np.int64),
+                     wall=np.full(s, -1, dtype=np.int64), contact_point=np.full((s, 2), np.nan),
+                     strain=eps_p.copy(), next_spike=next_spike_index(first),
+                     sector_key=owner * (4.0 * np.pi) + angle)
+
+    def _groups(self, laws: list[SpikeLaw | None], state: State) -> list[LawGroup]:
+        buckets: dict[Any, list[int]] = {}
+        for i, law in enumerate(laws):
+            assert law is not None
+            buckets.setdefault(law.group_key(), []).append(i)
+        groups = []
+        for members in buckets.values():
+            members_laws = [laws[i] for i in members]
+            sizes = [self._particles[i].n_spikes for i in members]
+            cls = type(members_laws[0])
+            law = cls.concatenate(members_laws, sizes)  # type: ignore[arg-type]
+            index = np.concatenate([np.arange(state.first[i], state.first[i + 1]) for i in members])
+            init = law.initial_state(len(index))
+            if "plastic_strain" not in init:
+                raise ValidationError(f"{cls.__name__}.initial_state",
+                                      "must contain 'plastic_strain'")
+            extra = {k: np.asarray(v, dtype=float) for k, v in init.items() if k != "plastic_strain"}
+            relaxes = type(law).relax is not SpikeLaw.relax
+            groups.append(LawGroup(law=law, index=index, extra=extra, relaxes=relaxes))
+        return groups
+
+    def _check_overlaps(self, sim: Simulation) -> None:
+        s = sim.state
+        g = frozen_geometry(s.center, s.rotation, s.first, s.owner, s.angle, s.sector_key,
+                            s.next_spike, s.ref_length, s.plastic_strain, s.length)
+        pairs = sim.broad_phase.particle_pairs(g.center, g.radius)
+        wall_pairs = sim.broad_phase.wall_pairs(g.center, g.radius, sim.walls.p0, sim.walls.p1)
+        cr = binding_crossings(g, pairs, wall_pairs, sim.walls.p0, sim.walls.p1)
+        overlap = np.isfinite(cr.distance) & (cr.distance < s.free_length)
+        if overlap.any():
+            k = int(np.flatnonzero(overlap)[0])
+            p = int(s.owner[k])
+            spike = k - int(s.first[p])
+            other = (f"particle[{int(cr.partner[k])}]" if cr.partner[k] >= 0
+                     else f"wall[{int(cr.wall[k])}] ({sim.walls.names[int(cr.wall[k])]!r})")
+            raise ValidationError(
+                f"particle[{p}].spike[{spike}]",
+                f"overlaps {other} initially ({int(overlap.sum())} overlapping spikes in all); "
+                "move the particles apart or call builder.allow_overlaps()")
+        sim.broad_phase.reset()

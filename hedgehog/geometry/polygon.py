@@ -1,0 +1,70 @@
+"""Per-step derived geometry of all particles at once (MODEL.md section 1)."""
+
+from __future__ import annotations
+
+import attrs
+import numpy as np
+
+
+@attrs.frozen(eq=False)
+class FrozenGeometry:
+    """Geometry read by the broad and narrow phases of one step (frozen, MODEL.md section 2).
+
+    All arrays are views of one step's state; spikes are stored particle by particle.
+    """
+
+    center: np.ndarray        #: (N, 2) particle centres (m)
+    rotation: np.ndarray      #: (N,) rotations (rad)
+    first: np.ndarray         #: (N + 1,) offsets: spikes of p are first[p]:first[p+1]
+    owner: np.ndarray         #: (S,) particle of each spike
+    angle: np.ndarray         #: (S,) reference angles alpha_i (rad)
+    sector_key: np.ndarray    #: (S,) owner * 4 pi + alpha_i: sorted, for angular sector look-ups
+    direction: np.ndarray     #: (S, 2) unit directions u_i
+    probe_length: np.ndarray  #: (S,) l_probe_i = max(L_i, l_free_i) (m)
+    tip: np.ndarray           #: (S, 2) current tips T_i (m)
+    next_spike: np.ndarray    #: (S,) index of the spike after i on its polygon (edge i joins i, next)
+    radius: np.ndarray        #: (N,) enveloping radii R_p = max_i l_probe_i (m)
+
+    @property
+    def count(self) -> np.ndarray:
+        """Spikes per particle."""
+        return np.diff(self.first)
+
+
+def next_spike_index(first: np.ndarray) -> np.ndarray:
+    """For each spike, the index of the following spike of the same polygon (cyclic)."""
+    s = int(first[-1])
+    nxt = np.arange(1, s + 1, dtype=np.int64)
+    nxt[first[1:] - 1] = first[:-1]
+    return nxt
+
+
+def frozen_geometry(center: np.ndarray, rotation: np.ndarray, first: np.ndarray, owner: np.ndarray,
+                    angle: np.ndarray, sector_key: np.ndarray, next_spike: np.ndarray,
+                    ref_length: np.ndarray, plastic_strain: np.ndarray,
+                    length: np.ndarray) -> FrozenGeometry:
+    """Directions, probe lengths, tips and enveloping radii from the state left by the last step."""
+    theta = rotation[owner] + angle
+    direction = np.empty((len(angle), 2))
+    np.cos(theta, out=direction[:, 0])
+    np.sin(theta, out=direction[:, 1])
+    probe = np.maximum(ref_length, ref_length * (1.0 - plastic_strain))
+    tip = center[owner] + length[:, None] * direction
+    if len(first) > 1:
+        radius = np.maximum.reduceat(probe, first[:-1])
+    else:
+        radius = np.empty(0)
+    return FrozenGeometry(center=center, rotation=rotation, first=first, owner=owner, angle=angle,
+                          sector_key=sector_key, direction=direction, probe_length=probe, tip=tip,
+                          next_spike=next_spike, radius=radius)
+
+
+def polygon_areas(length: np.ndarray, angle: np.ndarray, owner: np.ndarray, next_spike: np.ndarray,
+                  n_particles: int) -> np.ndarray:
+    """Area of every particle's polygon (m^2), ``1/2 sum_j l_j l_{j+1} sin(alpha_{j+1} - alpha_j)``.
+
+    MODEL.md section 1; the gap of the last spike is taken cyclically.
+    """
+    gap = np.mod(angle[next_spike] - angle, 2.0 * np.pi)
+    tri = 0.5 * length * length[next_spike] * np.sin(gap)
+    return np.bincount(owner, weights=tri, minlength=n_particles)

@@ -1,0 +1,69 @@
+"""Explicit overdamped Euler, the paper's eq. (7), with the background flow of MODEL.md section 2.5."""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, ClassVar, Literal
+
+import attrs
+import numpy as np
+
+from hedgehog._validate import positive_finite
+from hedgehog.errors import ValidationError
+from hedgehog.integrators import Integrator
+
+if TYPE_CHECKING:
+    from hedgehog.state import WallArrays
+
+
+def _check_positive(instance: object, attribute: attrs.Attribute, value: float) -> None:
+    positive_finite(f"integrator.{attribute.name}", value)
+
+
+def _check_background(instance: object, attribute: attrs.Attribute, value: str) -> None:
+    if value not in ("none", "die"):
+        raise ValidationError("integrator.background", f"must be 'none' or 'die', got {value!r}")
+
+
+@attrs.frozen
+class OverdampedEuler(Integrator):
+    """``c += (v_bg(c) + F / r_t) dt`` and ``phi += m / r_r dt`` (eq. (7), MODEL.md section 2.5).
+
+    Attributes:
+        dt: time step (s).
+        translational_resistance: ``r_t`` (N s/m^2 per unit depth: force per velocity).
+        rotational_resistance: ``r_r`` (N s: moment per angular velocity, per unit depth).
+        background: ``"none"`` (the paper: drag against a fixed background) or ``"die"``
+            (the die's affine flow ``v_bg(c) = v_punch (y - y_bottom) / (y_punch - y_bottom)``
+            in the pressing direction, Ball and Melrose). ``"die"`` needs walls named
+            ``bottom`` and ``top`` (the punch), as :class:`~hedgehog.walls.Die` makes.
+    """
+
+    dt: float = attrs.field(converter=float, validator=_check_positive)
+    translational_resistance: float = attrs.field(converter=float, validator=_check_positive)
+    rotational_resistance: float = attrs.field(converter=float, validator=_check_positive)
+    background: Literal["none", "die"] = attrs.field(default="none", validator=_check_background)
+
+    units: ClassVar[dict[str, str]] = {"dt": "s", "translational_resistance": "N s/m^2",
+                                       "rotational_resistance": "N s", "background": ""}
+
+    def background_velocity(self, center: np.ndarray, walls: WallArrays) -> np.ndarray:
+        """Background flow ``v_bg`` (m/s) at ``center``; zeros for ``background="none"``."""
+        if self.background == "none":
+            return np.zeros_like(center)
+        bottom, top = walls.index("bottom"), walls.index("top")
+        v = walls.velocity[top]
+        speed = float(np.hypot(v[0], v[1]))
+        if speed == 0.0:
+            return np.zeros_like(center)
+        n = v / speed
+        p_bottom = walls.p0[bottom]
+        gap = float(np.dot(walls.p0[top] - p_bottom, n))
+        frac = ((center - p_bottom) @ n) / gap
+        return frac[:, None] * v[None, :]
+
+    def advance(self, center: np.ndarray, rotation: np.ndarray, force: np.ndarray,
+                moment: np.ndarray, walls: WallArrays) -> tuple[np.ndarray, np.ndarray]:
+        velocity = force / self.translational_resistance
+        if self.background != "none":
+            velocity = velocity + self.background_velocity(center, walls)
+        return center + velocity * self.dt, rotation + moment * (self.dt / self.rotational_resistance)

@@ -1,0 +1,133 @@
+"""Spike laws: the one-dimensional constitutive behaviour of a spike (MODEL.md section 3).
+
+The interface
+-------------
+A :class:`SpikeLaw` maps the total compressive strain ``eps`` of many spikes at
+once (compression positive, dimensionless) and their state to the compressive
+stress (Pa, or any consistent unit) and a new state. It is *pure*: it returns a
+new state dict and never mutates its inputs. The spike force is ``f = A * s``
+(MODEL.md section 3), applied by the engine, not by the law.
+
+Parameters are attrs fields listed in ``parameters``; each is a float or a 1-D
+array with one value per spike. The engine groups every particle that uses the
+same law class into one instance with concatenated per-spike arrays, so a law
+is evaluated for all its spikes of a simulation in one vectorised call.
+"""
+
+from __future__ import annotations
+
+import abc
+from collections.abc import Mapping, Sequence
+from typing import Any, ClassVar
+
+import attrs
+import numpy as np
+
+from hedgehog._validate import positive_finite
+
+State = dict[str, np.ndarray]
+
+
+class SpikeLaw(abc.ABC):
+    """Interface of every spike law (MODEL.md section 3).
+
+    Subclasses are frozen attrs classes. Every law has an initial Young's
+    modulus ``E`` (Pa) and an initial yield stress ``yield_stress`` (Pa): the
+    engine uses them for stored energy and the quasi-static diagnostics of
+    MODEL.md section 5.
+    """
+
+    #: Names of the per-spike numeric parameters (attrs fields).
+    parameters: ClassVar[tuple[str, ...]] = ()
+    #: Parameters that must be finite and strictly positive.
+    positive_parameters: ClassVar[tuple[str, ...]] = ()
+    #: Parameters that must be finite and >= 0.
+    nonnegative_parameters: ClassVar[tuple[str, ...]] = ()
+    #: Units of the parameters, for ``hedgehog plugins`` and the docs.
+    units: ClassVar[Mapping[str, str]] = {}
+
+    E: Any
+    yield_stress: Any
+
+    # -- the contract -----------------------------------------------------------------
+    @abc.abstractmethod
+    def initial_state(self, n: int) -> State:
+        """Virgin state of ``n`` spikes; must contain ``"plastic_strain"`` (dimensionless)."""
+
+    @abc.abstractmethod
+    def stress(self, strain: np.ndarray, state: State, dt: float) -> tuple[np.ndarray, State]:
+        """Compressive stress (Pa) and new state for total strain ``strain`` over a step ``dt`` (s).
+
+        ``strain`` and every state array have one entry per spike of this law.
+        """
+
+    def relax(self, state: State, dt: float) -> State:
+        """State evolution of free spikes (zero stress) over ``dt`` (MODEL.md section 2, step 3).
+
+        Rate-independent laws leave the state unchanged, which is the default.
+        """
+        return state
+
+    def stored_energy_density(self, strain: np.ndarray, state: State) -> np.ndarray:
+        """Stored elastic energy per unit volume (J/m^3): ``1/2 E (eps - eps_p)^2`` (MODEL.md section 3)."""
+        elastic = strain - state["plastic_strain"]
+        return 0.5 * np.asarray(self.E) * elastic * elastic
+
+    # -- grouping and validation ------------------------------------------------------
+    def validate(self, field_prefix: str = "law") -> None:
+        """Raise :class:`~hedgehog.errors.ValidationError` for a parameter out of range."""
+        for name in self.positive_parameters:
+            positive_finite(f"{field_prefix}.{name}", getattr(self, name))
+        from hedgehog._validate import nonnegative_finite
+
+        for name in self.nonnegative_parameters:
+            nonnegative_finite(f"{field_prefix}.{name}", getattr(self, name))
+
+    def n_values(self) -> int | None:
+        """Number of spikes the per-spike parameter arrays describe (None if all scalar)."""
+        sizes = {np.size(getattr(self, p)) for p in self.parameters if np.ndim(getattr(self, p)) > 0}
+        if len(sizes) > 1:
+            from hedgehog.errors import ValidationError
+
+            raise ValidationError("law", f"per-spike parameter arrays differ in length: {sorted(sizes)}")
+        return sizes.pop() if sizes else None
+
+    def group_key(self) -> tuple[Any, ...]:
+        """Laws with equal keys are evaluated together; by default the class and non-parameter fields."""
+        others = tuple(
+            (f.name, getattr(self, f.name))
+            for f in attrs.fields(type(self))
+            if f.name not in self.parameters
+        )
+        return (type(self), others)
+
+    def broadcast(self, n: int) -> dict[str, np.ndarray]:
+        """Every parameter as an array of length ``n``."""
+        return {p: np.broadcast_to(np.asarray(getattr(self, p), dtype=float), (n,)).copy()
+                for p in self.parameters}
+
+    @classmethod
+    def concatenate(cls, laws: Sequence[SpikeLaw], sizes: Sequence[int]) -> SpikeLaw:
+        """One law whose per-spike parameters are those of ``laws`` (with ``sizes`` spikes each), in order."""
+        first = laws[0]
+        params = {p: np.concatenate([law.broadcast(n)[p] for law, n in zip(laws, sizes, strict=True)])
+                  for p in cls.parameters}
+        return attrs.evolve(first, **params)
+
+    def take(self, index: np.ndarray) -> SpikeLaw:
+        """The law restricted to the spikes ``index`` (array parameters are indexed)."""
+        changes = {p: np.asarray(getattr(self, p))[index]
+                   for p in self.parameters if np.ndim(getattr(self, p)) > 0}
+        return attrs.evolve(self, **changes) if changes else self
+
+
+def parameter_field(unit: str, doc: str, default: Any = attrs.NOTHING) -> Any:
+    """An attrs field for a per-spike law parameter with its unit in the metadata."""
+    from hedgehog._validate import param_array
+
+    return attrs.field(default=default, converter=param_array, metadata={"unit": unit, "doc": doc})
+
+
+from hedgehog.laws.prandtl import Prandtl  # noqa: E402
+
+__all__ = ["Prandtl", "SpikeLaw", "State", "parameter_field"]

@@ -1,0 +1,99 @@
+"""Particle descriptions: what a user builds before the simulation packs them into arrays."""
+
+from __future__ import annotations
+
+import math
+
+import attrs
+import numpy as np
+
+from hedgehog.laws import SpikeLaw
+
+
+def _vec(value: object) -> np.ndarray:
+    return np.array(value, dtype=float).reshape(-1)
+
+
+def _opt_vec(value: object) -> np.ndarray | None:
+    return None if value is None else _vec(value)
+
+
+@attrs.frozen(eq=False)
+class Particle:
+    """One hedgehog: a star of ``n >= 3`` radial spikes about ``center`` (MODEL.md section 1).
+
+    Attributes:
+        center: centre ``c_p`` (m), shape (2,).
+        rotation: rotation ``phi_p`` (rad), counter-clockwise from the x-axis.
+        angles: reference angles ``alpha_i`` (rad), strictly increasing in ``[0, 2 pi)``,
+            every cyclic gap ``< pi`` (star-shaped).
+        ref_lengths: reference lengths ``L_i`` (m), the paper's ``l^(0)``.
+        cross_sections: cross-sections ``A_i`` (m per unit depth in 2D).
+        law: the spike law of every spike of this particle (per-spike parameter arrays allowed).
+        plastic_strain: optional initial plastic strain ``eps_p_i`` per spike (prepared state).
+        lengths: optional initial current lengths ``l_i`` (m); default ``L_i (1 - eps_p_i)``.
+    """
+
+    center: np.ndarray = attrs.field(converter=_vec)
+    angles: np.ndarray = attrs.field(converter=_vec)
+    ref_lengths: np.ndarray = attrs.field(converter=_vec)
+    cross_sections: np.ndarray = attrs.field(converter=_vec)
+    law: SpikeLaw
+    rotation: float = attrs.field(default=0.0, converter=float)
+    plastic_strain: np.ndarray | None = attrs.field(default=None, converter=_opt_vec)
+    lengths: np.ndarray | None = attrs.field(default=None, converter=_opt_vec)
+
+    @property
+    def n_spikes(self) -> int:
+        return len(self.angles)
+
+    @classmethod
+    def regular(cls, n: int, radius: float, center: tuple[float, float], law: SpikeLaw, *,
+                rotation: float = 0.0, cross_section: float | None = None) -> Particle:
+        """A regular ``n``-gon of circumradius ``radius`` (m).
+
+        The default cross-section ``A = 2 pi r / n`` (m) is the particle's perimeter share
+        of one spike, the unit of MODEL.md section 5.
+        """
+        n = int(n)
+        area = 2.0 * math.pi * radius / n if cross_section is None else cross_section
+        return cls(center=center, angles=2.0 * np.pi * np.arange(n) / max(n, 1),
+                   ref_lengths=np.full(n, float(radius)), cross_sections=np.full(n, float(area)),
+                   law=law, rotation=rotation)
+
+    @classmethod
+    def random_star(cls, n: int, radius: float, center: tuple[float, float], law: SpikeLaw, *,
+                    seed: int | np.random.Generator | None = None, angle_jitter: float = 0.3,
+                    length_jitter: float = 0.2, rotation: float | None = None,
+                    cross_section: float | None = None) -> Particle:
+        """A seeded random star-shaped particle (non-convex allowed).
+
+        Angles are ``2 pi (i + delta_i) / n`` with ``delta_i`` uniform in
+        ``[-angle_jitter/2, angle_jitter/2]`` (``angle_jitter`` in [0, 1)); lengths are
+        ``radius (1 + u_i)`` with ``u_i`` uniform in ``[-length_jitter, length_jitter]``
+        (``length_jitter`` in [0, 1)). Draws are repeated until every gap is ``< pi``.
+        The rotation is uniform in ``[0, 2 pi)`` unless given.
+        """
+        from hedgehog.errors import ValidationError
+
+        if not 0.0 <= angle_jitter < 1.0:
+            raise ValidationError("angle_jitter", f"must be in [0, 1), got {angle_jitter!r}")
+        if not 0.0 <= length_jitter < 1.0:
+            raise ValidationError("length_jitter", f"must be in [0, 1), got {length_jitter!r}")
+        n = int(n)
+        if n < 3:
+            raise ValidationError("n_spikes", f"must be >= 3, got {n}")
+        rng = np.random.default_rng(seed)
+        for _ in range(1000):
+            delta = rng.uniform(-0.5 * angle_jitter, 0.5 * angle_jitter, n)
+            angles = np.sort(np.mod(2.0 * np.pi * (np.arange(n) + delta) / n, 2.0 * np.pi))
+            gaps = np.diff(np.append(angles, angles[0] + 2.0 * np.pi))
+            if np.all(gaps < np.pi) and np.all(gaps > 0):
+                break
+        else:  # pragma: no cover - would need a pathological jitter
+            raise ValidationError("angle_jitter", "could not draw a star-shaped particle")
+        lengths = radius * (1.0 + rng.uniform(-length_jitter, length_jitter, n))
+        rot = rng.uniform(0.0, 2.0 * np.pi) if rotation is None else rotation
+        area = 2.0 * math.pi * radius / n if cross_section is None else cross_section
+        return cls(center=center, angles=angles, ref_lengths=lengths,
+                   cross_sections=np.full(n, float(area)), law=law, rotation=rot)

@@ -1,0 +1,277 @@
+"""The simulation: one frozen step of MODEL.md section 2, vectorised over all spikes."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Iterable
+from typing import Any
+
+import attrs
+import numpy as np
+
+from hedgehog.broadphase import BroadPhase
+from hedgehog.callbacks import Callback, as_callback
+from hedgehog.constraints import Constraint
+from hedgehog.geometry.narrowphase import Crossings, binding_crossings
+from hedgehog.geometry.polygon import FrozenGeometry, frozen_geometry, polygon_areas
+from hedgehog.integrators import Integrator
+from hedgehog.laws import SpikeLaw
+from hedgehog.state import State, WallArrays
+from hedgehog.step import StepData
+
+
+@attrs.define(eq=False)
+class LawGroup:
+    """All spikes that one law instance evaluates together.
+
+    ``law`` carries per-spike parameter arrays in the order of ``index``;
+    ``extra`` holds the law's state arrays other than the plastic strain (which
+    lives in :attr:`State.plastic_strain`, the one authoritative copy).
+    """
+
+    law: SpikeLaw
+    index: np.ndarray
+    extra: dict[str, np.ndarray]
+    relaxes: bool
+
+    def state(self, plastic_strain: np.ndarray) -> dict[str, np.ndarray]:
+        return {**self.extra, "plastic_strain": plastic_strain[self.index]}
+
+
+def _crossings(g: FrozenGeometry, bp: BroadPhase, walls: WallArrays, sector: bool
+               ) -> tuple[np.ndarray, np.ndarray, Crossings]:
+    pairs = bp.particle_pairs(g.center, g.radius)
+    wall_pairs = bp.wall_pairs(g.center, g.radius, walls.p0, walls.p1)
+    return pairs, wall_pairs, binding_crossings(g, pairs, wall_pairs, walls.p0, walls.p1,
+                                                sector=sector)
+
+
+class Simulation:
+    """A hedgehog simulation: state arrays, walls and the operations that advance them.
+
+    Build it with :class:`hedgehog.SimulationBuilder`. ``step()`` performs one
+    frozen step (MODEL.md section 2): broad phase -> narrow phase -> spike laws
+    -> constraint -> forces -> integrator -> wall motion.
+    """
+
+    def __init__(self, state: State, walls: WallArrays, groups: list[LawGroup],
+                 broad_phase: BroadPhase, integrator: Integrator, constraint: Constraint,
+                 external_force: np.ndarray | None = None, sector_pruning: bool = True,
+                 metadata: dict[str, Any] | None = None) -> None:
+        self.state = state
+        self.walls = walls
+        self.groups = groups
+        self.broad_phase = broad_phase
+        self.integrator = integrator
+        self.constraint = constraint
+        self.external_force = external_force
+        self.sector_pruning = sector_pruning
+        self.metadata: dict[str, Any] = dict(metadata or {})
+        self.last: StepData | None = None
+        self.initial_area = self.area.copy()
+        self.elastic_energy = 0.0
+        constraint.bind(self)
+
+    # -- read-only views of the state --------------------------------------------------
+    @property
+    def dt(self) -> float:
+        """Time step (s), owned by the integrator."""
+        return self.integrator.dt
+
+    @property
+    def time(self) -> float:
+        """Simulated time (s)."""
+        return self.state.time
+
+    @property
+    def timestep(self) -> int:
+        """Number of steps done."""
+        return self.state.timestep
+
+    @property
+    def n_particles(self) -> int:
+        return self.state.n_particles
+
+    @property
+    def centers(self) -> np.ndarray:
+        """(N, 2) particle centres (m)."""
+        return self.state.center
+
+    @property
+    def rotations(self) -> np.ndarray:
+        """(N,) particle rotations (rad)."""
+        return self.state.rotation
+
+    @property
+    def spike_length(self) -> np.ndarray:
+        """(S,) current spike lengths (m)."""
+        return self.state.length
+
+    @property
+    def plastic_strain(self) -> np.ndarray:
+        """(S,) plastic strain of every spike (compression positive)."""
+        return self.state.plastic_strain
+
+    @property
+    def spike_force(self) -> np.ndarray:
+        """(S,) spike forces of the last step (N/m)."""
+        return self.state.force
+
+    @property
+    def contact_partner(self) -> np.ndarray:
+        """(S,) particle whose edge bound each spike in the last step, or -1."""
+        return self.state.partner
+
+    @property
+    def contact_wall(self) -> np.ndarray:
+        """(S,) wall that bound each spike in the last step, or -1."""
+        return self.state.wall
+
+    @property
+    def wall_force(self) -> np.ndarray:
+        """(W, 2) force the particles exerted on each wall in the last step (N/m)."""
+        return self.walls.force
+
+    @property
+    def area(self) -> np.ndarray:
+        """(N,) polygon area of every particle (m^2), MODEL.md section 1."""
+        s = self.state
+        return polygon_areas(s.length, s.angle, s.owner, s.next_spike, s.n_particles)
+
+    @property
+    def free_area(self) -> np.ndarray:
+        """(N,) area of every particle's stress-free shape, lengths ``L (1 - eps_p)`` (m^2)."""
+        s = self.state
+        return polygon_areas(s.free_length, s.angle, s.owner, s.next_spike, s.n_particles)
+
+    def spike_slice(self, p: int) -> slice:
+        """The spikes of particle ``p`` in the spike arrays."""
+        return slice(int(self.state.first[p]), int(self.state.first[p + 1]))
+
+    # -- the step ----------------------------------------------------------------------
+    def geometry(self) -> FrozenGeometry:
+        """The frozen geometry the next step will read."""
+        s = self.state
+        return frozen_geometry(s.center, s.rotation, s.first, s.owner, s.angle, s.sector_key,
+                               s.next_spike, s.ref_length, s.plastic_strain, s.length)
+
+    def detect(self) -> tuple[FrozenGeometry, np.ndarray, np.ndarray, Crossings]:
+        """Steps 1-2 on the current state without changing it: geometry, pairs, crossings."""
+        g = self.geometry()
+        pairs, wall_pairs, cr = _crossings(g, self.broad_phase, self.walls, self.sector_pruning)
+        return g, pairs, wall_pairs, cr
+
+    def _update_spikes(self, cr: Crossings) -> StepData:
+        s = self.state
+        dt = self.dt
+        crossing = np.isfinite(cr.distance)
+        eps = np.where(crossing, (s.ref_length - np.where(crossing, cr.distance, 0.0)) / s.ref_length,
+                       s.plastic_strain)
+        active = crossing & (eps > s.plastic_strain)
+        free = ~crossing
+        stress = np.zeros(s.n_spikes)
+        old_eps_p = s.plastic_strain.copy()
+        law_strain = np.where(active, eps, s.plastic_strain)
+        stored = 0.0
+        for grp in self.groups:
+            idx = grp.index
+            old = grp.state(s.plastic_strain)
+            sig, new = grp.law.stress(law_strain[idx], old, dt)
+            act = active[idx]
+            base = old
+            if grp.relaxes:
+                relaxed = grp.law.relax(old, dt)
+                fr = free[idx]
+                base = {k: np.where(fr, relaxed[k], old[k]) for k in old}
+            merged = {k: np.where(act, new[k], base[k]) for k in old}
+            stress[idx] = np.where(act, sig, 0.0)
+            s.plastic_strain[idx] = merged.pop("plastic_strain")
+            grp.extra = merged
+            density = grp.law.stored_energy_density(law_strain[idx], {**merged, "plastic_strain":
+                                                    s.plastic_strain[idx]})
+            stored += float(np.sum(np.where(act, density * s.cross_section[idx] * s.ref_length[idx],
+                                            0.0)))
+        np.maximum(stress, 0.0, out=stress)
+        force = s.cross_section * stress
+        s.plastic_work += float(np.sum(s.cross_section * s.ref_length * stress
+                                       * (s.plastic_strain - old_eps_p)))
+        self.elastic_energy = stored
+        was_active = s.force > 0.0
+        increment = np.where(active & was_active, eps - s.strain, 0.0)
+        s.length = np.where(active, cr.distance, s.free_length)
+        s.strain = law_strain
+        return StepData(geometry=None, pairs=None, wall_pairs=None, crossings=cr,  # type: ignore[arg-type]
+                        active=active, strain=law_strain, strain_increment=increment,
+                        force=force, extra_force=np.zeros((s.n_particles, 2)),
+                        extra_moment=np.zeros(s.n_particles))
+
+    def _assemble(self, g: FrozenGeometry, data: StepData) -> tuple[np.ndarray, np.ndarray]:
+        s = self.state
+        n = s.n_particles
+        cr = data.crossings
+        f = data.force
+        loaded = f > 0.0
+        fvec = f[:, None] * g.direction
+        force = np.empty((n, 2))
+        force[:, 0] = -np.bincount(s.owner, weights=fvec[:, 0], minlength=n)
+        force[:, 1] = -np.bincount(s.owner, weights=fvec[:, 1], minlength=n)
+        on_p = loaded & (cr.partner >= 0)
+        b = cr.partner[on_p]
+        fb = fvec[on_p]
+        force[:, 0] += np.bincount(b, weights=fb[:, 0], minlength=n)
+        force[:, 1] += np.bincount(b, weights=fb[:, 1], minlength=n)
+        arm = cr.point[on_p] - g.center[b]
+        moment = np.bincount(b, weights=arm[:, 0] * fb[:, 1] - arm[:, 1] * fb[:, 0], minlength=n)
+        on_w = loaded & (cr.wall >= 0)
+        nw = len(self.walls)
+        w = cr.wall[on_w]
+        fw = fvec[on_w]
+        wall_force = np.zeros((nw, 2))
+        if len(w):
+            wall_force[:, 0] = np.bincount(w, weights=fw[:, 0], minlength=nw)
+            wall_force[:, 1] = np.bincount(w, weights=fw[:, 1], minlength=nw)
+        self.walls.force = wall_force
+        force += data.extra_force
+        moment = moment + data.extra_moment
+        if self.external_force is not None:
+            force += self.external_force
+        s.force = f
+        s.partner = np.where(loaded, cr.partner, -1)
+        s.wall = np.where(loaded, cr.wall, -1)
+        s.contact_point = np.where(loaded[:, None], cr.point, np.nan)
+        return force, moment
+
+    def step(self) -> StepData:
+        """Advance one step (MODEL.md section 2); returns what the step computed."""
+        g, pairs, wall_pairs, cr = self.detect()
+        data = self._update_spikes(cr)
+        data.geometry, data.pairs, data.wall_pairs = g, pairs, wall_pairs
+        self.constraint.apply(self, data)
+        force, moment = self._assemble(g, data)
+        s = self.state
+        s.center, s.rotation = self.integrator.advance(s.center, s.rotation, force, moment,
+                                                       self.walls)
+        self.walls.move(self.dt)
+        s.time += self.dt
+        s.timestep += 1
+        self.last = data
+        self.last_force, self.last_moment = force, moment
+        return data
+
+    def run(self, n_steps: int, callbacks: Iterable[Callback | Callable[[Simulation], Any]] = ()
+            ) -> None:
+        """Advance ``n_steps`` steps, calling each callback on its period (after the step).
+
+        A callback returning ``True`` (or raising :class:`StopIteration`) ends the run early.
+        """
+        cbs = [as_callback(c) for c in callbacks]
+        for _ in range(int(n_steps)):
+            self.step()
+            stop = False
+            for cb in cbs:
+                if self.state.timestep % cb.period == 0:
+                    try:
+                        stop |= bool(cb(self))
+                    except StopIteration:
+                        stop = True
+            if stop:
+                break

@@ -1,0 +1,1 @@
+"""First-party hedgehog plugins, registered through entry points like any third-party package."""
