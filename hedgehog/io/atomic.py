@@ -1,0 +1,102 @@
+"""Atomic file replacement: a reader (or a kill) only ever meets the old file or the complete new one.
+
+The new content goes to a temporary file in the same directory, is flushed and
+``fsync``-ed, and is moved over the target with :func:`os.replace` (atomic on
+POSIX and Windows for paths on one file system). The directory is then
+``fsync``-ed where the platform allows it, so the rename itself survives a
+power cut. A failure at any point removes the temporary file and leaves the
+old target untouched.
+"""
+
+from __future__ import annotations
+
+import contextlib
+import os
+import tempfile
+from collections.abc import Iterator
+from pathlib import Path
+
+TMP_SUFFIX = ".tmp"
+
+
+def _current_umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
+
+
+_FILE_MODE = 0o666 & ~_current_umask()
+
+
+def _fsync_dir(directory: Path) -> None:
+    """Make a rename in ``directory`` durable; silently skipped where directories cannot be opened."""
+    try:
+        fd = os.open(directory, os.O_RDONLY)
+    except OSError:
+        return
+    try:
+        os.fsync(fd)
+    except OSError:
+        pass
+    finally:
+        os.close(fd)
+
+
+def fsync_path(path: str | os.PathLike[str]) -> None:
+    """``fsync`` an existing file by name (used after a library wrote it)."""
+    fd = os.open(path, os.O_RDONLY)
+    try:
+        os.fsync(fd)
+    finally:
+        os.close(fd)
+
+
+def _temp_name(target: Path) -> Path:
+    """A fresh hidden file ``.<name>.XXXX.tmp`` beside ``target``, with ordinary permissions."""
+    fd, name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=TMP_SUFFIX, dir=target.parent)
+    os.close(fd)
+    os.chmod(name, _FILE_MODE)
+    return Path(name)
+
+
+@contextlib.contextmanager
+def atomic_path(path: str | os.PathLike[str], *, fsync: bool = True) -> Iterator[Path]:
+    """Yield a temporary path next to ``path``; on normal exit it replaces ``path`` atomically.
+
+    For writers that insist on a file name (e.g. ``meshio.write``). If the body
+    raises, the temporary file is deleted and ``path`` keeps its old content.
+    """
+    target = Path(path)
+    target.parent.mkdir(parents=True, exist_ok=True)
+    tmp = _temp_name(target)
+    try:
+        yield tmp
+        if fsync:
+            fsync_path(tmp)
+        os.replace(tmp, target)
+    except BaseException:
+        with contextlib.suppress(OSError):
+            tmp.unlink()
+        raise
+    if fsync:
+        _fsync_dir(target.parent)
+
+
+def atomic_write_bytes(path: str | os.PathLike[str], data: bytes, *, fsync: bool = True) -> Path:
+    """Replace ``path`` by ``data`` atomically; returns the path."""
+    target = Path(path)
+    with atomic_path(target, fsync=False) as tmp:
+        with open(tmp, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            if fsync:
+                os.fsync(fh.fileno())
+    if fsync:
+        _fsync_dir(target.parent)
+    return target
+
+
+def atomic_write_text(path: str | os.PathLike[str], text: str, *, encoding: str = "utf-8",
+                      fsync: bool = True) -> Path:
+    """Replace ``path`` by ``text`` (encoded with ``encoding``) atomically; returns the path."""
+    return atomic_write_bytes(path, text.encode(encoding), fsync=fsync)
