@@ -1,0 +1,237 @@
+"""Area-preservation constraints (issue 6, ``docs/isochoric.md``): plastic projection and internal pressure.
+
+Both rest on the polygon area of MODEL.md section 1,
+``A(l) = 1/2 sum_j l_j l_{j+1} sin(g_j)`` with the cyclic gap ``g_j = alpha_{j+1} - alpha_j``,
+which is quadratic in the spike lengths. Its gradient is
+``dA/dl_i = 1/2 (l_{i+1} sin g_i + l_{i-1} sin g_{i-1})`` (m): the length of the
+particle's boundary that spike ``i`` carries, projected normal to the spike.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING, ClassVar, Literal
+
+import attrs
+import numpy as np
+
+from hedgehog._validate import nonnegative_finite, positive_finite
+from hedgehog.constraints import Constraint
+from hedgehog.errors import ValidationError
+
+if TYPE_CHECKING:
+    from hedgehog.simulation import Simulation
+    from hedgehog.step import StepData
+
+
+@attrs.define(eq=False)
+class AreaTopology:
+    """Per-spike constants of the area formula, computed once at bind."""
+
+    owner: np.ndarray     #: (S,) particle of each spike
+    nxt: np.ndarray       #: (S,) spike after i on its polygon
+    prev: np.ndarray      #: (S,) spike before i on its polygon
+    sin_gap: np.ndarray   #: (S,) sin(alpha_{i+1} - alpha_i), > 0 (every gap < pi)
+    n: int                #: number of particles
+
+    @classmethod
+    def of(cls, sim: Simulation) -> AreaTopology:
+        s = sim.state
+        nxt = s.next_spike
+        prev = np.empty_like(nxt)
+        prev[nxt] = np.arange(len(nxt))
+        gap = np.mod(s.angle[nxt] - s.angle, 2.0 * np.pi)
+        return cls(owner=s.owner, nxt=nxt, prev=prev, sin_gap=np.sin(gap), n=s.n_particles)
+
+    def area(self, length: np.ndarray) -> np.ndarray:
+        """(N,) polygon areas (m^2) for spike lengths ``length`` (m)."""
+        return np.bincount(self.owner, weights=0.5 * length * length[self.nxt] * self.sin_gap,
+                           minlength=self.n)
+
+    def gradient(self, length: np.ndarray) -> np.ndarray:
+        """(S,) ``dA/dl_i`` (m) of each spike's own polygon."""
+        return 0.5 * (length[self.nxt] * self.sin_gap + length[self.prev] * self.sin_gap[self.prev])
+
+
+def restore_area(topo: AreaTopology, length: np.ndarray, movable: np.ndarray, deficit: np.ndarray
+                 ) -> tuple[np.ndarray, np.ndarray]:
+    """Lengthen the ``movable`` spikes along ``dA/dl`` so each particle gains exactly ``deficit`` (m^2).
+
+    With ``v = dA/dl`` restricted to the movable spikes, ``A(l + t v) - A(l) = t |v|^2 + t^2 Q(v)``
+    with ``Q(v) = 1/2 sum_j v_j v_{j+1} sin g_j >= 0``; the smallest ``t >= 0`` that gains ``D``
+    is ``t = 2 D / (|v|^2 + sqrt(|v|^4 + 4 Q D))`` (the cancellation-free root).
+    Particles with ``D <= 0`` or without a movable spike are left exactly as they are.
+
+    Returns the new lengths (m) and the per-particle deficit left over (m^2): 0 where restored,
+    ``D`` where no spike could move.
+    """
+    v = np.where(movable, topo.gradient(length), 0.0)
+    vv = np.bincount(topo.owner, weights=v * v, minlength=topo.n)
+    q = np.bincount(topo.owner, weights=0.5 * v * v[topo.nxt] * topo.sin_gap, minlength=topo.n)
+    fix = (deficit > 0.0) & (vv > 0.0)
+    d = np.where(fix, deficit, 0.0)
+    t = np.zeros(topo.n)
+    t[fix] = 2.0 * d[fix] / (vv[fix] + np.sqrt(vv[fix] * vv[fix] + 4.0 * q[fix] * d[fix]))
+    moved = fix[topo.owner] & movable
+    new = length.copy()
+    new[moved] = length[moved] + t[topo.owner[moved]] * v[moved]
+    left = np.where(fix, 0.0, np.maximum(deficit, 0.0))
+    return new, left
+
+
+def _set_free_length(sim: Simulation, spikes: np.ndarray, new_length: np.ndarray) -> None:
+    """Make ``new_length`` (m) the free and current length of ``spikes``: ``eps_p = 1 - l / L``."""
+    s = sim.state
+    s.plastic_strain[spikes] = 1.0 - new_length[spikes] / s.ref_length[spikes]
+    s.length[spikes] = new_length[spikes]
+
+
+def _check_tolerance(instance: object, attribute: attrs.Attribute, value: float) -> None:
+    nonnegative_finite(f"constraint.{attribute.name}", value)
+    if value >= 1e-3:
+        raise ValidationError(f"constraint.{attribute.name}", f"must be in [0, 1e-3), got {value!r}")
+
+
+@attrs.define(eq=False)
+class PlasticAreaConstraint(Constraint):
+    """Exact isochoric plastic flow: free spikes lengthen plastically until the area is back.
+
+    After each step's spike update, a particle whose area has fallen below its initial
+    value ``A0`` by ``D`` gets ``D`` back through the exact quadratic projection of
+    :func:`restore_area` applied to its free spikes (those not indented and loaded this
+    step, ``~data.active``). The new length of a free spike becomes its free length,
+    ``eps_p = 1 - l / L`` (negative where ``l > L``, MODEL.md section 1). A particle with no
+    free spike keeps its deficit, reported in :attr:`deficit`, and gets it back as soon
+    as a spike frees up (the target stays ``A0``).
+
+    Attributes:
+        measure: ``"free"`` (default) conserves the stress-free area, lengths
+            ``L (1 - eps_p)``: plastic flow is isochoric, elastic indentation is not
+            (it compresses the area by about ``eps_y`` of the contacting spikes' share).
+            ``"current"`` conserves the current polygon area (indented spikes at ``l = d``).
+        tolerance: relative deficit ``D / A0`` below which a particle is left alone
+            (dimensionless, [0, 1e-3)); 0 acts on any positive deficit.
+
+    Run-time outputs (per particle, updated by every step):
+        target: ``A0`` (m^2); deficit: area still missing after the step (m^2), non-zero
+        only where no spike was free; confined: the particle had a deficit and no free spike.
+    """
+
+    measure: Literal["free", "current"] = attrs.field(default="free")
+    tolerance: float = attrs.field(default=1e-12, converter=float, validator=_check_tolerance)
+
+    units: ClassVar[dict[str, str]] = {"measure": "", "tolerance": "1"}
+
+    target: np.ndarray = attrs.field(init=False, factory=lambda: np.empty(0))
+    deficit: np.ndarray = attrs.field(init=False, factory=lambda: np.empty(0))
+    confined: np.ndarray = attrs.field(init=False, factory=lambda: np.empty(0, dtype=bool))
+    _topo: AreaTopology | None = attrs.field(init=False, default=None)
+
+    @measure.validator
+    def _check_measure(self, attribute: attrs.Attribute, value: str) -> None:
+        if value not in ("free", "current"):
+            raise ValidationError("constraint.measure", f"must be 'free' or 'current', got {value!r}")
+
+    def bind(self, sim: Simulation) -> None:
+        self._topo = AreaTopology.of(sim)
+        self.target = (sim.free_area if self.measure == "free" else sim.area).copy()
+        self.deficit = np.zeros(sim.n_particles)
+        self.confined = np.zeros(sim.n_particles, dtype=bool)
+
+    def _lengths(self, sim: Simulation) -> np.ndarray:
+        s = sim.state
+        return s.free_length if self.measure == "free" else s.length.copy()
+
+    def apply(self, sim: Simulation, data: StepData) -> None:
+        topo = self._topo
+        if topo is None:
+            raise ValidationError("constraint", "PlasticAreaConstraint used before bind(sim)")
+        length = self._lengths(sim)
+        deficit = self.target - topo.area(length)
+        deficit = np.where(deficit > self.tolerance * self.target, deficit, 0.0)
+        free = ~data.active
+        new, left = restore_area(topo, length, free, deficit)
+        changed = np.flatnonzero(free & (new != length))
+        _set_free_length(sim, changed, new)
+        self.deficit = left
+        self.confined = left > 0.0
+
+
+def _check_modulus(instance: object, attribute: attrs.Attribute, value: float) -> None:
+    positive_finite(f"constraint.{attribute.name}", value)
+
+
+def _check_fraction(instance: object, attribute: attrs.Attribute, value: float) -> None:
+    if not (np.isfinite(value) and 0.0 <= value <= 1.0):
+        raise ValidationError(f"constraint.{attribute.name}", f"must be in [0, 1], got {value!r}")
+
+
+@attrs.define(eq=False)
+class PressureAreaConstraint(Constraint):
+    """Internal pressure from the area deficit: a bulk modulus for every particle.
+
+    With the current polygon area ``A`` (indented spikes at ``l = d``) and the initial
+    area ``A0``, the particle carries the pressure ``p = K max(A0 - A, 0) / A0`` (Pa).
+
+    1. Free spikes (``~data.active``) are pushed out first: they lengthen plastically by
+       the exact projection of :func:`restore_area`, removing the fraction ``relaxation``
+       of the deficit (1: all of it; a free boundary carries no pressure in a quasi-static
+       model). Their new length becomes their free length, ``eps_p = 1 - l / L``.
+    2. The remaining deficit sets ``p``, which adds ``p dA/dl_i`` (N/m) to the force of
+       each indented spike, i.e. the pressure on the spike's projected share of the
+       boundary; it is the force of the potential ``U = K (A0 - A)^2 / (2 A0)``. It goes
+       through ``data.force``, so its reaction acts on the partner at the crossing point
+       like any spike force (Newton's third law and the moment balance hold exactly).
+
+    A fully confined particle thus resists further compression with ``K`` instead of
+    losing area. Limits: an explicit step is stable only while the pressure stiffness
+    ``K (dA/dl)^2 / A0`` per spike stays of the order of the spike stiffness ``E A / L``
+    (``kappa`` of MODEL.md section 5); the pressure is never tensile.
+
+    Attributes:
+        bulk_modulus: ``K`` (Pa, > 0).
+        relaxation: fraction of the deficit the free spikes remove per step ([0, 1]).
+
+    Run-time outputs (per particle): target ``A0`` (m^2), pressure ``p`` (Pa), deficit
+    ``A0 - A`` left after step 1 (m^2), energy ``sum U`` (J per unit depth).
+    """
+
+    bulk_modulus: float = attrs.field(converter=float, validator=_check_modulus)
+    relaxation: float = attrs.field(default=1.0, converter=float, validator=_check_fraction)
+
+    units: ClassVar[dict[str, str]] = {"bulk_modulus": "Pa", "relaxation": "1"}
+
+    target: np.ndarray = attrs.field(init=False, factory=lambda: np.empty(0))
+    pressure: np.ndarray = attrs.field(init=False, factory=lambda: np.empty(0))
+    deficit: np.ndarray = attrs.field(init=False, factory=lambda: np.empty(0))
+    energy: float = attrs.field(init=False, default=0.0)
+    _topo: AreaTopology | None = attrs.field(init=False, default=None)
+
+    def bind(self, sim: Simulation) -> None:
+        self._topo = AreaTopology.of(sim)
+        self.target = sim.area.copy()
+        self.pressure = np.zeros(sim.n_particles)
+        self.deficit = np.zeros(sim.n_particles)
+
+    def apply(self, sim: Simulation, data: StepData) -> None:
+        topo = self._topo
+        if topo is None:
+            raise ValidationError("constraint", "PressureAreaConstraint used before bind(sim)")
+        s = sim.state
+        length = s.length.copy()
+        deficit = np.maximum(self.target - topo.area(length), 0.0)
+        free = ~data.active
+        if self.relaxation > 0.0:
+            new, _ = restore_area(topo, length, free, self.relaxation * deficit)
+            changed = np.flatnonzero(free & (new != length))
+            _set_free_length(sim, changed, new)
+            length = new
+            deficit = np.maximum(self.target - topo.area(length), 0.0)
+        p = self.bulk_modulus * deficit / self.target
+        loaded = data.active & (data.force > 0.0) & (p[topo.owner] > 0.0)
+        data.force[loaded] += p[topo.owner[loaded]] * topo.gradient(length)[loaded]
+        self.pressure = p
+        self.deficit = deficit
+        self.energy = float(np.sum(0.5 * self.bulk_modulus * deficit * deficit / self.target))
+
+
+__all__ = ["AreaTopology", "PlasticAreaConstraint", "PressureAreaConstraint", "restore_area"]
