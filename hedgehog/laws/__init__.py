@@ -68,6 +68,15 @@ class SpikeLaw(abc.ABC):
         """
         return state
 
+    def admissible(self, stress: np.ndarray, state: State) -> np.ndarray:
+        """Whether each ``stress`` (Pa) lies in the law's admissible set for ``state`` (bool array).
+
+        For a rate-independent law this is the closed elastic domain (e.g. ``|s| <= sigma_y``);
+        for a rate-dependent one, the set a long-held (converged) state must reach. Used by the
+        conformance kit :mod:`hedgehog.testing.laws`; the default admits every stress.
+        """
+        return np.ones(np.shape(stress), dtype=bool)
+
     def stored_energy_density(self, strain: np.ndarray, state: State) -> np.ndarray:
         """Stored elastic energy per unit volume (J/m^3): ``1/2 E (eps - eps_p)^2`` (MODEL.md section 3)."""
         elastic = strain - state["plastic_strain"]
