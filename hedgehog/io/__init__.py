@@ -1,0 +1,24 @@
+"""Run output: ParaView frames (:mod:`.vtk`), ``history.csv`` (:mod:`.history`), ``run.json``
+(:mod:`.runinfo`), all written so that a kill leaves only complete files (:mod:`.atomic`).
+
+See ``docs/output.md`` for every file, column and unit.
+"""
+
+from hedgehog.io.atomic import atomic_path, atomic_write_bytes, atomic_write_text
+from hedgehog.io.history import HistoryWriter, read_history
+from hedgehog.io.runinfo import to_jsonable, write_run_json
+from hedgehog.io.vtk import VTKWriter, frame_mesh, read_pvd, write_frame
+
+__all__ = [
+    "HistoryWriter",
+    "VTKWriter",
+    "atomic_path",
+    "atomic_write_bytes",
+    "atomic_write_text",
+    "frame_mesh",
+    "read_history",
+    "read_pvd",
+    "to_jsonable",
+    "write_frame",
+    "write_run_json",
+]

@@ -1,0 +1,224 @@
+"""``history.csv``: one line of measured quantities per recorded step, appended and flushed.
+
+Columns (units; forces are per unit depth, energies per unit depth):
+
+=====================  ========  ===========================================================
+column                 unit      meaning
+=====================  ========  ===========================================================
+``step``               --        number of steps done
+``time``               s         simulated time
+``stage``              --        ``sim.metadata["stage"]`` (empty when unset; line breaks -> spaces)
+``punch_position``     m         punch (wall ``top``) height above the bottom wall
+``F_<wall>_x``         N/m       x force the particles exert on the wall, one pair per wall
+``F_<wall>_y``         N/m       y force on the wall
+``relative_density``   --        particle area / die area
+``area_ratio``         --        total particle area / initial total area (paper's Fig. 6)
+``axial_stress``       Pa        punch force / die width (compaction curve)
+``elastic_energy``     J/m       stored elastic energy of the contacts of the last step
+``plastic_work``       J/m       dissipated plastic work since the start
+``n_contacts``         --        spikes carrying force in the last step
+=====================  ========  ===========================================================
+
+Wall columns use the wall names (``bottom``, ``right``, ``top``, ``left`` for a
+die); unnamed walls are ``wall<k>``. Die quantities are ``nan`` without a die.
+Floats are written with Python's shortest round-trip ``repr`` (so the file
+reproduces the simulation's doubles exactly); ``stage`` is CSV-quoted when needed.
+
+Each line is built in full and written with one ``write`` call and flushed, so
+a kill leaves at most an incomplete last line, which reopening with
+``append=True`` removes (and which :func:`read_history` ignores).
+"""
+
+from __future__ import annotations
+
+import csv
+import io
+import os
+from pathlib import Path
+from typing import TYPE_CHECKING, Any, BinaryIO
+
+import numpy as np
+
+from hedgehog import measures
+from hedgehog.errors import ValidationError
+from hedgehog.io.atomic import atomic_write_bytes
+
+if TYPE_CHECKING:
+    from hedgehog.simulation import Simulation
+
+LEAD_COLUMNS: tuple[str, ...] = ("step", "time", "stage", "punch_position")
+TAIL_COLUMNS: tuple[str, ...] = ("relative_density", "area_ratio", "axial_stress", "elastic_energy",
+                                 "plastic_work", "n_contacts")
+INT_COLUMNS: frozenset[str] = frozenset({"step", "n_contacts"})
+STR_COLUMNS: frozenset[str] = frozenset({"stage"})
+
+UNITS: dict[str, str] = {"step": "", "time": "s", "stage": "", "punch_position": "m",
+                         "relative_density": "", "area_ratio": "", "axial_stress": "Pa",
+                         "elastic_energy": "J/m", "plastic_work": "J/m", "n_contacts": ""}
+"""Unit of every fixed column; every wall force column ``F_<wall>_<x|y>`` is in N/m."""
+
+
+def columns_for(wall_names: list[str]) -> list[str]:
+    """The header of a history for walls called ``wall_names``."""
+    walls = [measures.wall_label(wall_names, k) for k in range(len(wall_names))]
+    return [*LEAD_COLUMNS, *(f"F_{w}_{c}" for w in walls for c in "xy"), *TAIL_COLUMNS]
+
+
+def _csv_line(values: list[Any]) -> bytes:
+    buf = io.StringIO()
+    csv.writer(buf, lineterminator="\n").writerow(values)
+    return buf.getvalue().encode("utf-8")
+
+
+def _fmt(x: float) -> str:
+    return repr(float(x))
+
+
+def history_row(sim: Simulation) -> list[str]:
+    """The values of one history line for the current state, as strings, in column order."""
+    wf = sim.walls.force
+    forces = [_fmt(v) for k in range(len(sim.walls)) for v in wf[k]]
+    stage = " ".join(measures.stage(sim).splitlines())
+    return [str(int(sim.timestep)), _fmt(sim.time), stage,
+            _fmt(measures.punch_position(sim)), *forces,
+            _fmt(measures.relative_density(sim)), _fmt(measures.area_ratio(sim)),
+            _fmt(measures.axial_stress(sim)), _fmt(sim.elastic_energy), _fmt(sim.state.plastic_work),
+            str(measures.n_active_contacts(sim))]
+
+
+def repair_trailing_line(path: str | os.PathLike[str], chunk: int = 1 << 16) -> int:
+    """Cut an incomplete last line (no final newline) off the file; returns the bytes removed."""
+    with open(path, "rb+") as fh:
+        size = fh.seek(0, os.SEEK_END)
+        if size == 0:
+            return 0
+        fh.seek(size - 1)
+        if fh.read(1) == b"\n":
+            return 0
+        end = size
+        keep = 0
+        while end > 0:
+            start = max(0, end - chunk)
+            fh.seek(start)
+            block = fh.read(end - start)
+            nl = block.rfind(b"\n")
+            if nl >= 0:
+                keep = start + nl + 1
+                break
+            end = start
+        fh.truncate(keep)
+        fh.flush()
+        os.fsync(fh.fileno())
+        return size - keep
+
+
+def _complete_lines(path: Path) -> list[str]:
+    data = path.read_bytes()
+    cut = data.rfind(b"\n") + 1
+    return data[:cut].decode("utf-8").splitlines()
+
+
+class HistoryWriter:
+    """Callback appending one line to ``history.csv`` (``path``) every ``period`` steps.
+
+    The file is opened at the first write (its wall columns come from the
+    simulation). With ``append=False`` (default) it is created afresh with a
+    header; with ``append=True`` an existing file is kept, an incomplete last
+    line is removed, its header must match, and with ``resume_step`` given every
+    line after that step is dropped (a restart from a checkpoint at that step).
+    ``fsync=True`` also forces each line to disk (survives power loss, costs a
+    disk flush per line); flushing to the operating system happens always.
+    """
+
+    def __init__(self, path: str | os.PathLike[str], period: int, *, append: bool = False,
+                 resume_step: int | None = None, fsync: bool = False) -> None:
+        if not isinstance(period, int | np.integer) or isinstance(period, bool) or period < 1:
+            raise ValidationError("output.history.period", f"must be an integer >= 1, got {period!r}")
+        self.period = int(period)
+        self.path = Path(path)
+        self.append = append
+        self.resume_step = resume_step
+        self.fsync = fsync
+        self.columns: list[str] | None = None
+        self._fh: BinaryIO | None = None
+
+    def _open(self, sim: Simulation) -> BinaryIO:
+        cols = columns_for(sim.walls.names)
+        self.columns = cols
+        self.path.parent.mkdir(parents=True, exist_ok=True)
+        header = _csv_line(cols)
+        if self.append and self.path.exists() and self.path.stat().st_size > 0:
+            repair_trailing_line(self.path)
+            lines = _complete_lines(self.path)
+            if not lines:
+                atomic_write_bytes(self.path, header)
+            else:
+                found = next(csv.reader([lines[0]]))
+                if found != cols:
+                    raise ValidationError("output.history",
+                                          f"{self.path} has columns {found}, this run writes {cols}: "
+                                          "append only to a history of the same walls")
+                if self.resume_step is not None:
+                    kept = [ln for ln in lines[1:] if int(ln.split(",", 1)[0]) <= self.resume_step]
+                    if len(kept) < len(lines) - 1:
+                        atomic_write_bytes(self.path, "\n".join([lines[0], *kept, ""]).encode("utf-8"))
+            fh = open(self.path, "ab", buffering=0)
+        else:
+            fh = open(self.path, "wb", buffering=0)
+            self._write(fh, header)
+        return fh
+
+    def _write(self, fh: BinaryIO, line: bytes) -> None:
+        view = memoryview(line)
+        while view:
+            n = fh.write(view)
+            view = view[n or 0:]
+        fh.flush()
+        if self.fsync:
+            os.fsync(fh.fileno())
+
+    def __call__(self, sim: Simulation) -> None:
+        self.write(sim)
+
+    def write(self, sim: Simulation) -> None:
+        """Append the line of the current state."""
+        if self._fh is None:
+            self._fh = self._open(sim)
+        self._write(self._fh, _csv_line(history_row(sim)))
+
+    def close(self) -> None:
+        """Close the file (every line written is already complete and flushed)."""
+        if self._fh is not None:
+            self._fh.close()
+            self._fh = None
+
+    def __enter__(self) -> HistoryWriter:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+def read_history(path: str | os.PathLike[str]) -> dict[str, np.ndarray]:
+    """The columns of a ``history.csv`` as arrays (``stage`` as str, ``step``/``n_contacts`` as int).
+
+    Safe on a file still being written: an incomplete last line is ignored;
+    an empty or missing file gives an empty dict.
+    """
+    p = Path(path)
+    if not p.exists():
+        return {}
+    rows = list(csv.reader(_complete_lines(p)))
+    if not rows:
+        return {}
+    header, body = rows[0], [r for r in rows[1:] if len(r) == len(rows[0])]
+    out: dict[str, np.ndarray] = {}
+    for j, name in enumerate(header):
+        col = [r[j] for r in body]
+        if name in STR_COLUMNS:
+            out[name] = np.array(col, dtype=str)
+        elif name in INT_COLUMNS:
+            out[name] = np.array([int(v) for v in col], dtype=np.int64)
+        else:
+            out[name] = np.array([float(v) for v in col], dtype=float)
+    return out
