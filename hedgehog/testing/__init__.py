@@ -1,0 +1,1 @@
+"""Reusable checks and hypothesis strategies for hedgehog extensions (plugins test themselves with these)."""

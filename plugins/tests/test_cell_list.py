@@ -1,0 +1,232 @@
+"""CellList: the conformance kit, equality with NSquared, the skin rule, whole simulations."""
+
+from __future__ import annotations
+
+import attrs
+import numpy as np
+import pytest
+from hedgehog_plugins.broadphase import CellList
+from hypothesis import given, settings
+
+import hedgehog as hh
+from hedgehog import registry
+from hedgehog.broadphase import BroadPhase, NSquared, brute_force_pairs
+from hedgehog.errors import SimulationError, ValidationError
+from hedgehog.testing.broadphase import (
+    check_broad_phase,
+    check_sequence,
+    configurations,
+    moving_configurations,
+    uniform,
+)
+
+
+@pytest.mark.parametrize("skin", [0.0, 0.3, 2.0])
+def test_kit_passes_cell_list(skin: float) -> None:
+    check_broad_phase(lambda: CellList(skin=skin), exact=True)
+
+
+@pytest.mark.parametrize("block", [7, 2048])
+def test_kit_passes_nsquared(block: int) -> None:
+    check_broad_phase(lambda: NSquared(block=block), exact=True)
+
+
+@settings(max_examples=60, deadline=None)
+@given(configurations(max_size=80))
+def test_cell_list_equals_nsquared(config: tuple[np.ndarray, np.ndarray]) -> None:
+    c, r = config
+    assert np.array_equal(CellList().particle_pairs(c, r), NSquared().particle_pairs(c, r))
+
+
+@settings(max_examples=40, deadline=None)
+@given(moving_configurations(max_size=60))
+def test_cached_cell_list_equals_nsquared_over_frames(frames: list[tuple[np.ndarray, np.ndarray]]) -> None:
+    cl = CellList(skin=0.5)
+    for c, r in frames:
+        assert np.array_equal(cl.particle_pairs(c, r), NSquared().particle_pairs(c, r))
+
+
+def test_rows_sorted_like_nsquared() -> None:
+    c, r = uniform(500, np.random.default_rng(1))
+    pairs = CellList().particle_pairs(c, r)
+    flat = pairs[:, 0] * 500 + pairs[:, 1]
+    assert len(pairs) > 500
+    assert np.all(np.diff(flat) > 0)
+
+
+def test_skin_rule_uniform_translation() -> None:
+    """A rigid shift ``t`` moves every particle by ``t``: rebuild iff ``2 t > s``."""
+    c, r = uniform(300, np.random.default_rng(2))
+    cl = CellList(skin=0.4)
+    s = 0.4 * float(r.mean())
+    cl.particle_pairs(c, r)
+    cl.particle_pairs(c + np.array([0.49 * s, 0.0]), r)
+    assert cl.n_builds == 1
+    cl.particle_pairs(c + np.array([0.51 * s, 0.0]), r)
+    assert cl.n_builds == 2
+
+
+def test_skin_rule_counts_radius_growth() -> None:
+    """Radius growth spends the skin like motion; only the two largest changes can meet in a pair."""
+    c, r = uniform(300, np.random.default_rng(3))
+    cl = CellList(skin=0.4)
+    s = 0.4 * float(r.mean())
+    cl.particle_pairs(c, r)
+    grown = r.copy()
+    grown[10] += 0.9 * s
+    cl.particle_pairs(c, grown)
+    assert cl.n_builds == 1
+    grown[20] += 0.2 * s
+    cl.particle_pairs(c, grown)
+    assert cl.n_builds == 2
+    assert np.array_equal(cl.particle_pairs(c, grown), brute_force_pairs(c, grown))
+
+
+def test_stationary_input_never_rebuilds_and_reset_forces_it() -> None:
+    c, r = uniform(200, np.random.default_rng(4))
+    cl = CellList()
+    for _ in range(5):
+        cl.particle_pairs(c, r)
+    assert cl.n_builds == 1
+    cl.reset()
+    cl.particle_pairs(c, r)
+    assert cl.n_builds == 2
+
+
+def test_registered_name_and_validation() -> None:
+    assert isinstance(registry.create("broad_phase", "cell_list", skin=0.5), CellList)
+    with pytest.raises(ValidationError, match="skin"):
+        CellList(skin=-0.1)
+    with pytest.raises(ValidationError, match="skin"):
+        CellList(skin=float("nan"))
+    c = np.array([[0.0, 0.0], [1.0, np.nan]])
+    with pytest.raises(SimulationError, match="particle 1"):
+        CellList().particle_pairs(c, np.ones(2))
+
+
+# -- the kit must catch broken broad phases -----------------------------------------------
+@attrs.define
+class DropsOnePair(BroadPhase):
+    def particle_pairs(self, centers: np.ndarray, radii: np.ndarray) -> np.ndarray:
+        return brute_force_pairs(centers, radii)[1:]
+
+
+@attrs.define
+class DuplicatesRows(BroadPhase):
+    def particle_pairs(self, centers: np.ndarray, radii: np.ndarray) -> np.ndarray:
+        p = brute_force_pairs(centers, radii)
+        return np.concatenate([p, p[:1]])
+
+
+@attrs.define
+class ReversedRows(BroadPhase):
+    def particle_pairs(self, centers: np.ndarray, radii: np.ndarray) -> np.ndarray:
+        return brute_force_pairs(centers, radii)[:, ::-1].copy()
+
+
+@attrs.define
+class NeverRebuilds(BroadPhase):
+    """Builds a skin list once and keeps it forever."""
+
+    cache: np.ndarray | None = None
+
+    def particle_pairs(self, centers: np.ndarray, radii: np.ndarray) -> np.ndarray:
+        if self.cache is None or (len(self.cache) and self.cache.max() >= len(centers)):
+            self.cache = brute_force_pairs(centers, radii + 0.3)
+        i, j = self.cache[:, 0], self.cache[:, 1]
+        keep = np.sum((centers[i] - centers[j]) ** 2, axis=1) <= (radii[i] + radii[j]) ** 2
+        return self.cache[keep]
+
+    def reset(self) -> None:
+        self.cache = None
+
+
+@attrs.define
+class MeasuresSinceLastCall(CellList):
+    """The classic skin bug: displacement measured from the previous call, not from the build."""
+
+    def particle_pairs(self, centers: np.ndarray, radii: np.ndarray) -> np.ndarray:
+        out = super().particle_pairs(centers, radii)
+        if self._ref_center is not None and self._ref_center.shape == centers.shape:
+            self._ref_center = centers.copy()
+            self._ref_radius = radii.copy()
+        return out
+
+
+@attrs.define
+class IgnoresRadii(CellList):
+    """Rebuilds on motion only: misses pairs brought into reach by growing radii."""
+
+    def particle_pairs(self, centers: np.ndarray, radii: np.ndarray) -> np.ndarray:
+        if self._ref_radius is not None and self._ref_radius.shape == radii.shape:
+            self._ref_radius = radii.copy()
+        return super().particle_pairs(centers, radii)
+
+
+@attrs.define
+class GridFixedAtStart(BroadPhase):
+    """Only sees particles inside the bounding box of the first call."""
+
+    box: np.ndarray | None = None
+
+    def particle_pairs(self, centers: np.ndarray, radii: np.ndarray) -> np.ndarray:
+        if self.box is None and len(centers):
+            self.box = np.array([centers.min(axis=0), centers.max(axis=0)])
+        pairs = brute_force_pairs(centers, radii)
+        if self.box is None:
+            return pairs
+        inside = np.all((centers >= self.box[0]) & (centers <= self.box[1]), axis=1)
+        return pairs[inside[pairs[:, 0]] & inside[pairs[:, 1]]]
+
+    def reset(self) -> None:
+        self.box = None
+
+
+@pytest.mark.parametrize("broken", [DropsOnePair, DuplicatesRows, ReversedRows, NeverRebuilds,
+                                    MeasuresSinceLastCall, IgnoresRadii, GridFixedAtStart])
+def test_kit_catches_broken_broad_phase(broken: type[BroadPhase]) -> None:
+    with pytest.raises(AssertionError):
+        check_broad_phase(broken)
+
+
+def test_kit_catches_input_mutation() -> None:
+    @attrs.define
+    class Mutates(BroadPhase):
+        def particle_pairs(self, centers: np.ndarray, radii: np.ndarray) -> np.ndarray:
+            out = brute_force_pairs(centers, radii)
+            radii *= 1.0 + 1e-9
+            return out
+
+    with pytest.raises(AssertionError, match="modified"):
+        check_sequence(Mutates(), [uniform(20, np.random.default_rng(0))])
+
+
+# -- whole simulations --------------------------------------------------------------------
+def _die_simulation(bp: BroadPhase | str) -> hh.Simulation:
+    """49 random 16-spike stars of mixed size on a grid in a die whose punch compacts them."""
+    law = hh.Prandtl(E=100.0, yield_stress=2.0)
+    rng = np.random.default_rng(3)
+    parts = [hh.Particle.random_star(16, 0.8 + 0.2 * rng.random(), (1.3 + 2.6 * i, 1.3 + 2.6 * j), law,
+                                     seed=int(rng.integers(1 << 30)))
+             for i in range(7) for j in range(7)]
+    return (hh.SimulationBuilder().add_particles(parts)
+            .add_die(hh.Die(18.2, 18.2, punch_velocity=2.0, overhang=0.5))
+            .broad_phase(bp)
+            .integrator("overdamped_euler", dt=0.01, translational_resistance=20.0,
+                        rotational_resistance=20.0, background="die")
+            .build())
+
+
+def test_die_compaction_identical_to_nsquared() -> None:
+    a, b = _die_simulation(CellList()), _die_simulation("nsquared")
+    particle_contacts = 0
+    for _ in range(400):
+        a.step()
+        b.step()
+        particle_contacts = max(particle_contacts, int(np.sum(a.contact_partner >= 0)))
+    assert particle_contacts > 100
+    assert float(a.plastic_strain.max()) > 0.1
+    assert 1 < a.broad_phase.n_builds < 400
+    for name in ("centers", "rotations", "spike_length", "plastic_strain", "spike_force",
+                 "contact_partner", "contact_wall", "wall_force"):
+        assert np.array_equal(getattr(a, name), getattr(b, name)), name
