@@ -1,0 +1,135 @@
+"""The compiled kernels give the numpy reference's results (MODEL.md section 2, steps 1-4)."""
+
+from __future__ import annotations
+
+import numpy as np
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import hedgehog as hh
+from hedgehog.geometry.kernels import compiled_crossings
+from hedgehog.geometry.narrowphase import Crossings, binding_crossings
+
+LAW = hh.Prandtl(E=1.0, yield_stress=0.02)
+
+
+def _builder() -> hh.SimulationBuilder:
+    return (hh.SimulationBuilder().allow_overlaps()
+            .integrator("overdamped_euler", dt=0.02, translational_resistance=1.0,
+                        rotational_resistance=1.0))
+
+
+def _random_sim(seed: int, n: int, max_spikes: int, prepared: bool, walls: bool,
+                spacing: float = 1.6) -> hh.Simulation:
+    """``n`` random (often non-convex) stars with 3..max_spikes spikes, overlapping, in a box."""
+    rng = np.random.default_rng(seed)
+    b = _builder()
+    side = spacing * np.sqrt(n) + 1.0
+    if walls:
+        b.add_die(hh.Die(side, side))
+    for _ in range(n):
+        ns = int(rng.integers(3, max_spikes + 1))
+        p = hh.Particle.random_star(ns, 1.0, tuple(rng.uniform(0.0, side, 2)), LAW, seed=rng,
+                                    angle_jitter=0.6, length_jitter=0.5)
+        if prepared:
+            eps_p = rng.uniform(-0.3, 0.5, ns)
+            lengths = p.ref_lengths * (1.0 - eps_p) * rng.uniform(0.85, 1.0, ns)
+            p = hh.Particle(center=p.center, angles=p.angles, ref_lengths=p.ref_lengths,
+                            cross_sections=p.cross_sections, law=LAW, rotation=p.rotation,
+                            plastic_strain=eps_p, lengths=lengths)
+        b.add_particle(p)
+    return b.build()
+
+
+def _lattice_sim(rows: int, cols: int, spikes: int, seed: int) -> hh.Simulation:
+    """A dense die: jittered hexagonal lattice of stars whose enveloping circles overlap."""
+    rng = np.random.default_rng(seed)
+    a = 1.8
+    b = _builder().add_die(hh.Die(cols * a + 0.5 * a, rows * a * np.sqrt(3) / 2 + 0.4))
+    for r in range(rows):
+        for c in range(cols):
+            x = (c + 0.5 + 0.5 * (r % 2)) * a + rng.uniform(-0.05, 0.05)
+            y = (r + 0.6) * a * np.sqrt(3) / 2 + rng.uniform(-0.05, 0.05)
+            b.add_particle(hh.Particle.random_star(spikes, 1.0, (x, y), LAW, seed=rng,
+                                                   angle_jitter=0.4, length_jitter=0.15))
+    return b.build()
+
+
+def _inputs(sim: hh.Simulation) -> tuple:
+    g = sim.geometry()
+    bp = hh.NSquared()
+    pairs = bp.particle_pairs(g.center, g.radius)
+    wall_pairs = bp.wall_pairs(g.center, g.radius, sim.walls.p0, sim.walls.p1)
+    return g, pairs, wall_pairs, sim.walls.p0, sim.walls.p1
+
+
+def _assert_same(c: Crossings, ref: Crossings) -> None:
+    np.testing.assert_array_equal(c.partner, ref.partner)
+    np.testing.assert_array_equal(c.wall, ref.wall)
+    np.testing.assert_allclose(c.distance, ref.distance, rtol=0.0, atol=1e-12)
+    np.testing.assert_allclose(c.point, ref.point, rtol=0.0, atol=1e-12)
+
+
+def _check_all_modes(sim: hh.Simulation) -> tuple[Crossings, Crossings]:
+    args = _inputs(sim)
+    ref = binding_crossings(*args, sector=False)
+    ref_sector = binding_crossings(*args, sector=True)
+    _assert_same(ref_sector, ref)
+    full = compiled_crossings(*args, sector=False)
+    pruned = compiled_crossings(*args, sector=True)
+    _assert_same(full, ref)
+    _assert_same(pruned, ref)
+    assert full.n_tests == ref.n_tests
+    assert pruned.n_tests <= full.n_tests
+    return ref, pruned
+
+
+@settings(max_examples=40, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(2, 30), max_spikes=st.integers(3, 40),
+       prepared=st.booleans(), walls=st.booleans(), spacing=st.floats(0.8, 2.0))
+def test_compiled_equals_reference_random(seed: int, n: int, max_spikes: int, prepared: bool,
+                                          walls: bool, spacing: float) -> None:
+    _check_all_modes(_random_sim(seed, n, max_spikes, prepared, walls, spacing))
+
+
+def test_compiled_equals_reference_dense_states() -> None:
+    for spikes, seed in ((16, 0), (32, 1), (7, 2)):
+        ref, pruned = _check_all_modes(_lattice_sim(8, 9, spikes, seed))
+        bound = np.isfinite(ref.distance)
+        assert bound.mean() > 0.3
+        assert (ref.wall[bound] >= 0).any() and (ref.partner[bound] >= 0).any()
+        assert pruned.n_tests < 0.5 * (ref.n_tests)
+
+
+def _square(center: tuple[float, float], length: float = 1.0, rotation: float = 0.0) -> hh.Particle:
+    return hh.Particle(center=center, angles=[0.0, np.pi / 2, np.pi, 3 * np.pi / 2],
+                       ref_lengths=np.full(4, length), cross_sections=np.ones(4), law=LAW,
+                       rotation=rotation)
+
+
+def test_vertex_hit_and_spike_through_partner_centre() -> None:
+    """A spike along the x-axis through b's centre meets b's vertex (-1, 0): one crossing, d = 1.5."""
+    sim = _builder().add_particle(_square((-2.5, 0.0), length=2.0)).add_particle(
+        _square((-2.0, 0.0))).build()
+    ref, _ = _check_all_modes(sim)
+    assert ref.partner[0] == 1
+    assert abs(ref.distance[0] - 1.5) < 1e-12
+
+
+def test_parallel_spike_and_wall_do_not_cross() -> None:
+    """A spike lying on a wall's line (denominator 0) does not cross it; the others do."""
+    b = _builder().add_particle(_square((0.0, 0.0))).add_wall(hh.Wall((-5.0, 0.0), (5.0, 0.0)))
+    ref, _ = _check_all_modes(b.build())
+    assert ref.wall[0] == -1
+    assert ref.wall[1] == 0 and ref.wall[3] == 0
+
+
+def test_result_does_not_depend_on_particle_order() -> None:
+    sim = _random_sim(7, 25, 20, True, True)
+    g, pairs, wall_pairs, p0, p1 = _inputs(sim)
+    base = compiled_crossings(g, pairs, wall_pairs, p0, p1)
+    rng = np.random.default_rng(3)
+    for _ in range(3):
+        c = compiled_crossings(g, rng.permutation(pairs[:, ::-1]), rng.permutation(wall_pairs),
+                               p0, p1)
+        _assert_same(c, base)
