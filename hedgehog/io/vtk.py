@@ -173,11 +173,18 @@ class VTKWriter:
         self.compression = compression
         self.fsync = fsync
         self.frames_dir.mkdir(parents=True, exist_ok=True)
+        self._remove_stale_temporaries()
         self.entries: list[tuple[float, str]] = []
         if append and self.pvd_path.exists():
             for t, f in read_pvd(self.pvd_path):
                 if f.exists():
                     self.entries.append((t, f.relative_to(self.out_dir).as_posix()))
+
+    def _remove_stale_temporaries(self) -> None:
+        """Delete temporary files a killed writer left (``.frame_*.vtu.*.tmp``, ``.frames.pvd.*.tmp``)."""
+        stale = [*self.frames_dir.glob(".frame_*.vtu.*.tmp"), *self.out_dir.glob(".frames.pvd.*.tmp")]
+        for f in stale:
+            f.unlink(missing_ok=True)
 
     def frame_path(self, timestep: int) -> Path:
         return self.frames_dir / f"frame_{int(timestep):08d}.vtu"
