@@ -119,7 +119,7 @@ def parameters_of(cls: type) -> tuple[ParameterInfo, ...]:
 def short_doc(text: str, width: int = 100) -> str:
     """First sentence of ``text`` without reST markup, cut to ``width`` characters (for tables)."""
     text = re.sub(r":\w+:`~?([^`]*)`", r"\1", text.replace("``", "")).strip()
-    first = re.split(r"(?<=[.;])\s", text, maxsplit=1)[0]
+    first = re.split(r"(?<=[a-z)]\.)\s+(?=[A-Z])", text, maxsplit=1)[0]
     return first if len(first) <= width else first[: width - 3].rstrip() + "..."
 
 

@@ -11,8 +11,8 @@ import, for code that is not packaged yet. Resolution rules (docs/plugins.md):
   import error, and only that name fails: resolving any other name still works;
 - what is loaded must be a concrete subclass of the group's interface.
 
-Entry-point scans are cached per group and per ``sys.path``; :func:`clear_cache`
-forgets them (after installing a package into the running interpreter, say).
+Entry-point scans are cached per group, ``sys.path`` and the modification times of its
+directories (a package installed while running is seen); :func:`clear_cache` forgets them.
 """
 
 from __future__ import annotations
@@ -20,6 +20,7 @@ from __future__ import annotations
 import functools
 import importlib
 import inspect
+import os
 import sys
 from collections.abc import Iterable
 from importlib.metadata import EntryPoint, entry_points
@@ -89,7 +90,7 @@ _interface = interface
 
 # -- scanning ---------------------------------------------------------------------------
 @functools.lru_cache(maxsize=64)
-def _scan(group: str, path_key: tuple[str, ...]) -> tuple[Registration, ...]:
+def _scan(group: str, path_key: tuple[tuple[str, int], ...]) -> tuple[Registration, ...]:
     regs = []
     for ep in entry_points(group=group):
         dist = ep.dist
@@ -99,9 +100,24 @@ def _scan(group: str, path_key: tuple[str, ...]) -> tuple[Registration, ...]:
     return tuple(sorted(regs, key=lambda r: (r.name, r.distribution)))
 
 
+def _path_key() -> tuple[tuple[str, int], ...]:
+    """``sys.path`` with each entry's modification time: installing a package changes the key."""
+    key = []
+    for entry in sys.path:
+        try:
+            key.append((entry, os.stat(entry or ".").st_mtime_ns))
+        except OSError:
+            key.append((entry, -1))
+    return tuple(key)
+
+
 def registrations(kind: str) -> tuple[Registration, ...]:
-    """Every entry point registered for ``kind``, sorted by name then distribution (cached)."""
-    return _scan(GROUPS[kind_of(kind)], tuple(sys.path))
+    """Every entry point registered for ``kind``, sorted by name then distribution.
+
+    Cached per group; the cache is keyed on ``sys.path`` and the modification times of its
+    directories, so a package installed or a path added while running is seen.
+    """
+    return _scan(GROUPS[kind_of(kind)], _path_key())
 
 
 def names(kind: str) -> list[str]:
