@@ -57,3 +57,10 @@ def transformed(p: hh.Particle, shift: np.ndarray, angle: float) -> hh.Particle:
 def transformed_wall(w: hh.Wall, shift: np.ndarray, angle: float) -> hh.Wall:
     rot = np.array([[np.cos(angle), -np.sin(angle)], [np.sin(angle), np.cos(angle)]])
     return hh.Wall(rot @ w.p0 + shift, rot @ w.p1 + shift, velocity=rot @ w.velocity, name=w.name)
+
+
+def box_around(particles: list[hh.Particle], reach: float = 1.0, speed: float = 0.5) -> list[hh.Wall]:
+    """Walls ``reach`` beyond the outermost centres, so that the longer spikes touch them."""
+    c = np.array([p.center for p in particles])
+    lo, hi = c.min(axis=0) - reach, c.max(axis=0) + reach
+    return box_walls(lo[0], lo[1], hi[0], hi[1], speed=speed)

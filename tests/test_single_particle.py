@@ -71,7 +71,7 @@ def test_release_keeps_plastically_shortened_shape() -> None:
 
 
 def test_unloading_is_elastic_with_slope_EA_over_L() -> None:
-    sim, h = squeeze(4, speed=2e-2, steps=300)
+    sim, _ = squeeze(4, speed=2e-2, steps=300)
     area = 2 * np.pi * L / 4
     sim.walls.velocity[:] = [[0.0, -1e-2], [0.0, 1e-2]]
     sim.step()  # still reads the last loading position
