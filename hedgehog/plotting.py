@@ -165,9 +165,16 @@ def plot_compaction(hist: dict[str, np.ndarray], path: Path) -> Path:
     ax = fig.add_subplot()
     rho, sig = hist["relative_density"], hist["axial_stress"]
     stage = hist.get("stage", np.full(len(rho), "", dtype=str))
-    for name in dict.fromkeys(stage.tolist()):
-        m = stage == name
-        ax.plot(rho[m], sig[m], ".-", markersize=2, label=name or None)
+    starts = np.concatenate([[0], np.flatnonzero(stage[1:] != stage[:-1]) + 1])
+    ends = np.append(starts[1:], len(rho))
+    colours: dict[str, Any] = {}
+    for a, b in zip(starts, ends, strict=True):
+        name = str(stage[a])
+        first = name not in colours
+        seg = slice(max(a - 1, 0), b)
+        (line,) = ax.plot(rho[seg], sig[seg], ".-", markersize=2, color=colours.get(name),
+                          label=(name or None) if first else None)
+        colours.setdefault(name, line.get_color())
     ax.set_xlabel("relative density (particle area / die area)")
     ax.set_ylabel("axial stress (Pa)")
     if any(stage):
