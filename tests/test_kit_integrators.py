@@ -1,0 +1,126 @@
+"""The integrator kit passes OverdampedEuler (both backgrounds) and catches broken integrators."""
+
+from __future__ import annotations
+
+import attrs
+import numpy as np
+import pytest
+
+from hedgehog import OverdampedEuler
+from hedgehog.integrators import Integrator
+from hedgehog.testing.integrators import (
+    affine_die_flow,
+    check_integrator,
+    check_order_independence,
+    check_pure_and_shapes,
+    check_zero_force,
+    die_walls,
+)
+
+
+@pytest.mark.parametrize("background", ["none", "die"])
+def test_overdamped_euler_passes(background: str) -> None:
+    check_integrator(OverdampedEuler(dt=1e-3, translational_resistance=2.0, rotational_resistance=0.5,
+                                     background=background), max_examples=25)
+
+
+def test_factory_is_accepted() -> None:
+    check_zero_force(lambda: OverdampedEuler(dt=0.1, translational_resistance=1.0,
+                                             rotational_resistance=1.0), max_examples=5)
+
+
+def test_affine_flow_closed_form() -> None:
+    walls = die_walls(width=4.0, height=2.0, punch_velocity=0.5, origin=(1.0, 3.0))
+    c = np.array([[1.5, 3.0], [2.0, 4.0], [3.0, 5.0]])
+    np.testing.assert_allclose(affine_die_flow(c, walls), [[0, 0], [0, -0.25], [0, -0.5]], atol=1e-15)
+
+
+@attrs.frozen
+class Drifting(Integrator):
+    """Broken: moves every particle by a constant velocity, force or not."""
+
+    dt: float = 1e-2
+
+    def advance(self, center, rotation, force, moment, walls):
+        return center + force * self.dt + np.array([1e-3, 0.0]), rotation + moment * self.dt
+
+
+@attrs.frozen
+class UniformPunchFlow(OverdampedEuler):
+    """Broken: claims the die background but moves everything at the punch velocity."""
+
+    def background_velocity(self, center, walls):
+        return np.broadcast_to(walls.velocity[walls.index("top")], center.shape).copy()
+
+
+@attrs.frozen
+class FirstParticleFavoured(Integrator):
+    """Broken: particle 0 (whichever it is) gets half the resistance."""
+
+    dt: float = 1e-2
+
+    def advance(self, center, rotation, force, moment, walls):
+        w = np.ones(len(center))
+        w[0] = 2.0
+        return center + w[:, None] * force * self.dt, rotation + w * moment * self.dt
+
+
+@attrs.frozen
+class InPlace(Integrator):
+    """Broken: updates the input arrays in place."""
+
+    dt: float = 1e-2
+
+    def advance(self, center, rotation, force, moment, walls):
+        center += force * self.dt
+        rotation += moment * self.dt
+        return center, rotation
+
+
+@attrs.frozen
+class TouchesRotations(Integrator):
+    """Broken: rotates particles without a moment."""
+
+    dt: float = 1e-2
+
+    def advance(self, center, rotation, force, moment, walls):
+        return center + force * self.dt, rotation + 1e-9
+
+
+def test_kit_catches_drift() -> None:
+    with pytest.raises(AssertionError, match="still walls: particle"):
+        check_zero_force(Drifting(), max_examples=10)
+
+
+def test_kit_catches_a_wrong_background_flow() -> None:
+    broken = UniformPunchFlow(dt=1e-2, translational_resistance=1.0, rotational_resistance=1.0,
+                              background="die")
+    with pytest.raises(AssertionError, match="expected the affine die flow"):
+        check_zero_force(broken, max_examples=20)
+
+
+def test_kit_catches_die_flow_without_die_background() -> None:
+    @attrs.frozen
+    class Sneaky(OverdampedEuler):
+        def advance(self, center, rotation, force, moment, walls):
+            return (center + (force / self.translational_resistance + affine_die_flow(center, walls))
+                    * self.dt, rotation + moment * self.dt / self.rotational_resistance)
+
+    with pytest.raises(AssertionError, match="no motion"):
+        check_zero_force(Sneaky(dt=1e-2, translational_resistance=1.0, rotational_resistance=1.0),
+                         max_examples=20)
+
+
+def test_kit_catches_order_dependence() -> None:
+    with pytest.raises(AssertionError, match="order dependence"):
+        check_order_independence(FirstParticleFavoured(), max_examples=20)
+
+
+def test_kit_catches_mutation() -> None:
+    with pytest.raises(AssertionError, match="mutated its input"):
+        check_pure_and_shapes(InPlace(), max_examples=10)
+
+
+def test_kit_catches_rotation_without_moment() -> None:
+    with pytest.raises(AssertionError, match="rotated"):
+        check_integrator(TouchesRotations(), max_examples=10)
