@@ -79,11 +79,12 @@ def history_row(sim: Simulation) -> list[str]:
     wf = sim.walls.force
     forces = [_fmt(v) for k in range(len(sim.walls)) for v in wf[k]]
     stage = " ".join(measures.stage(sim).splitlines())
-    return [str(int(sim.timestep)), _fmt(sim.time), stage,
-            _fmt(measures.punch_position(sim)), *forces,
-            _fmt(measures.relative_density(sim)), _fmt(measures.area_ratio(sim)),
-            _fmt(measures.axial_stress(sim)), _fmt(sim.elastic_energy), _fmt(sim.state.plastic_work),
-            str(measures.n_active_contacts(sim))]
+    area = measures.total_area(sim)
+    width, height = measures.die_size(sim)
+    return [str(int(sim.timestep)), _fmt(sim.time), stage, _fmt(height), *forces,
+            _fmt(area / (width * height)), _fmt(area / float(np.sum(sim.initial_area))),
+            _fmt(measures.punch_force(sim) / width), _fmt(sim.elastic_energy),
+            _fmt(sim.state.plastic_work), str(measures.n_active_contacts(sim))]
 
 
 def repair_trailing_line(path: str | os.PathLike[str], chunk: int = 1 << 16) -> int:
