@@ -322,7 +322,7 @@ class Config:
 
     def to_dict(self) -> dict[str, Any]:
         """The resolved config as plain data (for ``run.json``), derived defaults included."""
-        d = attrs.asdict(self, recurse=True, retain_collection_types=False,
+        d = attrs.asdict(self, recurse=True,
                          value_serializer=lambda _i, _a, v: dict(v) if isinstance(v, Mapping) else v)
         d["integrator"]["params"] = self.integrator_params()
         d["integrator"]["lambda"] = d["integrator"].pop("lambda_")

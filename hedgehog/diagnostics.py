@@ -1,0 +1,215 @@
+"""Quasi-static diagnostics of a die compaction (MODEL.md section 5).
+
+Two dimensionless numbers decide whether a run means anything, with ``r`` the mean
+reference spike length, ``n`` the mean number of spikes per particle, ``A`` the mean
+cross-section, ``E`` the largest Young's modulus, ``sigma_y`` the smallest yield stress,
+``r_t`` the translational resistance, ``dt`` the time step and ``v_punch`` the punch speed:
+
+- ``kappa = n (E A / r) dt / r_t``: the fraction of an elastic overlap one Euler step
+  relaxes (stable below 2, monotone below 1);
+- ``Lambda = r_t v_punch / (sigma_y A)``: drag at punch speed over one spike's yield force.
+  Against a fixed background a column of ``M`` layers compacts uniformly only if roughly
+  ``Lambda M / 2`` is below the number of spikes pressing on the punch.
+
+:class:`Monitor` (a callback run every step) records the bottom-over-punch force ratio
+during compaction (1 for a quasi-static compact between frictionless walls), the largest
+per-step strain increment of a contact (``StepData.strain_increment``), the spikes pressing
+on the punch and the particles whose centre left the die (an error, not a result).
+"""
+
+from __future__ import annotations
+
+from collections.abc import Sequence
+from typing import TYPE_CHECKING, Any
+
+import attrs
+import numpy as np
+
+from hedgehog import measures
+
+if TYPE_CHECKING:
+    from hedgehog.simulation import Simulation
+    from hedgehog.stages import StageRecord
+
+RATIO_TOLERANCE = 0.2  #: |F_bottom / F_top - 1| above this is "far from 1"
+
+
+def _law_extremes(sim: Simulation) -> tuple[float, float, float]:
+    """Largest E (Pa), smallest yield stress (Pa) and smallest yield strain over all spikes."""
+    e_max, s_min, eps_min = 0.0, np.inf, np.inf
+    for g in sim.groups:
+        e = np.broadcast_to(np.asarray(g.law.E, dtype=float), (len(g.index),))
+        s = np.broadcast_to(np.asarray(g.law.yield_stress, dtype=float), (len(g.index),))
+        if len(g.index):
+            e_max = max(e_max, float(e.max()))
+            s_min = min(s_min, float(s.min()))
+            eps_min = min(eps_min, float(np.min(s / e)))
+    return e_max, s_min, eps_min
+
+
+def dimensionless(sim: Simulation, v_punch: float) -> dict[str, float]:
+    """``kappa``, ``Lambda`` and the quantities they are made of (MODEL.md section 5).
+
+    ``r_t`` is the integrator's ``translational_resistance`` (NaN, and so are kappa and Lambda,
+    for an integrator without one).
+    """
+    s = sim.state
+    n = s.n_spikes / s.n_particles
+    r = float(np.mean(s.ref_length))
+    area = float(np.mean(s.cross_section))
+    e_max, s_min, eps_y = _law_extremes(sim)
+    r_t = float(getattr(sim.integrator, "translational_resistance", np.nan))
+    dt = sim.dt
+    return {"kappa": n * (e_max * area / r) * dt / r_t, "Lambda": r_t * v_punch / (s_min * area),
+            "n_spikes": n, "r": r, "A": area, "E": e_max, "yield_stress": s_min, "yield_strain": eps_y,
+            "dt": dt, "r_t": r_t, "v_punch": v_punch}
+
+
+def outside_die(sim: Simulation) -> np.ndarray:
+    """Indices of particles whose centre is outside the die rectangle (walls named as by Die)."""
+    w = sim.walls
+    c = sim.state.center
+    x_left = float(w.p0[w.index("left")][0])
+    x_right = float(w.p0[w.index("right")][0])
+    y_bottom = float(w.p0[w.index("bottom")][1])
+    y_top = float(w.p0[w.index("top")][1])
+    out = (c[:, 0] < x_left) | (c[:, 0] > x_right) | (c[:, 1] < y_bottom) | (c[:, 1] > y_top)
+    return np.flatnonzero(out)
+
+
+def bottom_force(sim: Simulation) -> float:
+    """Force the particles press the bottom wall with, along its inward normal (N/m, compression positive)."""
+    from hedgehog.stages import punch_normal
+
+    return float(-np.dot(sim.walls.force[sim.walls.index("bottom")], punch_normal(sim)))
+
+
+@attrs.define
+class Monitor:
+    """Per-step recorder of the diagnostics; returns True (stops the run) when a particle leaves the die."""
+
+    period: int = 1
+    compact_top: list[float] = attrs.field(factory=list)
+    compact_bottom: list[float] = attrs.field(factory=list)
+    max_increment: float = 0.0
+    max_increment_step: int = -1
+    contact_steps: int = 0
+    jitter_steps: int = 0
+    max_punch_spikes: int = 0
+    escaped: np.ndarray = attrs.field(factory=lambda: np.empty(0, dtype=np.int64))
+    escaped_step: int = -1
+    _eps_y: float = np.nan
+
+    def __call__(self, sim: Simulation) -> bool:
+        if not np.isfinite(self._eps_y):
+            self._eps_y = _law_extremes(sim)[2]
+        data = sim.last
+        if data is not None:
+            inc = np.abs(data.strain_increment)
+            if len(inc):
+                k = float(inc.max())
+                if k > self.max_increment:
+                    self.max_increment, self.max_increment_step = k, sim.timestep
+                carried = data.active & (inc > 0)
+                self.contact_steps += int(np.count_nonzero(data.active))
+                self.jitter_steps += int(np.count_nonzero(carried & (inc > 0.1 * self._eps_y)))
+        kind = sim.metadata.get("stage_kind", "")
+        if kind == "compact":
+            self.compact_top.append(measures.punch_force(sim))
+            self.compact_bottom.append(bottom_force(sim))
+            on_punch = (sim.state.wall == sim.walls.index("top")) & (sim.state.force > 0)
+            self.max_punch_spikes = max(self.max_punch_spikes, int(np.count_nonzero(on_punch)))
+        out = outside_die(sim)
+        if len(out):
+            self.escaped, self.escaped_step = out, sim.timestep
+            return True
+        return False
+
+    def force_ratio(self, window: float = 0.2) -> float:
+        """Mean bottom force over mean punch force during the last ``window`` of the compaction steps."""
+        top = np.asarray(self.compact_top)
+        if not len(top):
+            return float("nan")
+        k = max(1, round(window * len(top)))
+        t, b = float(np.mean(top[-k:])), float(np.mean(np.asarray(self.compact_bottom)[-k:]))
+        return b / t if t > 0 else float("nan")
+
+
+@attrs.frozen
+class Summary:
+    """The quasi-static diagnostics of one run and the warnings they raise."""
+
+    kappa: float
+    Lambda: float
+    layers: float                   #: M, particle layers between bottom and punch at the start
+    punch_spikes: int               #: most spikes pressing on the punch at once during compaction
+    force_ratio: float              #: F_bottom / F_top at the end of compaction
+    max_strain_increment: float     #: largest per-step strain increment of a contact
+    yield_strain: float             #: smallest sigma_y / E
+    jitter_fraction: float          #: contact-steps with an increment above 0.1 eps_y
+    particles_outside: int
+    background: str
+    warnings: tuple[str, ...]
+    values: dict[str, float] = attrs.field(factory=dict)
+
+    def to_dict(self) -> dict[str, Any]:
+        return attrs.asdict(self)
+
+    def format(self) -> str:
+        """A short human-readable block for the end-of-run summary."""
+        inc = self.max_strain_increment
+        rel = inc / self.yield_strain if self.yield_strain > 0 else float("nan")
+        lines = [
+            "quasi-static diagnostics (MODEL.md section 5):",
+            f"  kappa = n (E A / r) dt / r_t      = {self.kappa:.3g}   (monotone below 1, unstable from 2)",
+            f"  Lambda = r_t v_punch / (sigma_y A) = {self.Lambda:.3g}   (background = {self.background!r})",
+            f"  Lambda M / 2 = {self.Lambda * self.layers / 2:.3g} with M = {self.layers:.3g} layers; "
+            f"spikes on the punch: {self.punch_spikes}",
+            f"  F_bottom / F_top (end of compaction) = {self.force_ratio:.3g}   (1 when quasi-static)",
+            f"  largest per-step strain increment = {inc:.3g} = {rel:.3g} eps_y; "
+            f"{100 * self.jitter_fraction:.3g} % of contact-steps above 0.1 eps_y",
+            f"  particles outside the die: {self.particles_outside}",
+        ]
+        if self.warnings:
+            lines.append("warnings:")
+            lines.extend(f"  WARNING: {w}" for w in self.warnings)
+        else:
+            lines.append("  the run was quasi-static by these measures")
+        return "\n".join(lines)
+
+
+def summarize(sim: Simulation, monitor: Monitor, stages: Sequence[StageRecord], v_punch: float,
+              initial_height: float) -> Summary:
+    """The :class:`Summary` of a run, with a warning for every sign that it was not quasi-static."""
+    d = dimensionless(sim, v_punch)
+    background = str(getattr(sim.integrator, "background", "none"))
+    layers = initial_height / (2.0 * d["r"])
+    ratio = monitor.force_ratio()
+    inc = monitor.max_increment
+    warn: list[str] = []
+    kappa, lam = d["kappa"], d["Lambda"]
+    if kappa >= 2.0:
+        warn.append(f"kappa = {kappa:.3g} >= 2: explicit overdamped Euler is unstable; lower dt")
+    elif kappa >= 1.0:
+        warn.append(f"kappa = {kappa:.3g} >= 1: relaxation overshoots (not monotone); lower dt")
+    if background == "none" and monitor.compact_top and lam * layers / 2.0 > monitor.max_punch_spikes:
+        warn.append(f"Lambda M / 2 = {lam * layers / 2:.3g} exceeds the {monitor.max_punch_spikes} spikes "
+                    "pressing on the punch with background 'none': compaction is a front under the punch; "
+                    "lower the punch velocity or the resistance, or use integrator.background = 'die'")
+    if monitor.compact_top and not (np.isfinite(ratio) and abs(ratio - 1.0) <= RATIO_TOLERANCE):
+        warn.append(f"F_bottom / F_top = {ratio:.3g} is far from 1: the compact is not in quasi-static "
+                    "equilibrium")
+    if inc > d["yield_strain"]:
+        warn.append(f"the largest per-step strain increment {inc:.3g} exceeds the yield strain "
+                    f"{d['yield_strain']:.3g} (step {monitor.max_increment_step}): lower dt")
+    if len(monitor.escaped):
+        warn.append(f"{len(monitor.escaped)} particle(s) left the die at step {monitor.escaped_step} "
+                    f"(first: {int(monitor.escaped[0])}): the run is invalid")
+    for rec in stages:
+        if rec.reason == "max_steps":
+            warn.append(f"stage {rec.name!r} ended at max_steps before reaching its target")
+    jitter = monitor.jitter_steps / monitor.contact_steps if monitor.contact_steps else 0.0
+    return Summary(kappa=kappa, Lambda=lam, layers=layers, punch_spikes=monitor.max_punch_spikes,
+                   force_ratio=ratio, max_strain_increment=inc, yield_strain=d["yield_strain"],
+                   jitter_fraction=jitter, particles_outside=len(monitor.escaped), background=background,
+                   warnings=tuple(warn), values=d)

@@ -1,0 +1,183 @@
+"""Punch motion in stages: compact, hold, unload (a callback run after every step).
+
+The controller sets the velocity of the punch (the wall named ``top``) in
+``sim.walls.velocity`` for the next step and keeps the current stage's name in
+``sim.metadata["stage"]`` (its index in ``sim.metadata["stage_index"]``), which the
+history writer records. Stage kinds (keys in ``docs/config.md``):
+
+- ``compact``: the punch moves towards the bottom wall at ``velocity`` (m/s) until the
+  relative density (particle area over die area, MODEL.md section 4) reaches
+  ``until_density`` or the punch force (N/m) reaches ``until_force``;
+- ``hold``: the punch rests for ``steps`` steps or ``duration`` seconds;
+- ``unload``: the punch retracts at ``velocity`` until the punch force has stayed at or
+  below ``force_fraction`` times its value at the start of the stage for
+  ``settle_steps`` consecutive steps: the compact has sprung back.
+
+Every stage also ends after ``max_steps`` steps (recorded as its end reason). The
+stage boundaries, end reasons and wall-clock times are kept in :attr:`StageController.records`.
+"""
+
+from __future__ import annotations
+
+import time
+from collections.abc import Sequence
+from typing import TYPE_CHECKING
+
+import attrs
+import numpy as np
+
+from hedgehog import measures
+from hedgehog.config import StageConfig
+from hedgehog.errors import SimulationError, ValidationError
+
+if TYPE_CHECKING:
+    from hedgehog.simulation import Simulation
+
+
+@attrs.define
+class StageRecord:
+    """What one stage did: steps ``start_step``-``end_step``, simulated and wall-clock time, why it ended."""
+
+    name: str
+    kind: str
+    start_step: int
+    start_time: float                #: simulated time at the start (s)
+    start_punch_position: float      #: punch height above the bottom wall (m)
+    end_step: int | None = None
+    end_time: float | None = None
+    end_punch_position: float | None = None
+    end_relative_density: float | None = None
+    end_punch_force: float | None = None  #: N/m
+    reason: str = ""                 #: "target density", "target force", "duration", "unloaded", "max_steps"
+    wall_clock: float = 0.0          #: s
+
+    def to_dict(self) -> dict[str, object]:
+        return attrs.asdict(self)
+
+
+def punch_normal(sim: Simulation) -> np.ndarray:
+    """Unit vector from the bottom wall towards the punch (the punch moves along minus this to compact)."""
+    w = sim.walls
+    top, bottom = w.index("top"), w.index("bottom")
+    d = w.p1[top] - w.p0[top]
+    n = np.array([-d[1], d[0]]) / float(np.hypot(d[0], d[1]))
+    if np.dot(n, w.p0[top] - w.p0[bottom]) < 0:
+        n = -n
+    return n
+
+
+class StageController:
+    """Runs the punch stages; a callback with ``period = 1`` that returns True after the last stage."""
+
+    period: int = 1
+
+    def __init__(self, stages: Sequence[StageConfig]) -> None:
+        if not stages:
+            raise ValidationError("die.stages", "at least one stage is needed")
+        self.stages = tuple(stages)
+        self.records: list[StageRecord] = []
+        self.index = -1
+        self.finished = False
+        self._steps_in_stage = 0
+        self._unload_reference = 0.0
+        self._settled = 0
+        self._clock = 0.0
+
+    @property
+    def max_steps(self) -> int:
+        """Upper bound on the steps of all stages."""
+        return sum(st.max_steps for st in self.stages)
+
+    @property
+    def current(self) -> StageConfig | None:
+        return self.stages[self.index] if 0 <= self.index < len(self.stages) else None
+
+    def start(self, sim: Simulation) -> None:
+        """Enter the first stage (call once before the first step)."""
+        sim.walls.index("top")
+        sim.walls.index("bottom")
+        self._enter(sim, 0)
+
+    def _velocity(self, sim: Simulation, st: StageConfig) -> np.ndarray:
+        n = punch_normal(sim)
+        if st.kind == "compact":
+            return -float(st.velocity) * n  # type: ignore[arg-type]
+        if st.kind == "unload":
+            return float(st.velocity) * n  # type: ignore[arg-type]
+        return np.zeros(2)
+
+    def _enter(self, sim: Simulation, k: int) -> None:
+        self.index = k
+        st = self.stages[k]
+        sim.walls.velocity[sim.walls.index("top")] = self._velocity(sim, st)
+        sim.metadata["stage"] = st.name
+        sim.metadata["stage_index"] = k
+        sim.metadata["stage_kind"] = st.kind
+        self._steps_in_stage = 0
+        self._settled = 0
+        self._unload_reference = max(measures.punch_force(sim), 0.0)
+        self._clock = time.perf_counter()
+        self.records.append(StageRecord(name=st.name, kind=st.kind, start_step=sim.timestep,
+                                        start_time=sim.time,
+                                        start_punch_position=measures.punch_position(sim)))
+
+    def _end_reason(self, sim: Simulation, st: StageConfig) -> str:
+        if st.kind == "compact":
+            if st.until_density is not None and measures.relative_density(sim) >= st.until_density:
+                return "target density"
+            if st.until_force is not None and measures.punch_force(sim) >= st.until_force:
+                return "target force"
+        elif st.kind == "hold":
+            if st.steps is not None and self._steps_in_stage >= st.steps:
+                return "steps"
+            start = self.records[-1].start_time
+            if st.duration is not None and sim.time - start >= st.duration * (1.0 - 1e-12):
+                return "duration"
+        else:
+            if measures.punch_force(sim) <= st.force_fraction * self._unload_reference:
+                self._settled += 1
+            else:
+                self._settled = 0
+            if self._settled >= st.settle_steps:
+                return "unloaded"
+        if self._steps_in_stage >= st.max_steps:
+            return "max_steps"
+        return ""
+
+    def _close(self, sim: Simulation, reason: str) -> None:
+        rec = self.records[-1]
+        rec.end_step = sim.timestep
+        rec.end_time = sim.time
+        rec.end_punch_position = measures.punch_position(sim)
+        rec.end_relative_density = measures.relative_density(sim)
+        rec.end_punch_force = measures.punch_force(sim)
+        rec.reason = reason
+        rec.wall_clock = time.perf_counter() - self._clock
+
+    def __call__(self, sim: Simulation) -> bool:
+        """Advance the stage logic after a step; True when the last stage has ended."""
+        if self.finished:
+            return True
+        st = self.current
+        if st is None:
+            raise SimulationError("StageController called before start()")
+        self._steps_in_stage += 1
+        if measures.punch_position(sim) <= 0.0:
+            raise SimulationError(f"stage {st.name!r}: the punch reached the bottom wall at step "
+                                  f"{sim.timestep}; lower until_density/until_force")
+        reason = self._end_reason(sim, st)
+        if not reason:
+            return False
+        self._close(sim, reason)
+        if self.index + 1 < len(self.stages):
+            self._enter(sim, self.index + 1)
+            return False
+        sim.walls.velocity[sim.walls.index("top")] = 0.0
+        self.finished = True
+        return True
+
+    def abort(self, sim: Simulation, reason: str) -> None:
+        """Close the running stage early (the run stopped for ``reason``)."""
+        if not self.finished and self.records and self.records[-1].end_step is None:
+            self._close(sim, reason)
+        self.finished = True
