@@ -52,30 +52,64 @@ class AreaTopology:
         return 0.5 * (length[self.nxt] * self.sin_gap + length[self.prev] * self.sin_gap[self.prev])
 
 
-def restore_area(topo: AreaTopology, length: np.ndarray, movable: np.ndarray, deficit: np.ndarray
-                 ) -> tuple[np.ndarray, np.ndarray]:
+def restore_area(topo: AreaTopology, length: np.ndarray, movable: np.ndarray, deficit: np.ndarray,
+                 upper: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Lengthen the ``movable`` spikes along ``dA/dl`` so each particle gains exactly ``deficit`` (m^2).
 
     With ``v = dA/dl`` restricted to the movable spikes, ``A(l + t v) - A(l) = t |v|^2 + t^2 Q(v)``
     with ``Q(v) = 1/2 sum_j v_j v_{j+1} sin g_j >= 0``; the smallest ``t >= 0`` that gains ``D``
     is ``t = 2 D / (|v|^2 + sqrt(|v|^4 + 4 Q D))`` (the cancellation-free root).
+    Spikes that this step would carry past their bound ``upper`` (m) are set to the bound and
+    the rest re-solved for what is still missing (an active-set loop over all particles at
+    once; it ends after at most as many rounds as a particle has spikes).
     Particles with ``D <= 0`` or without a movable spike are left exactly as they are.
 
     Returns the new lengths (m) and the per-particle deficit left over (m^2): 0 where restored,
-    ``D`` where no spike could move.
+    the missing part where every movable spike reached its bound or none could move.
     """
-    v = np.where(movable, topo.gradient(length), 0.0)
-    vv = np.bincount(topo.owner, weights=v * v, minlength=topo.n)
-    q = np.bincount(topo.owner, weights=0.5 * v * v[topo.nxt] * topo.sin_gap, minlength=topo.n)
-    fix = (deficit > 0.0) & (vv > 0.0)
-    d = np.where(fix, deficit, 0.0)
-    t = np.zeros(topo.n)
-    t[fix] = 2.0 * d[fix] / (vv[fix] + np.sqrt(vv[fix] * vv[fix] + 4.0 * q[fix] * d[fix]))
-    moved = fix[topo.owner] & movable
     new = length.copy()
-    new[moved] = length[moved] + t[topo.owner[moved]] * v[moved]
-    left = np.where(fix, 0.0, np.maximum(deficit, 0.0))
+    mov = movable.copy()
+    target = topo.area(length) + np.maximum(deficit, 0.0)
+    left = np.maximum(deficit, 0.0)
+    while True:
+        v = np.where(mov, topo.gradient(new), 0.0)
+        vv = np.bincount(topo.owner, weights=v * v, minlength=topo.n)
+        q = np.bincount(topo.owner, weights=0.5 * v * v[topo.nxt] * topo.sin_gap, minlength=topo.n)
+        fix = (left > 0.0) & (vv > 0.0)
+        if not fix.any():
+            break
+        t = np.zeros(topo.n)
+        t[fix] = 2.0 * left[fix] / (vv[fix] + np.sqrt(vv[fix] * vv[fix] + 4.0 * q[fix] * left[fix]))
+        moved = fix[topo.owner] & mov
+        trial = new.copy()
+        trial[moved] = new[moved] + t[topo.owner[moved]] * v[moved]
+        over = moved & (trial > upper) if upper is not None else np.zeros_like(moved)
+        hit = np.zeros(topo.n, dtype=bool)
+        hit[topo.owner[over]] = True
+        accept = moved & ~hit[topo.owner]
+        new[accept] = trial[accept]
+        new[over] = np.maximum(upper[over], new[over]) if upper is not None else new[over]
+        mov &= ~over
+        left = np.where(fix & ~hit, 0.0, left)
+        if not hit.any():
+            break
+        left = np.where(hit, np.maximum(target - topo.area(new), 0.0), left)
     return new, left
+
+
+def growth_bound(sim: Simulation, data: StepData, max_growth: float) -> np.ndarray:
+    """(S,) largest length (m) a free spike may take this step.
+
+    The crossing distance ``d`` where the spike has one (a detached spike may reach its
+    edge, not pass it), else its probe length ``max(L, l_free)`` (nothing lies within it)
+    plus ``max_growth L``: beyond the probe the step has not looked, so the growth into
+    the unknown is capped (the next step's indentation strain is at most ``max_growth``).
+    """
+    s = sim.state
+    probe = data.geometry.probe_length if data.geometry is not None else np.maximum(s.ref_length,
+                                                                                   s.free_length)
+    d = data.crossings.distance
+    return np.where(np.isfinite(d), d, probe + max_growth * s.ref_length)
 
 
 def _set_free_length(sim: Simulation, spikes: np.ndarray, new_length: np.ndarray) -> None:
@@ -89,6 +123,11 @@ def _check_tolerance(instance: object, attribute: attrs.Attribute, value: float)
     nonnegative_finite(f"constraint.{attribute.name}", value)
     if value >= 1e-3:
         raise ValidationError(f"constraint.{attribute.name}", f"must be in [0, 1e-3), got {value!r}")
+
+
+def _check_growth(instance: object, attribute: attrs.Attribute, value: float) -> None:
+    if not (value >= 0.0):
+        raise ValidationError(f"constraint.{attribute.name}", f"must be >= 0 (inf allowed), got {value!r}")
 
 
 @attrs.define(eq=False)
@@ -110,6 +149,9 @@ class PlasticAreaConstraint(Constraint):
             ``"current"`` conserves the current polygon area (indented spikes at ``l = d``).
         tolerance: relative deficit ``D / A0`` below which a particle is left alone
             (dimensionless, [0, 1e-3)); 0 acts on any positive deficit.
+        max_growth: per-step lengthening of a free spike beyond its probe length, in units
+            of ``L`` (dimensionless, >= 0, ``inf`` for none); a detached spike never passes its
+            crossing. What the bounds leave missing is carried to the next step.
 
     Run-time outputs (per particle, updated by every step):
         target: ``A0`` (m^2); deficit: area still missing after the step (m^2), non-zero
@@ -118,8 +160,9 @@ class PlasticAreaConstraint(Constraint):
 
     measure: Literal["free", "current"] = attrs.field(default="free")
     tolerance: float = attrs.field(default=1e-12, converter=float, validator=_check_tolerance)
+    max_growth: float = attrs.field(default=0.01, converter=float, validator=_check_growth)
 
-    units: ClassVar[dict[str, str]] = {"measure": "", "tolerance": "1"}
+    units: ClassVar[dict[str, str]] = {"measure": "", "tolerance": "1", "max_growth": "1"}
 
     target: np.ndarray = attrs.field(init=False, factory=lambda: np.empty(0))
     deficit: np.ndarray = attrs.field(init=False, factory=lambda: np.empty(0))
@@ -149,7 +192,7 @@ class PlasticAreaConstraint(Constraint):
         deficit = self.target - topo.area(length)
         deficit = np.where(deficit > self.tolerance * self.target, deficit, 0.0)
         free = ~data.active
-        new, left = restore_area(topo, length, free, deficit)
+        new, left = restore_area(topo, length, free, deficit, growth_bound(sim, data, self.max_growth))
         changed = np.flatnonzero(free & (new != length))
         _set_free_length(sim, changed, new)
         self.deficit = left
@@ -190,6 +233,8 @@ class PressureAreaConstraint(Constraint):
     Attributes:
         bulk_modulus: ``K`` (Pa, > 0).
         relaxation: fraction of the deficit the free spikes remove per step ([0, 1]).
+        max_growth: per-step lengthening of a free spike beyond its probe length (units of
+            ``L``, >= 0), as in :class:`PlasticAreaConstraint`.
 
     Run-time outputs (per particle): target ``A0`` (m^2), pressure ``p`` (Pa), deficit
     ``A0 - A`` left after step 1 (m^2), energy ``sum U`` (J per unit depth).
@@ -197,8 +242,9 @@ class PressureAreaConstraint(Constraint):
 
     bulk_modulus: float = attrs.field(converter=float, validator=_check_modulus)
     relaxation: float = attrs.field(default=1.0, converter=float, validator=_check_fraction)
+    max_growth: float = attrs.field(default=0.01, converter=float, validator=_check_growth)
 
-    units: ClassVar[dict[str, str]] = {"bulk_modulus": "Pa", "relaxation": "1"}
+    units: ClassVar[dict[str, str]] = {"bulk_modulus": "Pa", "relaxation": "1", "max_growth": "1"}
 
     target: np.ndarray = attrs.field(init=False, factory=lambda: np.empty(0))
     pressure: np.ndarray = attrs.field(init=False, factory=lambda: np.empty(0))
@@ -221,7 +267,8 @@ class PressureAreaConstraint(Constraint):
         deficit = np.maximum(self.target - topo.area(length), 0.0)
         free = ~data.active
         if self.relaxation > 0.0:
-            new, _ = restore_area(topo, length, free, self.relaxation * deficit)
+            new, _ = restore_area(topo, length, free, self.relaxation * deficit,
+                                  growth_bound(sim, data, self.max_growth))
             changed = np.flatnonzero(free & (new != length))
             _set_free_length(sim, changed, new)
             length = new
@@ -234,4 +281,4 @@ class PressureAreaConstraint(Constraint):
         self.energy = float(np.sum(0.5 * self.bulk_modulus * deficit * deficit / self.target))
 
 
-__all__ = ["AreaTopology", "PlasticAreaConstraint", "PressureAreaConstraint", "restore_area"]
+__all__ = ["AreaTopology", "PlasticAreaConstraint", "PressureAreaConstraint", "growth_bound", "restore_area"]
