@@ -142,7 +142,8 @@ def plot_forces(hist: dict[str, np.ndarray], path: Path) -> Path:
     _stage_marks(ax, hist)
     ax.set_xlabel("time (s)")
     ax.set_ylabel("force on wall (N/m)")
-    ax.legend(fontsize=8)
+    if ax.get_legend_handles_labels()[0]:
+        ax.legend(fontsize=8)
     ax.set_title("Wall forces")
     return _save(fig, path)
 
