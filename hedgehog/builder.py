@@ -90,6 +90,7 @@ class SimulationBuilder:
         self._allow_overlaps = False
         self._external: np.ndarray | None = None
         self._sector = True
+        self._narrow = "numba"
         self._metadata: dict[str, Any] = {}
 
     # -- content -----------------------------------------------------------------------
@@ -143,6 +144,19 @@ class SimulationBuilder:
         self._sector = on
         return self
 
+    def narrow_phase(self, kind: str = "numba") -> SimulationBuilder:
+        """Implementation of the hot path: ``"numba"`` (compiled kernels, default) or ``"numpy"``.
+
+        Both give the same crossings, forces and motion (to rounding); ``"numpy"`` is the
+        vectorised reference the compiled kernels are tested against.
+        """
+        from hedgehog.simulation import NARROW_PHASES
+
+        if kind not in NARROW_PHASES:
+            raise ValidationError("narrow_phase", f"must be one of {NARROW_PHASES}, got {kind!r}")
+        self._narrow = kind
+        return self
+
     def metadata(self, **items: Any) -> SimulationBuilder:
         self._metadata.update(items)
         return self
@@ -169,7 +183,8 @@ class SimulationBuilder:
             if not np.all(np.isfinite(ext)):
                 raise ValidationError("external_force", "must be finite")
         sim = Simulation(state, walls, groups, broad, integrator, constraint, external_force=ext,
-                         sector_pruning=self._sector, metadata=self._metadata)
+                         sector_pruning=self._sector, metadata=self._metadata,
+                         narrow_phase=self._narrow)
         if not self._allow_overlaps:
             self._check_overlaps(sim)
         return sim

@@ -8,9 +8,11 @@ from typing import Any
 import attrs
 import numpy as np
 
-from hedgehog.broadphase import BroadPhase
+from hedgehog.broadphase import BroadPhase, NSquared
 from hedgehog.callbacks import Callback, as_callback
 from hedgehog.constraints import Constraint
+from hedgehog.errors import ValidationError
+from hedgehog.geometry import kernels
 from hedgehog.geometry.narrowphase import Crossings, binding_crossings
 from hedgehog.geometry.polygon import FrozenGeometry, frozen_geometry, polygon_areas
 from hedgehog.integrators import Integrator
@@ -37,12 +39,28 @@ class LawGroup:
         return {**self.extra, "plastic_strain": plastic_strain[self.index]}
 
 
-def _crossings(g: FrozenGeometry, bp: BroadPhase, walls: WallArrays, sector: bool
-               ) -> tuple[np.ndarray, np.ndarray, Crossings]:
-    pairs = bp.particle_pairs(g.center, g.radius)
-    wall_pairs = bp.wall_pairs(g.center, g.radius, walls.p0, walls.p1)
-    return pairs, wall_pairs, binding_crossings(g, pairs, wall_pairs, walls.p0, walls.p1,
-                                                sector=sector)
+NARROW_PHASES = ("numba", "numpy")
+
+
+def _crossings(g: FrozenGeometry, bp: BroadPhase, walls: WallArrays, sector: bool,
+               compiled: bool = False) -> tuple[np.ndarray, np.ndarray, Crossings]:
+    """Broad phase and narrow phase; ``compiled`` runs the numba kernels (same results)."""
+    if not compiled:
+        pairs = bp.particle_pairs(g.center, g.radius)
+        wall_pairs = bp.wall_pairs(g.center, g.radius, walls.p0, walls.p1)
+        return pairs, wall_pairs, binding_crossings(g, pairs, wall_pairs, walls.p0, walls.p1,
+                                                    sector=sector)
+    # The exact NSquared and the default wall test have compiled twins giving the same arrays.
+    if type(bp) is NSquared:
+        pairs = kernels.all_pairs(g.center, g.radius)
+    else:
+        pairs = bp.particle_pairs(g.center, g.radius)
+    if type(bp).wall_pairs is BroadPhase.wall_pairs:
+        wall_pairs = kernels.wall_pairs(g.center, g.radius, walls.p0, walls.p1)
+    else:
+        wall_pairs = bp.wall_pairs(g.center, g.radius, walls.p0, walls.p1)
+    return pairs, wall_pairs, kernels.compiled_crossings(g, pairs, wall_pairs, walls.p0, walls.p1,
+                                                         sector=sector)
 
 
 class Simulation:
@@ -56,7 +74,11 @@ class Simulation:
     def __init__(self, state: State, walls: WallArrays, groups: list[LawGroup],
                  broad_phase: BroadPhase, integrator: Integrator, constraint: Constraint,
                  external_force: np.ndarray | None = None, sector_pruning: bool = True,
-                 metadata: dict[str, Any] | None = None) -> None:
+                 metadata: dict[str, Any] | None = None, narrow_phase: str = "numba") -> None:
+        if narrow_phase not in NARROW_PHASES:
+            raise ValidationError("narrow_phase", f"must be one of {NARROW_PHASES}, got {narrow_phase!r}")
+        #: "numba": compiled kernels for geometry, narrow phase and assembly; "numpy": the reference.
+        self.narrow_phase = narrow_phase
         self.state = state
         self.walls = walls
         self.groups = groups
@@ -148,34 +170,49 @@ class Simulation:
         return slice(int(self.state.first[p]), int(self.state.first[p + 1]))
 
     # -- the step ----------------------------------------------------------------------
+    @property
+    def compiled(self) -> bool:
+        """Whether the step runs the compiled kernels (``narrow_phase == "numba"``)."""
+        return self.narrow_phase == "numba"
+
     def geometry(self) -> FrozenGeometry:
         """The frozen geometry the next step will read."""
         s = self.state
-        return frozen_geometry(s.center, s.rotation, s.first, s.owner, s.angle, s.sector_key,
-                               s.next_spike, s.ref_length, s.plastic_strain, s.length)
+        make = kernels.compiled_geometry if self.compiled else frozen_geometry
+        return make(s.center, s.rotation, s.first, s.owner, s.angle, s.sector_key,
+                    s.next_spike, s.ref_length, s.plastic_strain, s.length)
 
     def detect(self) -> tuple[FrozenGeometry, np.ndarray, np.ndarray, Crossings]:
         """Steps 1-2 on the current state without changing it: geometry, pairs, crossings."""
         g = self.geometry()
-        pairs, wall_pairs, cr = _crossings(g, self.broad_phase, self.walls, self.sector_pruning)
+        pairs, wall_pairs, cr = _crossings(g, self.broad_phase, self.walls, self.sector_pruning,
+                                           self.compiled)
         return g, pairs, wall_pairs, cr
+
+    def _group_slice(self, grp: LawGroup) -> np.ndarray | slice:
+        """``slice(None)`` for a group holding every spike in order (views, no copies), else its index."""
+        cache = self.__dict__.setdefault("_full_groups", {})
+        hit = cache.get(id(grp))
+        if hit is None or hit[0] is not grp.index:
+            idx = grp.index
+            full = len(idx) == self.state.n_spikes and bool(
+                np.array_equal(idx, np.arange(len(idx))))
+            hit = (idx, full)
+            cache[id(grp)] = hit
+        return slice(None) if hit[1] else grp.index
 
     def _update_spikes(self, cr: Crossings) -> StepData:
         s = self.state
         dt = self.dt
-        crossing = np.isfinite(cr.distance)
-        eps = np.where(crossing, (s.ref_length - np.where(crossing, cr.distance, 0.0)) / s.ref_length,
-                       s.plastic_strain)
-        active = crossing & (eps > s.plastic_strain)
-        free = ~crossing
+        law_strain, active, free = kernels.spike_strains(cr.distance, s.ref_length, s.plastic_strain)
         stress = np.zeros(s.n_spikes)
         old_eps_p = s.plastic_strain.copy()
-        law_strain = np.where(active, eps, s.plastic_strain)
         stored = 0.0
         for grp in self.groups:
-            idx = grp.index
-            old = grp.state(s.plastic_strain)
-            sig, new = grp.law.stress(law_strain[idx], old, dt)
+            idx = self._group_slice(grp)
+            old = {**grp.extra, "plastic_strain": old_eps_p[idx]}
+            strain = law_strain[idx]
+            sig, new = grp.law.stress(strain, old, dt)
             act = active[idx]
             base = old
             if grp.relaxes:
@@ -184,20 +221,18 @@ class Simulation:
                 base = {k: np.where(fr, relaxed[k], old[k]) for k in old}
             merged = {k: np.where(act, new[k], base[k]) for k in old}
             stress[idx] = np.where(act, sig, 0.0)
-            s.plastic_strain[idx] = merged.pop("plastic_strain")
+            eps_p = merged.pop("plastic_strain")
+            s.plastic_strain[idx] = eps_p
             grp.extra = merged
-            density = grp.law.stored_energy_density(law_strain[idx], {**merged, "plastic_strain":
-                                                    s.plastic_strain[idx]})
+            density = grp.law.stored_energy_density(strain, {**merged, "plastic_strain": eps_p})
             stored += float(np.sum(np.where(act, density * s.cross_section[idx] * s.ref_length[idx],
                                             0.0)))
-        np.maximum(stress, 0.0, out=stress)
-        force = s.cross_section * stress
-        s.plastic_work += float(np.sum(s.cross_section * s.ref_length * stress
-                                       * (s.plastic_strain - old_eps_p)))
+        force, increment, length, work = kernels.finish_spikes(
+            active, cr.distance, law_strain, stress, s.cross_section, s.ref_length, s.plastic_strain,
+            old_eps_p, s.force, s.strain)
+        s.plastic_work += work
         self.elastic_energy = stored
-        was_active = s.force > 0.0
-        increment = np.where(active & was_active, eps - s.strain, 0.0)
-        s.length = np.where(active, cr.distance, s.free_length)
+        s.length = length
         s.strain = law_strain
         return StepData(geometry=None, pairs=None, wall_pairs=None, crossings=cr,  # type: ignore[arg-type]
                         active=active, strain=law_strain, strain_increment=increment,
@@ -206,9 +241,19 @@ class Simulation:
 
     def _assemble(self, g: FrozenGeometry, data: StepData) -> tuple[np.ndarray, np.ndarray]:
         s = self.state
-        n = s.n_particles
         cr = data.crossings
         f = data.force
+        if self.compiled:
+            force, moment, wall_force, partner, wall, contact = kernels.assemble(
+                s.owner, s.first, g.direction, f, cr.partner, cr.wall, cr.point, g.center,
+                data.extra_force, data.extra_moment, len(self.walls))
+            self.walls.force = wall_force
+            if self.external_force is not None:
+                force += self.external_force
+            s.force = f
+            s.partner, s.wall, s.contact_point = partner, wall, contact
+            return force, moment
+        n = s.n_particles
         loaded = f > 0.0
         fvec = f[:, None] * g.direction
         force = np.empty((n, 2))

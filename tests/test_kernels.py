@@ -133,3 +133,63 @@ def test_result_does_not_depend_on_particle_order() -> None:
         c = compiled_crossings(g, rng.permutation(pairs[:, ::-1]), rng.permutation(wall_pairs),
                                p0, p1)
         _assert_same(c, base)
+
+
+def _die_run(narrow_phase: str, sector: bool, background: str, steps: int) -> hh.Simulation:
+    """A die of 24 mixed stars (5..24 spikes, some prepared) compacted by the punch for ``steps``."""
+    rng = np.random.default_rng(11)
+    b = (hh.SimulationBuilder().allow_overlaps().narrow_phase(narrow_phase).sector_pruning(sector)
+         .integrator("overdamped_euler", dt=0.05, translational_resistance=1.0,
+                     rotational_resistance=1.0, background=background)
+         .add_die(hh.Die(11.0, 8.2, punch_velocity=0.1, overhang=0.5)))
+    for k in range(24):
+        x, y = 1.2 + 1.8 * (k % 6) + 0.3 * ((k // 6) % 2), 1.2 + 2.0 * (k // 6)
+        ns = int(rng.integers(5, 25))
+        p = hh.Particle.random_star(ns, 1.0, (x, y), LAW, seed=rng, angle_jitter=0.5, length_jitter=0.3)
+        if k % 3 == 0:
+            eps_p = rng.uniform(-0.1, 0.2, ns)
+            p = hh.Particle(center=p.center, angles=p.angles, ref_lengths=p.ref_lengths,
+                            cross_sections=p.cross_sections, law=LAW, rotation=p.rotation,
+                            plastic_strain=eps_p)
+        b.add_particle(p)
+    sim = b.build()
+    sim.metadata["loaded_spike_steps"] = 0
+
+    def count(sim: hh.Simulation) -> None:
+        sim.metadata["loaded_spike_steps"] += int((sim.state.force > 0).sum())
+
+    sim.run(steps, [count])
+    return sim
+
+
+def test_whole_simulation_compiled_equals_numpy() -> None:
+    """300 steps of a die compaction with NSquared: compiled == numpy reference, both sector modes."""
+    for background in ("none", "die"):
+        ref = _die_run("numpy", False, background, 300)
+        s0 = ref.state
+        assert ref.metadata["loaded_spike_steps"] > 3000 and s0.plastic_work > 0
+        for sector in (False, True):
+            sim = _die_run("numba", sector, background, 300)
+            s = sim.state
+            for name in ("center", "rotation", "length", "plastic_strain", "force", "strain"):
+                np.testing.assert_allclose(getattr(s, name), getattr(s0, name), rtol=1e-12, atol=1e-12,
+                                           err_msg=name)
+            np.testing.assert_array_equal(s.partner, s0.partner)
+            np.testing.assert_array_equal(s.wall, s0.wall)
+            np.testing.assert_allclose(sim.wall_force, ref.wall_force, rtol=1e-12, atol=1e-12)
+            np.testing.assert_allclose(sim.last_moment, ref.last_moment, rtol=1e-12, atol=1e-12)
+            assert sim.elastic_energy == np.float64(ref.elastic_energy)
+            assert abs(s.plastic_work - s0.plastic_work) <= 1e-12 * max(1.0, abs(s0.plastic_work))
+
+
+def test_compiled_geometry_and_assembly_equal_numpy() -> None:
+    from hedgehog.geometry.kernels import compiled_geometry
+    from hedgehog.geometry.polygon import frozen_geometry
+
+    sim = _random_sim(5, 30, 30, True, True)
+    s = sim.state
+    args = (s.center, s.rotation, s.first, s.owner, s.angle, s.sector_key, s.next_spike, s.ref_length,
+            s.plastic_strain, s.length)
+    g0, g1 = frozen_geometry(*args), compiled_geometry(*args)
+    for name in ("direction", "probe_length", "tip", "radius"):
+        np.testing.assert_array_equal(getattr(g1, name), getattr(g0, name), err_msg=name)

@@ -202,3 +202,217 @@ def compiled_crossings(g: FrozenGeometry, pairs: np.ndarray, wall_pairs: np.ndar
         g.next_spike, g.radius, pairs, wall_pairs, np.ascontiguousarray(wall_p0, dtype=float).reshape(-1, 2),
         np.ascontiguousarray(wall_p1, dtype=float).reshape(-1, 2), bool(sector))
     return Crossings(distance=dist, partner=partner, wall=wall, point=point, n_tests=int(n_tests))
+
+
+# -- frozen geometry (MODEL.md section 1) -----------------------------------------------------
+@nb.njit(cache=True)
+def _spike_angles(rotation: np.ndarray, owner: np.ndarray, angle: np.ndarray) -> np.ndarray:
+    out = np.empty(angle.shape[0])
+    for i in range(angle.shape[0]):
+        out[i] = rotation[owner[i]] + angle[i]
+    return out
+
+
+@nb.njit(cache=True)
+def _probe_tip_radius(center: np.ndarray, first: np.ndarray, direction: np.ndarray,
+                      ref_length: np.ndarray, plastic_strain: np.ndarray, length: np.ndarray
+                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    n = first.shape[0] - 1
+    probe = np.empty(ref_length.shape[0])
+    tip = np.empty((ref_length.shape[0], 2))
+    radius = np.empty(n)
+    for p in range(n):
+        cx = center[p, 0]
+        cy = center[p, 1]
+        r = -np.inf
+        for i in range(first[p], first[p + 1]):
+            ln = ref_length[i]
+            free = ln * (1.0 - plastic_strain[i])
+            pl = ln if ln >= free else free
+            probe[i] = pl
+            if pl > r:
+                r = pl
+            tip[i, 0] = cx + length[i] * direction[i, 0]
+            tip[i, 1] = cy + length[i] * direction[i, 1]
+        radius[p] = r
+    return probe, tip, radius
+
+
+def compiled_geometry(center: np.ndarray, rotation: np.ndarray, first: np.ndarray, owner: np.ndarray,
+                      angle: np.ndarray, sector_key: np.ndarray, next_spike: np.ndarray,
+                      ref_length: np.ndarray, plastic_strain: np.ndarray,
+                      length: np.ndarray) -> FrozenGeometry:
+    """:func:`~hedgehog.geometry.polygon.frozen_geometry`, compiled; ``cos``/``sin`` stay numpy's.
+
+    The one pass over the spikes gives the same arrays bit for bit (same operations in the
+    same order, the same numpy trigonometric functions).
+    """
+    theta = _spike_angles(rotation, owner, angle)
+    direction = np.empty((len(angle), 2))
+    np.cos(theta, out=direction[:, 0])
+    np.sin(theta, out=direction[:, 1])
+    probe, tip, radius = _probe_tip_radius(center, first, direction, ref_length, plastic_strain, length)
+    return FrozenGeometry(center=center, rotation=rotation, first=first, owner=owner, angle=angle,
+                          sector_key=sector_key, direction=direction, probe_length=probe, tip=tip,
+                          next_spike=next_spike, radius=radius)
+
+
+# -- broad phase for small N: the NSquared pair set and the default wall test ---------------------
+@nb.njit(cache=True)
+def all_pairs(center: np.ndarray, radius: np.ndarray) -> np.ndarray:
+    """Every pair ``p < q`` with ``|c_p - c_q|^2 <= (R_p + R_q)^2``, rows sorted: NSquared's array."""
+    n = center.shape[0]
+    count = 0
+    for i in range(n):
+        for j in range(i + 1, n):
+            dx = center[i, 0] - center[j, 0]
+            dy = center[i, 1] - center[j, 1]
+            r = radius[i] + radius[j]
+            if dx * dx + dy * dy <= r * r:
+                count += 1
+    out = np.empty((count, 2), dtype=np.int64)
+    k = 0
+    for i in range(n):
+        for j in range(i + 1, n):
+            dx = center[i, 0] - center[j, 0]
+            dy = center[i, 1] - center[j, 1]
+            r = radius[i] + radius[j]
+            if dx * dx + dy * dy <= r * r:
+                out[k, 0] = i
+                out[k, 1] = j
+                k += 1
+    return out
+
+
+@nb.njit(cache=True)
+def wall_pairs(center: np.ndarray, radius: np.ndarray, p0: np.ndarray, p1: np.ndarray) -> np.ndarray:
+    """``(particle, wall)`` rows whose enveloping circle touches the wall: ``BroadPhase.wall_pairs``."""
+    n = center.shape[0]
+    nw = p0.shape[0]
+    hit = np.zeros((n, nw), dtype=np.bool_)
+    count = 0
+    for p in range(n):
+        for w in range(nw):
+            sx = p1[w, 0] - p0[w, 0]
+            sy = p1[w, 1] - p0[w, 1]
+            rx = center[p, 0] - p0[w, 0]
+            ry = center[p, 1] - p0[w, 1]
+            l2 = sx * sx + sy * sy
+            t = (rx * sx + ry * sy) / l2 if l2 > 0 else 0.0
+            t = min(max(t, 0.0), 1.0)
+            qx = center[p, 0] - (p0[w, 0] + t * sx)
+            qy = center[p, 1] - (p0[w, 1] + t * sy)
+            if np.sqrt(qx * qx + qy * qy) <= radius[p]:
+                hit[p, w] = True
+                count += 1
+    out = np.empty((count, 2), dtype=np.int64)
+    k = 0
+    for p in range(n):
+        for w in range(nw):
+            if hit[p, w]:
+                out[k, 0] = p
+                out[k, 1] = w
+                k += 1
+    return out
+
+
+# -- spike update and force assembly (MODEL.md section 2, steps 3-4) ------------------------------
+@nb.njit(cache=True)
+def spike_strains(distance: np.ndarray, ref_length: np.ndarray, plastic_strain: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Law strain (``eps`` where indented, else ``eps_p``), indented and free masks of every spike."""
+    s = distance.shape[0]
+    law_strain = np.empty(s)
+    active = np.empty(s, dtype=np.bool_)
+    free = np.empty(s, dtype=np.bool_)
+    for i in range(s):
+        d = distance[i]
+        ep = plastic_strain[i]
+        if np.isfinite(d):
+            ln = ref_length[i]
+            eps = (ln - d) / ln
+            free[i] = False
+            if eps > ep:
+                active[i] = True
+                law_strain[i] = eps
+                continue
+        else:
+            free[i] = True
+        active[i] = False
+        law_strain[i] = ep
+    return law_strain, active, free
+
+
+@nb.njit(cache=True)
+def finish_spikes(active: np.ndarray, distance: np.ndarray, law_strain: np.ndarray, stress: np.ndarray,
+                  cross_section: np.ndarray, ref_length: np.ndarray, plastic_strain: np.ndarray,
+                  old_plastic_strain: np.ndarray, old_force: np.ndarray, old_strain: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray, np.ndarray, float]:
+    """Forces, strain increments, new lengths and the plastic work of the step (J per unit depth)."""
+    s = active.shape[0]
+    force = np.empty(s)
+    increment = np.empty(s)
+    length = np.empty(s)
+    work = 0.0
+    for i in range(s):
+        sig = stress[i]
+        if sig < 0.0:
+            sig = 0.0
+        a = cross_section[i]
+        force[i] = a * sig
+        work += a * ref_length[i] * sig * (plastic_strain[i] - old_plastic_strain[i])
+        if active[i]:
+            increment[i] = law_strain[i] - old_strain[i] if old_force[i] > 0.0 else 0.0
+            length[i] = distance[i]
+        else:
+            increment[i] = 0.0
+            length[i] = ref_length[i] * (1.0 - plastic_strain[i])
+    return force, increment, length, work
+
+
+@nb.njit(cache=True)
+def assemble(owner: np.ndarray, first: np.ndarray, direction: np.ndarray, f: np.ndarray,
+             partner: np.ndarray, wall: np.ndarray, point: np.ndarray, center: np.ndarray,
+             extra_force: np.ndarray, extra_moment: np.ndarray, n_walls: int
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+    """Particle forces and moments, wall forces and the recorded contacts (MODEL.md section 2, step 4).
+
+    Sums run in spike order, as numpy's ``bincount`` does, so the result equals the numpy path.
+    """
+    n = first.shape[0] - 1
+    s = f.shape[0]
+    own = np.zeros((n, 2))
+    recv = np.zeros((n, 2))
+    moment = np.zeros(n)
+    wall_force = np.zeros((n_walls, 2))
+    s_partner = np.full(s, -1, dtype=np.int64)
+    s_wall = np.full(s, -1, dtype=np.int64)
+    contact = np.full((s, 2), np.nan)
+    for i in range(s):
+        fx = f[i] * direction[i, 0]
+        fy = f[i] * direction[i, 1]
+        o = owner[i]
+        own[o, 0] += fx
+        own[o, 1] += fy
+        if f[i] > 0.0:
+            contact[i, 0] = point[i, 0]
+            contact[i, 1] = point[i, 1]
+            b = partner[i]
+            if b >= 0:
+                s_partner[i] = b
+                recv[b, 0] += fx
+                recv[b, 1] += fy
+                ax = point[i, 0] - center[b, 0]
+                ay = point[i, 1] - center[b, 1]
+                moment[b] += ax * fy - ay * fx
+            w = wall[i]
+            if w >= 0:
+                s_wall[i] = w
+                wall_force[w, 0] += fx
+                wall_force[w, 1] += fy
+    force = np.empty((n, 2))
+    for p in range(n):
+        force[p, 0] = -own[p, 0] + recv[p, 0] + extra_force[p, 0]
+        force[p, 1] = -own[p, 1] + recv[p, 1] + extra_force[p, 1]
+        moment[p] = moment[p] + extra_moment[p]
+    return force, moment, wall_force, s_partner, s_wall, contact
