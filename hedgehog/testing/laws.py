@@ -372,20 +372,32 @@ def check_zero_increment(law: SpikeLaw | LawFactory, paths: Paths | None = None,
 
 def check_admissible(law: SpikeLaw | LawFactory, paths: Paths | None = None, dt: float = 1e-3,
                      hold_dt: float | None = None, admissible: AdmissibleFn | None = None) -> int:
-    """Every converged stress lies in the admissible set (``law.admissible`` or ``admissible``)."""
+    """Stresses lie in the admissible set (``law.admissible``, or ``admissible`` if given).
+
+    Every converged stress must; on a path where the law is rate-independent (the same
+    results with steps ``dt`` and ``1000 dt``) every stress returned must, too.
+    """
     law = _as_law(law)
     test = law.admissible if admissible is None else admissible
     hold = 1e12 * dt if hold_dt is None else hold_dt
     count = 0
     for ip, path in enumerate(_paths(law, paths)):
-        for k, step in enumerate(run_path(law, path, dt)):
+        run = run_path(law, path, dt)
+        slow = run_path(law, path, 1e3 * dt)
+        rate_independent = all(np.array_equal(a.stress, b.stress) and _states_close(a.after, b.after, 0.0)
+                               for a, b in zip(run, slow, strict=True))
+        for k, step in enumerate(run):
             s, st_ = converge(law, step.strain, step.after, hold)
-            ok = np.asarray(test(s, st_), dtype=bool)
-            if ok.shape != s.shape:
-                raise AssertionError(f"admissible: returned shape {ok.shape}, expected {s.shape}")
-            if not np.all(ok):
-                raise AssertionError(f"{_where('admissible', ip, k, ~ok)}: converged stress "
-                                     f"{s[~ok][0]!r} outside the admissible set")
+            candidates = [("converged", s, st_)]
+            if rate_independent:
+                candidates.append(("returned", step.stress, step.after))
+            for label, stress, state in candidates:
+                ok = np.asarray(test(stress, state), dtype=bool)
+                if ok.shape != stress.shape:
+                    raise AssertionError(f"admissible: returned shape {ok.shape}, expected {stress.shape}")
+                if not np.all(ok):
+                    raise AssertionError(f"{_where('admissible', ip, k, ~ok)}: {label} stress "
+                                         f"{stress[~ok][0]!r} outside the admissible set")
             count += 1
     return count
 
