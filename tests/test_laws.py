@@ -269,7 +269,7 @@ def test_kinematic_relax_returns_to_zero_stress_yield_surface() -> None:
 
 
 def test_plastic_work_of_kinematic_reverse_yield_is_negative_but_dissipation_is_not() -> None:
-    """With ``H alpha > 2 sigma_y`` the reverse yield stress ``q - sigma_y`` is compressive: there
+    """With ``q = H alpha > sigma_y`` the reverse yield stress ``q - sigma_y`` is compressive: there
     ``s d(eps_p) < 0`` (hardening energy returned), while ``sigma_y dgamma >= 0``."""
     law = LinearHardening(E=E, yield_stress=SY, kinematic_modulus=600.0)
     steps = run_path(law, np.array([[20 * EY], [10 * EY]]), 1e-3)
