@@ -206,9 +206,11 @@ def plot_snapshots(frames: list[tuple[float, Path]], path: Path, n: int = 6) -> 
             b = np.asarray(block, dtype=float)
             if np.isfinite(b).any():
                 vmax = max(vmax, float(np.nanmax(b)))
-    cols = min(3, len(chosen))
+    span = np.ptp(np.asarray(chosen[0][1].points)[:, :2], axis=0)
+    aspect = float(np.clip(span[1] / span[0], 0.5, 3.0)) if span[0] > 0 else 1.0
+    cols = min(3 if aspect < 1.3 else 6, len(chosen))
     rows = math.ceil(len(chosen) / cols)
-    fig = Figure(figsize=(3.2 * cols + 0.8, 3.2 * rows), dpi=120, layout="constrained")
+    fig = Figure(figsize=(3.2 * cols + 0.8, 3.2 * aspect * rows + 0.4), dpi=120, layout="constrained")
     axes = fig.subplots(rows, cols, squeeze=False)
     pc = None
     for ax, (t, mesh) in zip(axes.ravel(), chosen, strict=False):
