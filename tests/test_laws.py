@@ -402,3 +402,27 @@ def test_each_law_runs_in_the_engine(name: str) -> None:
         assert np.all(f[plastic] <= A * (1.0 + 2.0 * rate) * (1 + 1e-12))
     np.testing.assert_allclose(sim.plastic_strain[vertical], eps[-1] - f[-1] / (A * 100.0), rtol=1e-10)
     assert sim.wall_force[1, 1] == pytest.approx(f[-1, 0])
+
+
+def test_kinematic_spike_released_in_one_step_relaxes_to_an_admissible_free_state() -> None:
+    """Squeezed past ``q > sigma_y`` and then freed in one step (the wall jumps away), the top spike
+    is free: ``relax`` performs the reverse yield at zero stress it skipped, and its length is the
+    new stress-free length ``L (1 - eps_p)``."""
+    law = LinearHardening(E=100.0, yield_stress=1.0, kinematic_modulus=2000.0)
+    sim, _, _ = squeeze(law, steps=600)
+    grp = sim.groups[0]
+    sim.walls.velocity[1] = (0.0, 10.0 / sim.dt)   # the punch leaves at the end of the next step
+    sim.step()
+    assert sim.spike_force[1] > 0.0
+    before = grp.state(sim.plastic_strain)
+    assert before["back_stress"][1] > 1.0          # zero stress would be inadmissible for the top spike
+    assert not law.admissible(np.zeros(1), {k: v[1:2] for k, v in before.items()})[0]
+    sim.step()
+    after = grp.state(sim.plastic_strain)
+    assert sim.spike_force[1] == 0.0 and sim.contact_wall[1] == -1
+    expected = law.relax({k: v[1:2] for k, v in before.items()}, sim.dt)
+    for key in after:
+        assert after[key][1] == pytest.approx(expected[key][0], rel=1e-12)
+    assert law.admissible(np.zeros(4), after)[1]
+    assert after["plastic_strain"][1] < before["plastic_strain"][1]
+    assert sim.spike_length[1] == pytest.approx(1.0 * (1.0 - after["plastic_strain"][1]), rel=1e-12)
