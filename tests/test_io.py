@@ -120,6 +120,12 @@ def test_frames_read_back_match_the_simulation(run_dir: tuple[Path, Recorder]) -
                 np.testing.assert_array_equal(row, np.arange(snap["first"][p], snap["first"][p + 1]))
         pid = gather(mesh, "particle_id", "polygon")
         assert sorted(pid.tolist()) == list(range(n))
+        for k, block in enumerate(mesh.cells):
+            if block.type == "polygon":
+                x, y = pts[block.data][..., 0], pts[block.data][..., 1]
+                shoelace = 0.5 * np.sum(x * np.roll(y, -1, 1) - np.roll(x, -1, 1) * y, axis=1)
+                ids = mesh.cell_data["particle_id"][k]
+                np.testing.assert_allclose(shoelace, snap["area"][ids], rtol=1e-12)
         mean = np.bincount(snap["owner"], weights=snap["eps_p"]) / counts
         np.testing.assert_allclose(gather(mesh, "plastic_strain", "polygon"), mean[pid], rtol=0, atol=1e-15)
         np.testing.assert_array_equal(gather(mesh, "area_ratio", "polygon"), snap["ratio"][pid])
