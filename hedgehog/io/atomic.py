@@ -44,7 +44,7 @@ def _fsync_dir(directory: Path) -> None:
 
 def fsync_path(path: str | os.PathLike[str]) -> None:
     """``fsync`` an existing file by name (used after a library wrote it)."""
-    fd = os.open(path, os.O_RDONLY)
+    fd = os.open(path, os.O_RDWR | getattr(os, "O_BINARY", 0))
     try:
         os.fsync(fd)
     finally:
