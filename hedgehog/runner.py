@@ -25,7 +25,7 @@ from hedgehog import measures
 from hedgehog.builder import SimulationBuilder
 from hedgehog.config import Config
 from hedgehog.diagnostics import Monitor, Summary, summarize
-from hedgehog.errors import HedgehogError, SimulationError, ValidationError
+from hedgehog.errors import ConfigError, HedgehogError, SimulationError, ValidationError
 from hedgehog.placement import particles_from_config
 from hedgehog.simulation import Simulation
 from hedgehog.stages import StageController, StageRecord
@@ -34,8 +34,6 @@ from hedgehog.walls import Die
 
 def build_simulation(cfg: Config) -> Simulation:
     """Place the particles and build the simulation (punch at rest; the stages move it)."""
-    from hedgehog.config import _config_error
-
     particles, height = particles_from_config(cfg)
     try:
         b = (SimulationBuilder().add_particles(particles).add_die(Die(cfg.die.width, height))
@@ -45,8 +43,9 @@ def build_simulation(cfg: Config) -> Simulation:
              .metadata(stage="", config=cfg.source or ""))
         return b.build()
     except ValidationError as exc:
-        if exc.field.startswith("particle["):
-            raise _config_error(exc, "particles.list" if cfg.particles.explicit else "") from None
+        if exc.field.startswith("particle[") and cfg.particles.explicit is not None:
+            message = str(exc)[len(exc.field) + 2:]
+            raise ConfigError("particles.list[" + exc.field[len("particle["):], message) from None
         raise
 
 

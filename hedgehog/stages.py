@@ -82,6 +82,7 @@ class StageController:
         self._unload_reference = 0.0
         self._settled = 0
         self._clock = 0.0
+        self._normal = np.array([0.0, 1.0])
 
     @property
     def max_steps(self) -> int:
@@ -94,12 +95,16 @@ class StageController:
 
     def start(self, sim: Simulation) -> None:
         """Enter the first stage (call once before the first step)."""
-        sim.walls.index("top")
-        sim.walls.index("bottom")
+        self._normal = punch_normal(sim)
         self._enter(sim, 0)
 
+    def gap(self, sim: Simulation) -> float:
+        """Signed distance (m) of the punch above the bottom wall along the initial normal."""
+        w = sim.walls
+        return float(np.dot(w.p0[w.index("top")] - w.p0[w.index("bottom")], self._normal))
+
     def _velocity(self, sim: Simulation, st: StageConfig) -> np.ndarray:
-        n = punch_normal(sim)
+        n = self._normal
         if st.kind == "compact":
             return -float(st.velocity) * n  # type: ignore[arg-type]
         if st.kind == "unload":
@@ -162,7 +167,7 @@ class StageController:
         if st is None:
             raise SimulationError("StageController called before start()")
         self._steps_in_stage += 1
-        if measures.punch_position(sim) <= 0.0:
+        if self.gap(sim) <= 0.0:
             raise SimulationError(f"stage {st.name!r}: the punch reached the bottom wall at step "
                                   f"{sim.timestep}; lower until_density/until_force")
         reason = self._end_reason(sim, st)
