@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import itertools
 import math
 from typing import Any
 
@@ -86,7 +87,7 @@ def test_compact_to_force_then_hold_then_unload() -> None:
     recs = ctl.records
     assert [r.reason for r in recs] == ["target force", "steps", "unloaded"]
     assert recs[0].start_step == 0 and recs[-1].end_step == sim.timestep
-    for a, b in zip(recs, recs[1:], strict=False):
+    for a, b in itertools.pairwise(recs):
         assert a.end_step == b.start_step and a.end_time == pytest.approx(b.start_time)
     assert all(r.wall_clock >= 0 for r in recs)
     assert sim.metadata["stage"] == "unload" and ctl.finished
