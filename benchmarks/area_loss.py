@@ -42,7 +42,7 @@ SIGMA_Y = 1e7          #: yield stress (Pa), eps_y = 1 %
 KAPPA = 0.5
 DT = 1e-4              #: time step (s)
 SPACING = 2.6          #: lattice spacing / r (longest spike is 1.2 r)
-BULK_MODULUS = 1e8     #: K of area_pressure (Pa)
+BULK_MODULUS = 1e9     #: K of area_pressure (Pa), = E
 
 CONSTRAINTS: dict[str, tuple[str, dict[str, Any]]] = {
     "none": ("none", {}),
@@ -153,7 +153,11 @@ def run(case: str, constraint: str, steps: int | None = None, record_every: int 
         "final_relative_density": rec["density"][-1],
         "final_axial_stress": rec["stress"][-1], "final_bottom_stress": rec["stress_bottom"][-1],
         "particles_outside": outside,
-        "confined_particles_end": int(np.sum(getattr(con, "deficit", np.zeros(1)) > 0)),
+        "confined_particles_end": int(np.sum(np.bincount(sim.state.owner, weights=data.active.astype(float),
+                                                          minlength=sim.n_particles)
+                                              == np.diff(sim.state.first))),
+        "max_carried_deficit": float(np.max(getattr(con, "deficit", np.zeros(1)) / a0)),
+        "max_pressure": float(np.max(getattr(con, "pressure", np.zeros(1)))),
         "min_plastic_strain": float(sim.state.plastic_strain.min()),
         "max_plastic_strain": float(sim.state.plastic_strain.max()),
     }

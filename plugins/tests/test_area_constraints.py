@@ -62,7 +62,7 @@ def test_projection_restores_exactly_and_minimally(seed: int, n_particles: int, 
     # never more than needed: restored to rounding, not beyond
     assert np.all(got[fixed] <= target[fixed] * (1.0 + 1e-12))
     assert np.array_equal(new[~movable], length[~movable])
-    assert np.all(new >= length)
+    assert np.all((new >= length)[(deficit > 0)[topo.owner]])
     # along the gradient: the change of every particle is one multiple of dA/dl
     grad = topo.gradient(length)
     step = (new - length) / np.where(movable, grad, 1.0)
@@ -72,8 +72,28 @@ def test_projection_restores_exactly_and_minimally(seed: int, n_particles: int, 
     assert np.array_equal(left[fixed], np.zeros(fixed.sum()))
     carried = ~has_free & (deficit > 0)
     assert np.array_equal(left[carried], deficit[carried])
-    untouched = deficit <= 0
+    untouched = deficit == 0
     assert np.array_equal(new[untouched[topo.owner]], length[untouched[topo.owner]])
+
+
+@settings(max_examples=40, deadline=None)
+@given(st.integers(0, 10_000), st.floats(0.0, 0.9), st.floats(1e-6, 0.05), st.floats(0.1, 1.0))
+def test_projection_removes_a_surplus_exactly(seed: int, angle_jitter: float, excess: float,
+                                              free_fraction: float) -> None:
+    rng = np.random.default_rng(seed)
+    ps = [hh.Particle.random_star(int(rng.integers(3, 25)), 1.0, (0.0, 0.0), law(), seed=rng,
+                                  angle_jitter=angle_jitter, length_jitter=0.4) for _ in range(3)]
+    topo, l0 = topology(ps)
+    target = topo.area(l0)
+    movable = rng.random(len(l0)) < free_fraction
+    length = l0 * (1.0 + excess * rng.random(len(l0)))
+    deficit = target - topo.area(length)
+    new, left = restore_area(topo, length, movable, deficit)
+    has_free = np.bincount(topo.owner, weights=movable, minlength=topo.n) > 0
+    assert np.allclose(topo.area(new)[has_free], target[has_free], rtol=1e-12, atol=0.0)
+    assert np.all(new <= length) and np.all(new > 0)
+    assert np.array_equal(new[~movable], length[~movable])
+    assert np.array_equal(left[~has_free], deficit[~has_free])
 
 
 @settings(max_examples=40, deadline=None)

@@ -52,25 +52,13 @@ class AreaTopology:
         return 0.5 * (length[self.nxt] * self.sin_gap + length[self.prev] * self.sin_gap[self.prev])
 
 
-def restore_area(topo: AreaTopology, length: np.ndarray, movable: np.ndarray, deficit: np.ndarray,
-                 upper: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
-    """Lengthen the ``movable`` spikes along ``dA/dl`` so each particle gains exactly ``deficit`` (m^2).
-
-    With ``v = dA/dl`` restricted to the movable spikes, ``A(l + t v) - A(l) = t |v|^2 + t^2 Q(v)``
-    with ``Q(v) = 1/2 sum_j v_j v_{j+1} sin g_j >= 0``; the smallest ``t >= 0`` that gains ``D``
-    is ``t = 2 D / (|v|^2 + sqrt(|v|^4 + 4 Q D))`` (the cancellation-free root).
-    Spikes that this step would carry past their bound ``upper`` (m) are set to the bound and
-    the rest re-solved for what is still missing (an active-set loop over all particles at
-    once; it ends after at most as many rounds as a particle has spikes).
-    Particles with ``D <= 0`` or without a movable spike are left exactly as they are.
-
-    Returns the new lengths (m) and the per-particle deficit left over (m^2): 0 where restored,
-    the missing part where every movable spike reached its bound or none could move.
-    """
+def _grow(topo: AreaTopology, length: np.ndarray, movable: np.ndarray, deficit: np.ndarray,
+          upper: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
+    """The lengthening half of :func:`restore_area` (``deficit >= 0``)."""
     new = length.copy()
     mov = movable.copy()
-    target = topo.area(length) + np.maximum(deficit, 0.0)
-    left = np.maximum(deficit, 0.0)
+    target = topo.area(length) + deficit
+    left = deficit.copy()
     while True:
         v = np.where(mov, topo.gradient(new), 0.0)
         vv = np.bincount(topo.owner, weights=v * v, minlength=topo.n)
@@ -88,12 +76,55 @@ def restore_area(topo: AreaTopology, length: np.ndarray, movable: np.ndarray, de
         hit[topo.owner[over]] = True
         accept = moved & ~hit[topo.owner]
         new[accept] = trial[accept]
-        new[over] = np.maximum(upper[over], new[over]) if upper is not None else new[over]
+        if upper is not None:
+            new[over] = np.maximum(upper[over], new[over])
         mov &= ~over
         left = np.where(fix & ~hit, 0.0, left)
         if not hit.any():
             break
         left = np.where(hit, np.maximum(target - topo.area(new), 0.0), left)
+    return new, left
+
+
+def _shrink(topo: AreaTopology, length: np.ndarray, movable: np.ndarray, surplus: np.ndarray
+            ) -> tuple[np.ndarray, np.ndarray]:
+    """The shortening half of :func:`restore_area` (``surplus >= 0`` to remove, m^2)."""
+    v = np.where(movable, topo.gradient(length), 0.0)
+    vv = np.bincount(topo.owner, weights=v * v, minlength=topo.n)
+    q = np.bincount(topo.owner, weights=0.5 * v * v[topo.nxt] * topo.sin_gap, minlength=topo.n)
+    disc = vv * vv - 4.0 * q * surplus
+    fix = (surplus > 0.0) & (vv > 0.0) & (disc >= 0.0)
+    t = np.zeros(topo.n)
+    t[fix] = 2.0 * surplus[fix] / (vv[fix] + np.sqrt(disc[fix]))
+    trial = length - t[topo.owner] * v
+    positive = np.bincount(topo.owner, weights=(trial <= 0.0).astype(float), minlength=topo.n) == 0
+    fix &= positive
+    moved = fix[topo.owner] & movable
+    new = length.copy()
+    new[moved] = trial[moved]
+    return new, np.where(fix, 0.0, surplus)
+
+
+def restore_area(topo: AreaTopology, length: np.ndarray, movable: np.ndarray, deficit: np.ndarray,
+                 upper: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
+    """Move the ``movable`` spikes along ``dA/dl`` so each particle's area changes by ``deficit`` (m^2).
+
+    With ``v = dA/dl`` restricted to the movable spikes, ``A(l + t v) - A(l) = t |v|^2 + t^2 Q(v)``
+    with ``Q(v) = 1/2 sum_j v_j v_{j+1} sin g_j >= 0``. A deficit ``D > 0`` is gained by the
+    smallest ``t > 0``, ``t = 2 D / (|v|^2 + sqrt(|v|^4 + 4 Q D))`` (the cancellation-free root);
+    spikes this would carry past their bound ``upper`` (m) are set to the bound and the rest
+    re-solved for what is still missing (an active-set loop over all particles at once; it
+    ends after at most as many rounds as a particle has spikes). A surplus (``D < 0``) is
+    removed by the ``t < 0`` of smallest magnitude, where one exists with every length > 0.
+    Particles with ``D = 0`` or without a movable spike are left exactly as they are.
+
+    Returns the new lengths (m) and the signed per-particle deficit left over (m^2): 0 where
+    restored, the rest where the movable spikes reached their bounds or none could move.
+    """
+    new, left = _grow(topo, length, movable, np.maximum(deficit, 0.0), upper)
+    if np.any(deficit < 0.0):
+        new, rest = _shrink(topo, new, movable, np.maximum(-deficit, 0.0))
+        left = left - rest
     return new, left
 
 
@@ -147,15 +178,19 @@ class PlasticAreaConstraint(Constraint):
             ``L (1 - eps_p)``: plastic flow is isochoric, elastic indentation is not
             (it compresses the area by about ``eps_y`` of the contacting spikes' share).
             ``"current"`` conserves the current polygon area (indented spikes at ``l = d``).
-        tolerance: relative deficit ``D / A0`` below which a particle is left alone
-            (dimensionless, [0, 1e-3)); 0 acts on any positive deficit.
+        tolerance: relative deficit ``|D| / A0`` below which a particle is left alone
+            (dimensionless, [0, 1e-3)); 0 acts on any non-zero deficit.
         max_growth: per-step lengthening of a free spike beyond its probe length, in units
             of ``L`` (dimensionless, >= 0, ``inf`` for none); a detached spike never passes its
             crossing. What the bounds leave missing is carried to the next step.
 
+    A surplus (area above ``A0``, which only the ``"current"`` measure meets, where an
+    indented spike unloads elastically) is removed the same way by shortening free spikes.
+
     Run-time outputs (per particle, updated by every step):
-        target: ``A0`` (m^2); deficit: area still missing after the step (m^2), non-zero
-        only where no spike was free; confined: the particle had a deficit and no free spike.
+        target: ``A0`` (m^2); deficit: signed area still missing after the step (m^2),
+        non-zero only where no spike was free or the growth bounds stopped them;
+        confined: the particle still misses area after the step.
     """
 
     measure: Literal["free", "current"] = attrs.field(default="free")
@@ -190,7 +225,7 @@ class PlasticAreaConstraint(Constraint):
             raise ValidationError("constraint", "PlasticAreaConstraint used before bind(sim)")
         length = self._lengths(sim)
         deficit = self.target - topo.area(length)
-        deficit = np.where(deficit > self.tolerance * self.target, deficit, 0.0)
+        deficit = np.where(np.abs(deficit) > self.tolerance * self.target, deficit, 0.0)
         free = ~data.active
         new, left = restore_area(topo, length, free, deficit, growth_bound(sim, data, self.max_growth))
         changed = np.flatnonzero(free & (new != length))
@@ -236,7 +271,9 @@ class PressureAreaConstraint(Constraint):
         max_growth: per-step lengthening of a free spike beyond its probe length (units of
             ``L``, >= 0), as in :class:`PlasticAreaConstraint`.
 
-    Run-time outputs (per particle): target ``A0`` (m^2), pressure ``p`` (Pa), deficit
+    A surplus is removed by shortening free spikes (step 1 with the sign reversed).
+
+    Run-time outputs (per particle): target ``A0`` (m^2), pressure ``p`` (Pa), signed deficit
     ``A0 - A`` left after step 1 (m^2), energy ``sum U`` (J per unit depth).
     """
 
@@ -264,7 +301,7 @@ class PressureAreaConstraint(Constraint):
             raise ValidationError("constraint", "PressureAreaConstraint used before bind(sim)")
         s = sim.state
         length = s.length.copy()
-        deficit = np.maximum(self.target - topo.area(length), 0.0)
+        deficit = self.target - topo.area(length)
         free = ~data.active
         if self.relaxation > 0.0:
             new, _ = restore_area(topo, length, free, self.relaxation * deficit,
@@ -272,13 +309,13 @@ class PressureAreaConstraint(Constraint):
             changed = np.flatnonzero(free & (new != length))
             _set_free_length(sim, changed, new)
             length = new
-            deficit = np.maximum(self.target - topo.area(length), 0.0)
-        p = self.bulk_modulus * deficit / self.target
+            deficit = self.target - topo.area(length)
+        p = self.bulk_modulus * np.maximum(deficit, 0.0) / self.target
         loaded = data.active & (data.force > 0.0) & (p[topo.owner] > 0.0)
         data.force[loaded] += p[topo.owner[loaded]] * topo.gradient(length)[loaded]
         self.pressure = p
         self.deficit = deficit
-        self.energy = float(np.sum(0.5 * self.bulk_modulus * deficit * deficit / self.target))
+        self.energy = float(np.sum(0.5 * p * np.maximum(deficit, 0.0)))
 
 
 __all__ = ["AreaTopology", "PlasticAreaConstraint", "PressureAreaConstraint", "growth_bound", "restore_area"]
