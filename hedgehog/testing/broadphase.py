@@ -177,7 +177,8 @@ def moving_sequences(seed: int = 0, n: int = 200) -> Iterator[tuple[str, list[Co
     """Named sequences of frames of the same particles that exercise a cache with a skin.
 
     Slow creep (each step well inside a skin, the sum far beyond it), compaction of the
-    whole assembly (a shrinking die), drift out of the initial bounds and a flight far away,
+    whole assembly (a shrinking die), rigid rotation, shear and stretch (affine motions a
+    cache may try to see through), drift out of the initial bounds and a flight far away,
     growing radii, swapped particles, and jumps.
     """
     rng = np.random.default_rng(seed)
@@ -190,6 +191,11 @@ def moving_sequences(seed: int = 0, n: int = 200) -> Iterator[tuple[str, list[Co
     yield "shrinking die", [(mid + (c - mid) * 0.96**k, r.copy()) for k in range(40)]
     yield "squeeze in y", [(np.stack([c[:, 0], mid[1] + (c[:, 1] - mid[1]) * 0.9**k], axis=1), r.copy())
                            for k in range(25)]
+    rot = [np.array([[np.cos(a), -np.sin(a)], [np.sin(a), np.cos(a)]]) for a in np.linspace(0.0, 3.0, 25)]
+    yield "rigid rotation", [(mid + (c - mid) @ m.T, r.copy()) for m in rot]
+    yield "shear", [(c + np.outer(c[:, 1] - mid[1], [0.02 * k, 0.0]), r.copy()) for k in range(30)]
+    yield "stretch one way, squeeze the other", [(mid + (c - mid) * [1.03**k, 0.96**k], r.copy())
+                                                 for k in range(25)]
     side = float(np.ptp(c, axis=0).max())
     yield "drift out of bounds", [(c + k * np.array([0.07, 0.03]) * side, r.copy()) for k in range(30)]
     far = [c.copy() for _ in range(6)]

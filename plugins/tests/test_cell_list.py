@@ -54,16 +54,38 @@ def test_rows_sorted_like_nsquared() -> None:
     assert np.all(np.diff(flat) > 0)
 
 
-def test_skin_rule_uniform_translation() -> None:
-    """A rigid shift ``t`` moves every particle by ``t``: rebuild iff ``2 t > s``."""
+def test_skin_rule_two_largest_displacements() -> None:
+    """Only two particles move: the list is kept while their displacements sum to <= s."""
     c, r = uniform(300, np.random.default_rng(2))
     cl = CellList(skin=0.4)
     s = 0.4 * float(r.mean())
     cl.particle_pairs(c, r)
-    cl.particle_pairs(c + np.array([0.49 * s, 0.0]), r)
+    moved = c.copy()
+    moved[5] += np.array([0.49 * s, 0.0])
+    moved[9] += np.array([0.0, -0.50 * s])
+    cl.particle_pairs(moved, r)
     assert cl.n_builds == 1
-    cl.particle_pairs(c + np.array([0.51 * s, 0.0]), r)
+    moved[9] += np.array([0.0, -0.1 * s])
+    cl.particle_pairs(moved, r)
     assert cl.n_builds == 2
+
+
+@pytest.mark.parametrize("motion", ["translation", "rotation", "die compaction", "shear"])
+def test_affine_motion_keeps_the_list(motion: str) -> None:
+    """Affine motion far beyond the skin keeps the list while its stretch stays within the skin."""
+    c, r = uniform(400, np.random.default_rng(5))
+    mid = c.mean(axis=0)
+    maps = {"translation": (np.eye(2), np.array([30.0, -12.0])),
+            "rotation": (np.array([[np.cos(1.0), -np.sin(1.0)], [np.sin(1.0), np.cos(1.0)]]), np.zeros(2)),
+            "die compaction": (np.diag([1.0, 0.97]), np.zeros(2)),
+            "shear": (np.array([[1.0, 0.03], [0.0, 1.0]]), np.zeros(2))}
+    a, t = maps[motion]
+    moved = mid + (c - mid) @ a.T + t + np.random.default_rng(6).normal(scale=1e-3, size=c.shape)
+    cl = CellList(skin=0.5)
+    cl.particle_pairs(c, r)
+    assert float(np.abs(moved - c).max()) > 0.5 * float(r.mean())
+    assert np.array_equal(cl.particle_pairs(moved, r), brute_force_pairs(moved, r))
+    assert cl.n_builds == 1
 
 
 def test_skin_rule_counts_radius_growth() -> None:
