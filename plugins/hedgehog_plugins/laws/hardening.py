@@ -17,7 +17,7 @@ ADMISSIBLE_RTOL = 1e-9
 class LinearHardening(SpikeLaw):
     """Elastic spring in series with a friction slider whose yield surface grows and moves.
 
-    Yield function (Simo and Hughes, ch. 1, eq. 1.4.3 / box 1.5; MODEL.md section 3)
+    Yield function (Simo and Hughes, ch. 1, box 1.5; MODEL.md section 3)
     ``f = |s - q| - (sigma_y + K alpha)`` with back stress ``q`` (Pa) and equivalent
     plastic strain ``alpha``. Backward-Euler return mapping, exact for linear hardening:
     trial ``s_tr = E (eps - eps_p)``, ``xi_tr = s_tr - q``, ``f_tr = |xi_tr| - (sigma_y + K alpha)``;

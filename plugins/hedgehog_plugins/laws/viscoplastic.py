@@ -1,4 +1,4 @@
-"""Perzyna viscoplasticity on the Prandtl yield surface (MODEL.md section 3; Simo and Hughes, ch. 1.7)."""
+"""Perzyna viscoplasticity on the Prandtl yield surface (MODEL.md section 3; Simo and Hughes, ch. 1)."""
 
 from __future__ import annotations
 
@@ -19,7 +19,7 @@ ADMISSIBLE_RTOL = 1e-9
 class Viscoplastic(SpikeLaw):
     """Spring in series with a friction slider and a parallel dashpot (Perzyna over-stress).
 
-    Flow rule (Simo and Hughes, ch. 1.7, eq. 1.7.5; MODEL.md section 3):
+    Flow rule (Perzyna; Simo and Hughes, ch. 1, one-dimensional viscoplasticity; MODEL.md section 3):
     ``d(eps_p)/dt = <|s| - sigma_y> / eta * sign(s)``, ``<x> = max(x, 0)``: the stress may
     exceed the yield stress, by ``eta`` times the plastic strain rate. Backward Euler over
     the step ``dt``: trial ``s_tr = E (eps - eps_p)``, ``f_tr = |s_tr| - sigma_y``,
@@ -47,7 +47,11 @@ class Viscoplastic(SpikeLaw):
         return {"plastic_strain": np.zeros(n)}
 
     def stress(self, strain: np.ndarray, state: State, dt: float) -> tuple[np.ndarray, State]:
-        if not (isinstance(dt, int | float | np.floating | np.integer) and math.isfinite(dt) and dt > 0):
+        try:
+            step_ok = math.isfinite(float(dt)) and float(dt) > 0
+        except (TypeError, ValueError):
+            step_ok = False
+        if not step_ok:
             raise ValidationError("dt", f"the viscoplastic law needs a finite time step > 0 (s), got {dt!r}")
         eps_p = state["plastic_strain"]
         trial = self.E * (strain - eps_p)
