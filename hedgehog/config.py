@@ -204,6 +204,7 @@ class ParticlesConfig:
     seed: int
     packing_fraction: float | None
     explicit: tuple[ExplicitParticle, ...] | None
+    shake_sweeps: int = 20
 
     @property
     def mean_radius(self) -> float:
@@ -436,6 +437,7 @@ def _parse_particles(t: _Table, n_materials: int) -> ParticlesConfig:
     length_jitter = t.number("length_jitter", 0.2, ge=0.0, lt=1.0)
     seed = t.number("seed", 0, ge=0, integer=True)
     packing = t.number("packing_fraction", None, gt=0.0, lt=1.0)
+    sweeps = t.number("shake_sweeps", 20, ge=0, le=10_000, integer=True)
     listed = t.raw("list", None)
     explicit = None
     if listed is not None:
@@ -471,7 +473,7 @@ def _parse_particles(t: _Table, n_materials: int) -> ParticlesConfig:
     t.done()
     return ParticlesConfig(count=count, spikes=spikes, radius=radius, angle_jitter=angle_jitter,
                            length_jitter=length_jitter, seed=seed, packing_fraction=packing,
-                           explicit=explicit)
+                           explicit=explicit, shake_sweeps=sweeps)
 
 
 def _parse_material_entry(t: _Table, fraction: float) -> MaterialConfig:

@@ -87,11 +87,12 @@ def widest_spacing(n: int, width: float, height: float, lo: float) -> float | No
 def _overlapping(particles: list[Particle], width: float, height: float) -> tuple[np.ndarray, object]:
     """Particles with a spike crossing another polygon or a wall, and the simulation used to test."""
     from hedgehog.builder import SimulationBuilder
+    from hedgehog.config import default_broad_phase
     from hedgehog.walls import Die
 
     sim = (SimulationBuilder().add_particles(particles).add_die(Die(width, height))
            .integrator("overdamped_euler", dt=1.0, translational_resistance=1.0, rotational_resistance=1.0)
-           .allow_overlaps().build())
+           .broad_phase(default_broad_phase()).allow_overlaps().build())
     return _overlap_mask(sim), sim
 
 
@@ -106,11 +107,41 @@ def _overlap_mask(sim: object) -> np.ndarray:
     return out
 
 
+def shake(sim: object, rng: np.random.Generator, sweeps: int, step: float, turn: float = 0.5) -> None:
+    """Monte Carlo sweeps that randomise a non-overlapping placement in place (``sim.state``).
+
+    Every sweep proposes, for all particles at once, a displacement uniform in a disc of radius
+    ``step`` (m) and a rotation uniform in ``[-turn, turn]`` (rad); the moves of particles that
+    then overlap a polygon or a wall are undone (repeatedly, until none overlaps), so the
+    placement stays free of overlap while the lattice order is lost.
+    """
+    s = sim.state  # type: ignore[attr-defined]
+    n = s.n_particles
+    for _ in range(sweeps):
+        old_c, old_r = s.center.copy(), s.rotation.copy()
+        rad = step * np.sqrt(rng.uniform(0.0, 1.0, n))
+        ang = rng.uniform(0.0, 2.0 * np.pi, n)
+        s.center = old_c + np.column_stack([rad * np.cos(ang), rad * np.sin(ang)])
+        s.rotation = old_r + rng.uniform(-turn, turn, n)
+        moved = np.ones(n, dtype=bool)
+        while moved.any():
+            sim.broad_phase.reset()  # type: ignore[attr-defined]
+            undo = _overlap_mask(sim) & moved
+            if not undo.any():
+                break
+            s.center[undo] = old_c[undo]
+            s.rotation[undo] = old_r[undo]
+            moved &= ~undo
+    sim.broad_phase.reset()  # type: ignore[attr-defined]
+
+
 def place(particles: list[Particle], width: float, height: float, rng: np.random.Generator, *,
-          max_rounds: int = 100) -> list[Particle]:
+          max_rounds: int = 100, sweeps: int = 20) -> list[Particle]:
     """The particles moved to random non-overlapping positions in the die ``[0, width] x [0, height]`` (m).
 
-    Raises :class:`ConfigError` naming ``particles.packing_fraction`` when the particles do not fit.
+    A (jittered) hexagonal lattice start, then ``sweeps`` Monte Carlo sweeps of :func:`shake`
+    (step: a quarter of the mean enveloping radius) to lose the lattice order. Raises
+    :class:`ConfigError` naming ``particles.packing_fraction`` when the particles do not fit.
     """
     n = len(particles)
     radius = np.array([float(np.max(p.ref_lengths)) for p in particles])
@@ -140,7 +171,7 @@ def place(particles: list[Particle], width: float, height: float, rng: np.random
     centers = chosen + np.column_stack([rad * np.cos(ang), rad * np.sin(ang)])
     centers = np.clip(centers, 0.0, [box_w, box_h]) + (r_max + gap)
     placed = [attrs.evolve(p, center=c) for p, c in zip(particles, centers, strict=True)]
-    if not dense:
+    if not dense and sweeps == 0:
         return placed
     bad, sim = _overlapping(placed, width, height)
     best, since = int(bad.sum()), 0
@@ -160,8 +191,10 @@ def place(particles: list[Particle], width: float, height: float, rng: np.random
                           "lower it "
                           f"(the enveloping circles fit up to about "
                           f"{max_circle_fraction(particles, width, height):.3g})")
-    rot = sim.state.rotation  # type: ignore[attr-defined]
-    return [attrs.evolve(p, rotation=float(r)) for p, r in zip(placed, rot, strict=True)]
+    shake(sim, rng, sweeps, 0.25 * float(np.mean(radius)))
+    st = sim.state  # type: ignore[attr-defined]
+    return [attrs.evolve(p, center=c, rotation=float(r))
+            for p, c, r in zip(placed, st.center, st.rotation, strict=True)]
 
 
 def max_circle_fraction(particles: list[Particle], width: float, height: float) -> float:
@@ -223,4 +256,4 @@ def particles_from_config(cfg: object) -> tuple[list[Particle], float]:
     else:
         assert pc.packing_fraction is not None
         height = sum(star_area(p) for p in shapes) / (pc.packing_fraction * width)
-    return place(shapes, width, height, rng), height
+    return place(shapes, width, height, rng, sweeps=pc.shake_sweeps), height

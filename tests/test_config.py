@@ -152,6 +152,7 @@ ERRORS: list[tuple[dict[str, Any], str, str]] = [
     ({"particles__length_jitter": -0.1}, "particles.length_jitter", ">= 0"),
     ({"particles__seed": -1}, "particles.seed", ">= 0"),
     ({"particles__packing_fraction": 1.0}, "particles.packing_fraction", "> 0 and < 1"),
+    ({"particles__shake_sweeps": -1}, "particles.shake_sweeps", ">= 0"),
     ({"particles__colour": "red"}, "particles.colour", "unknown key"),
     ({"particles__packing_fraction": DELETE}, "particles.packing_fraction", "or die.height"),
     ({"die__height": 5.0}, "particles.packing_fraction", "not both"),

@@ -97,7 +97,7 @@ def test_place_keeps_shapes_and_only_moves_them() -> None:
     law = Prandtl(E=1.0, yield_stress=0.1)
     shapes = random_shapes(np.full(10, 1.0), np.full(10, 12), [law] * 10, angle_jitter=0.3,
                            length_jitter=0.2, rng=rng)
-    placed = place(shapes, 12.0, 12.0, rng)
+    placed = place(shapes, 12.0, 12.0, rng, sweeps=0)
     for s, p in zip(shapes, placed, strict=True):
         assert np.array_equal(s.angles, p.angles) and np.array_equal(s.ref_lengths, p.ref_lengths)
         r = float(np.max(p.ref_lengths))
@@ -105,7 +105,18 @@ def test_place_keeps_shapes_and_only_moves_them() -> None:
     centres = np.array([p.center for p in placed])
     radii = np.array([np.max(p.ref_lengths) for p in placed])
     d = np.linalg.norm(centres[:, None] - centres[None], axis=2) + np.eye(10) * 1e9
-    assert np.all(d >= radii[:, None] + radii[None]), "sparse packings keep even the enveloping circles apart"
+    assert np.all(d >= radii[:, None] + radii[None]), "lattice keeps enveloping circles apart"
+    shaken = place(shapes, 12.0, 12.0, np.random.default_rng(1), sweeps=30)
+    moved = np.array([p.center for p in shaken]) - np.array([p.center for p in placed])
+    assert np.any(np.abs(moved) > 0)
+    for s, p in zip(shapes, shaken, strict=True):
+        assert np.array_equal(s.angles, p.angles) and np.array_equal(s.ref_lengths, p.ref_lengths)
+    from hedgehog import Die, SimulationBuilder
+
+    sim = (SimulationBuilder().add_particles(shaken).add_die(Die(12.0, 12.0))
+           .integrator("overdamped_euler", dt=1.0, translational_resistance=1.0, rotational_resistance=1.0)
+           .build())
+    assert overlapping_spikes(sim) == 0 and inside(sim, 12.0, 12.0)
 
 
 @settings(max_examples=30, deadline=None)
