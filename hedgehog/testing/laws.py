@@ -52,6 +52,11 @@ from hypothesis.extra import numpy as hnp
 
 from hedgehog.laws import SpikeLaw, State
 
+__all__ = ["CHECKS", "AdmissibleFn", "LawFactory", "LawStep", "check_admissible", "check_dissipation",
+           "check_elastic_unloading", "check_finite", "check_initial_state", "check_pure", "check_relax",
+           "check_shapes_and_dtypes", "check_spike_law", "check_vectorised", "check_zero_increment",
+           "converge", "run_path", "standard_paths", "strain_paths", "yield_strain"]
+
 LawFactory = Callable[[], SpikeLaw]
 Paths = np.ndarray | Sequence[np.ndarray]
 AdmissibleFn = Callable[[np.ndarray, State], np.ndarray]
