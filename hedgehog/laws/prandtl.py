@@ -38,3 +38,7 @@ class Prandtl(SpikeLaw):
         new_eps_p = np.where(plastic, eps_p + excess / self.E * sign, eps_p)
         s = np.where(plastic, self.yield_stress * sign, trial)
         return s, {**state, "plastic_strain": new_eps_p}
+
+    def admissible(self, stress: np.ndarray, state: State) -> np.ndarray:
+        """``|s| <= sigma_y`` with a relative slack of 1e-12 for rounding."""
+        return np.abs(stress) <= self.yield_stress * (1.0 + 1e-12)
