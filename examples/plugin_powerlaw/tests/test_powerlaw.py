@@ -4,13 +4,13 @@ from __future__ import annotations
 
 import numpy as np
 import pytest
+from hedgehog_powerlaw import PowerLawHardening
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 from hedgehog import Prandtl, ValidationError
 from hedgehog.registry import load_class
 from hedgehog.testing import check_spike_law
-from hedgehog_powerlaw import PowerLawHardening
 
 
 # -- the conformance kit: every property hedgehog relies on, in three lines ------------------
