@@ -184,10 +184,10 @@ def run(cfg: Config, out_dir: str | Path | None = None, *, progress: bool = True
     from hedgehog.io.vtk import VTKWriter
 
     out = Path(out_dir) if out_dir is not None else default_out_dir(cfg)
-    out.mkdir(parents=True, exist_ok=True)
     started = _now()
     clock = time.perf_counter()
     sim = build_simulation(cfg)
+    out.mkdir(parents=True, exist_ok=True)
     controller = StageController(cfg.die.stages)
     monitor = Monitor()
     writers: list[Any] = []
