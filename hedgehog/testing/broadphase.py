@@ -169,6 +169,13 @@ def static_configurations(seed: int = 0, sizes: Sequence[int] = (0, 1, 2, 3, 17,
     yield "all at one point", (np.zeros((30, 2)), rng.uniform(0.5, 1.0, 30))
     yield "far outlier", (np.vstack([rng.uniform(0, 10, (40, 2)), [[1e7, -3e6]]]), np.ones(41))
     yield "one giant", (rng.uniform(0, 30, (80, 2)), np.append(np.full(79, 0.5), 12.0))
+    bed = uniform(500, rng)
+    giants = bed[1].copy()
+    giants[rng.choice(500, 3, replace=False)] = [15.0, 25.0, 40.0]
+    yield "giants in a dense bed", (bed[0], giants)
+    yield "bimodal 1:3", (bed[0] * 1.8, np.where(rng.random(500) < 0.3, 3.0, 1.0))
+    mostly_zero = np.where(rng.random(200) < 0.7, 0.0, rng.uniform(0.5, 2.0, 200))
+    yield "mostly zero radii", (rng.uniform(0, 20, (200, 2)), mostly_zero)
     yield "zero radii, coincident", (np.repeat(rng.uniform(0, 2, (5, 2)), 3, axis=0), np.zeros(15))
     yield "huge coordinates", (1e9 + rng.uniform(0, 20, (60, 2)), rng.uniform(0.8, 1.2, 60))
 

@@ -54,15 +54,20 @@ class CellList(BroadPhase):
         skin: Verlet skin as a multiple of the mean enveloping radius at the build (dimensionless,
             >= 0). The neighbour list holds every pair with ``|c_p - c_q| <= R_p + R_q + s``
             (``s = skin * mean(R)``, m) and is rebuilt only when the two largest values of
-            ``|c_p - c_p^build| + (R_p - R_p^build)`` sum to more than ``s``. 0 rebuilds on any motion.
+            ``|c_p - c_p^build| + (R_p - R_p^build)`` sum to more than ``s`` (and the affine
+            variant below fails too). 0 rebuilds on any motion.
         n_builds: number of neighbour-list builds so far (diagnostic).
 
     Every call returns the cached candidates filtered by the exact criterion
     ``|c_p - c_q| <= R_p + R_q`` on the current input, rows ``p < q`` sorted
     lexicographically: the same array :class:`~hedgehog.broadphase.NSquared` returns.
-    The grid (cell size ``2 max R + s``) is laid over the particles' bounding box at each
+    The skin test also tries the residual of the best affine fit of the displacements, so a
+    die's background flow, a rigid rotation or a shear does not force rebuilds.
+    The grid (cell side twice the largest reach up to twice the median; bigger particles scan
+    blocks of it, see :func:`_candidates`) is laid over the particles' bounding box at each
     build, so a shrinking die or particles leaving the initial region need nothing special.
-    Work per build is O(N) for bounded ratios ``max R / mean R``.
+    Work per build is O(N) for bounded ratios ``max R / median R`` and stays near O(N) with a
+    few much larger particles.
     """
 
     skin: float = attrs.field(default=0.3, converter=float, validator=_check_skin)
@@ -155,49 +160,128 @@ class CellList(BroadPhase):
         gram = np.array([[_dot(ox, ox), _dot(ox, oy)], [_dot(ox, oy), _dot(oy, oy)]])
         det = float(np.linalg.det(gram))
         self._gram_inv = np.linalg.inv(gram) if det > 1e-12 * float(np.trace(gram)) ** 2 else None
-        r_max = float(radii.max())
         skin_abs = self.skin * float(radii.mean())
-        lo = centers.min(axis=0)
-        extent = centers.max(axis=0) - lo
-        tol = 1e-9 * (2.0 * r_max + skin_abs) + 1e-12 * (float(np.abs(centers).max()) + float(extent.max()))
+        extent = float(np.ptp(centers, axis=0).max())
+        tol = (1e-9 * (2.0 * float(radii.max()) + skin_abs)
+               + 1e-12 * (float(np.abs(centers).max()) + extent))
         self._skin_abs = skin_abs
-        reach = 2.0 * r_max + skin_abs + tol
-        h = max(reach + tol, float(extent.max()) / _MAX_CELLS_PER_AXIS, np.finfo(float).tiny)
-        dims = (extent // h).astype(np.int64) + 1
-        cell = np.minimum(((centers - lo) // h).astype(np.int64), dims - 1)
-        width = int(dims[0]) + 2
-        key = cell[:, 1] * width + (cell[:, 0] + 1)
-        order = np.argsort(key)
-        skey = key.take(order)
-        n_cells = (int(dims[1]) + 1) * width
-
-        if n_cells <= _DENSE_CELLS_PER_PARTICLE * n + _DENSE_CELLS_MIN:
-            start = np.zeros(n_cells + 1, dtype=np.int64)
-            np.cumsum(np.bincount(skey, minlength=n_cells), out=start[1:])
-
-            def bounds(k: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-                return start.take(k), start.take(k + 1)
-        else:
-            def bounds(k: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
-                return np.searchsorted(skey, k, "left"), np.searchsorted(skey, k, "right")
-
-        sx, sy = centers[:, 0].take(order), centers[:, 1].take(order)
-        sr = radii.take(order)
-        reach_r = sr + 0.5 * (skin_abs + tol)
-        pos = np.arange(n, dtype=np.int64)
-        parts = []
-        for off in (0, 1, width - 1, width, width + 1):
-            first, stop = bounds(skey + off)
-            if off == 0:
-                first = pos + 1
-            a, b = _ranges(first, stop)
-            dx = sx.take(a) - sx.take(b)
-            dy = sy.take(a) - sy.take(b)
-            cut = reach_r.take(a) + reach_r.take(b)
-            keep = dx * dx + dy * dy <= cut * cut
-            p = order.take(a[keep])
-            q = order.take(b[keep])
-            parts.append(np.minimum(p, q) * n + np.maximum(p, q))
-        flat = np.sort(np.concatenate(parts))
+        reach = radii + 0.5 * (skin_abs + tol)
+        p, q = _candidates(centers[:, 0].copy(), centers[:, 1].copy(), reach, tol)
+        flat = np.sort(np.minimum(p, q) * n + np.maximum(p, q))
         self._i = flat // n
         self._j = flat - self._i * n
+
+
+class _Grid:
+    """Points sorted by the cell of a uniform grid of side ``h`` (m) over their bounding box.
+
+    Cell ``(ix, iy)`` has key ``iy * width + ix + 1`` (a free column on each side, so the half
+    stencil never wraps). Sorting by key makes each row of cells one contiguous range of
+    ``order``. Cell starts are a dense array when the cells are few, else found by bisection
+    in the sorted keys (a hash by sorting, for pathological spreads).
+    """
+
+    def __init__(self, x: np.ndarray, y: np.ndarray, h: float) -> None:
+        self.lo = (float(x.min()), float(y.min()))
+        extent = max(float(x.max()) - self.lo[0], float(y.max()) - self.lo[1])
+        self.h = max(h, extent / _MAX_CELLS_PER_AXIS, np.finfo(float).tiny)
+        self.dims = (int((float(x.max()) - self.lo[0]) // self.h) + 1,
+                     int((float(y.max()) - self.lo[1]) // self.h) + 1)
+        self.width = self.dims[0] + 2
+        key = self.cell(y, 1) * self.width + self.cell(x, 0) + 1
+        self.order = np.argsort(key)
+        self.key = key.take(self.order)
+        n_cells = (self.dims[1] + 1) * self.width
+        self.start: np.ndarray | None = None
+        if n_cells <= _DENSE_CELLS_PER_PARTICLE * len(x) + _DENSE_CELLS_MIN:
+            self.start = np.zeros(n_cells + 1, dtype=np.int64)
+            np.cumsum(np.bincount(self.key, minlength=n_cells), out=self.start[1:])
+
+    def cell(self, v: np.ndarray, axis: int) -> np.ndarray:
+        """Cell index along ``axis`` of coordinates ``v`` (m), clipped to the grid."""
+        c = (v - self.lo[axis]) // self.h
+        return np.clip(c, 0, self.dims[axis] - 1).astype(np.int64)
+
+    def first(self, k: np.ndarray) -> np.ndarray:
+        """Position in ``order`` of the first point of cell key ``k`` (where it would be if empty)."""
+        return self.start.take(k) if self.start is not None else np.searchsorted(self.key, k, "left")
+
+    def stop(self, k: np.ndarray) -> np.ndarray:
+        """Position in ``order`` one past the last point of cell key ``k``."""
+        return self.start.take(k + 1) if self.start is not None else np.searchsorted(self.key, k, "right")
+
+
+def _within(ax: np.ndarray, ay: np.ndarray, ar: np.ndarray, a: np.ndarray,
+            bx: np.ndarray, by: np.ndarray, br: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """Mask of candidate pairs ``(a, b)`` with ``|c_a - c_b| <= reach_a + reach_b``."""
+    dx = ax.take(a) - bx.take(b)
+    dy = ay.take(a) - by.take(b)
+    cut = ar.take(a) + br.take(b)
+    return dx * dx + dy * dy <= cut * cut
+
+
+def _grid_pairs(x: np.ndarray, y: np.ndarray, reach: np.ndarray, grid: _Grid
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """Pairs within reach among the gridded points (every reach ``< grid.h / 2``), by a half 3x3 stencil."""
+    order, key, w = grid.order, grid.key, grid.width
+    sx, sy, sr = x.take(order), y.take(order), reach.take(order)
+    ps, qs = [], []
+    for off in (0, 1, w - 1, w, w + 1):
+        first = np.arange(1, len(x) + 1, dtype=np.int64) if off == 0 else grid.first(key + off)
+        a, b = _ranges(first, grid.stop(key + off))
+        keep = _within(sx, sy, sr, a, sx, sy, sr, b)
+        ps.append(order.take(a[keep]))
+        qs.append(order.take(b[keep]))
+    return np.concatenate(ps), np.concatenate(qs)
+
+
+def _block_pairs(x: np.ndarray, y: np.ndarray, reach: np.ndarray, grid: _Grid,
+                 bx: np.ndarray, by: np.ndarray, br: np.ndarray, tol: float
+                 ) -> tuple[np.ndarray, np.ndarray] | None:
+    """Pairs within reach between big points ``(bx, by, br)`` and the gridded points ``(x, y, reach)``.
+
+    Each big point scans, row by row, the block of cells that its reach plus the largest
+    gridded reach covers (a row of cells is one contiguous range of ``grid.order``). Returns
+    (big index, gridded index), or None when the blocks would span more rows than a few per
+    point (the caller then falls back to a single level).
+    """
+    rho = br + float(reach.max()) + tol
+    iy0, iy1 = grid.cell(by - rho, 1), grid.cell(by + rho, 1)
+    if int((iy1 - iy0 + 1).sum()) > _DENSE_CELLS_PER_PARTICLE * (len(x) + len(bx)) + _DENSE_CELLS_MIN:
+        return None
+    ix0, ix1 = grid.cell(bx - rho, 0), grid.cell(bx + rho, 0)
+    owner, iy = _ranges(iy0, iy1 + 1)
+    row = iy * grid.width + 1
+    a, b = _ranges(grid.first(row + ix0.take(owner)), grid.stop(row + ix1.take(owner)))
+    big = owner.take(a)
+    keep = _within(bx, by, br, big, x, y, reach, grid.order.take(b))
+    return big[keep], grid.order.take(b[keep])
+
+
+def _candidates(x: np.ndarray, y: np.ndarray, reach: np.ndarray, tol: float
+                ) -> tuple[np.ndarray, np.ndarray]:
+    """Every pair ``{p, q}`` (once, either orientation) with ``|c_p - c_q| <= reach_p + reach_q``.
+
+    Two levels when sizes are spread: the points with reach up to ``cut`` (the largest reach
+    not above twice the median) go in a grid of side ``2 cut``; the bigger ones (at most half
+    of the points) scan blocks of that grid, and their own pairs come from the same function
+    applied to them. Total work is then O(N) times a factor set by the median size, not the
+    largest one. Falls back to one grid of side ``2 max reach`` when the blocks are too large.
+    """
+    n = len(x)
+    if n < 2:
+        return np.empty(0, np.int64), np.empty(0, np.int64)
+    med = float(np.median(reach))
+    small = reach <= 2.0 * med
+    if not small.all():
+        si, bi = np.flatnonzero(small), np.flatnonzero(~small)
+        sx, sy, sr = x.take(si), y.take(si), reach.take(si)
+        grid = _Grid(sx, sy, 2.0 * float(sr.max()) + tol)
+        bx, by, br = x.take(bi), y.take(bi), reach.take(bi)
+        cross = _block_pairs(sx, sy, sr, grid, bx, by, br, tol)
+        if cross is not None:
+            p1, q1 = _grid_pairs(sx, sy, sr, grid)
+            p3, q3 = _candidates(bx, by, br, tol)
+            return (np.concatenate([si.take(p1), bi.take(cross[0]), bi.take(p3)]),
+                    np.concatenate([si.take(q1), si.take(cross[1]), bi.take(q3)]))
+    return _grid_pairs(x, y, reach, _Grid(x, y, 2.0 * float(reach.max()) + tol))
