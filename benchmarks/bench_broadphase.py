@@ -18,7 +18,9 @@ Columns (ms per call, best of ``--repeat`` runs of ``--calls`` calls each):
 - ``moving``: CellList over 100 calls of a die compaction: the assembly shrinks affinely in y by
   0.1 % per call plus a random jiggle of up to 1e-3 m (builds included, their count in ``builds``).
 - ``jiggle``: CellList over 100 calls of non-affine motion only: every particle steps by up to
-  ``0.01 R`` per call in a random direction (builds included, counted in ``builds``).
+  ``0.007 m`` per coordinate per call (builds included, counted in ``builds``).
+
+A second table gives the build time at ``--mix-size`` particles for several size distributions.
 """
 
 from __future__ import annotations
@@ -67,7 +69,7 @@ def bench(n: int, calls: int, repeat: int, nsquared_max: int) -> dict[str, float
         cl.reset()
         cl.particle_pairs(c, r)
 
-    row: dict[str, float | int | str] = {"N": n, "pairs": len(pairs), "verlet": len(cl._i)}
+    row: dict[str, float | int | str] = {"N": n, "pairs": len(pairs), "verlet": cl.n_listed}
     if n <= nsquared_max:
         ns = NSquared()
         assert np.array_equal(ns.particle_pairs(c, r), pairs)
@@ -101,12 +103,39 @@ def bench(n: int, calls: int, repeat: int, nsquared_max: int) -> dict[str, float
     return row
 
 
+def size_mixes(n: int, seed: int = 0) -> dict[str, np.ndarray]:
+    """Radius distributions (m) for the build-time table."""
+    rng = np.random.default_rng(seed)
+    return {"equal (0.9-1.1)": rng.uniform(0.9, 1.1, n),
+            "bimodal 1:3, 30 % large": np.where(rng.random(n) < 0.3, 3.0, 1.0),
+            "log-uniform 1:10": np.exp(rng.uniform(0.0, np.log(10.0), n)),
+            "0.2 % giants 1:30": np.where(rng.random(n) < 0.002, 30.0, 1.0)}
+
+
+def bench_mixes(n: int, repeat: int) -> None:
+    """Build time (ms) by size distribution at ``n`` particles, random centres at coverage 1.25."""
+    print(f"\n| size distribution (N = {n}) | touching pairs | build ms |")
+    print("|---|---:|---:|")
+    rng = np.random.default_rng(2)
+    for name, r in size_mixes(n).items():
+        c = rng.uniform(0.0, float(np.sqrt(np.pi * np.sum(r**2) / 1.25)), (n, 2))
+        cl = CellList()
+
+        def build(c: np.ndarray = c, r: np.ndarray = r, cl: CellList = cl) -> None:
+            cl.reset()
+            cl.particle_pairs(c, r)
+
+        ms = best_ms(build, 3, repeat)
+        print(f"| {name} | {len(cl.particle_pairs(c, r))} | {ms:.2f} |", flush=True)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--sizes", type=int, nargs="+", default=[1_000, 10_000, 100_000])
     ap.add_argument("--calls", type=int, default=20)
     ap.add_argument("--repeat", type=int, default=3)
     ap.add_argument("--nsquared-max", type=int, default=10_000)
+    ap.add_argument("--mix-size", type=int, default=10_000, help="N of the size-distribution table")
     args = ap.parse_args()
     print(f"# broad phase, {platform.processor() or platform.machine()}, numpy {np.__version__}, "
           f"python {platform.python_version()}")
@@ -120,6 +149,7 @@ def main() -> None:
         print(f"| {n} | {row['pairs']} | {row['verlet']} | {ns_s} | {row['build']:.2f} | "
               f"{row['cached']:.3f} | {row['moving']:.3f} ({row['moving_builds']}) | "
               f"{row['jiggle']:.3f} ({row['jiggle_builds']}) |", flush=True)
+    bench_mixes(args.mix_size, args.repeat)
 
 
 if __name__ == "__main__":

@@ -80,6 +80,11 @@ class CellList(BroadPhase):
     _i: np.ndarray = attrs.field(factory=lambda: np.empty(0, np.int64), init=False, repr=False)
     _j: np.ndarray = attrs.field(factory=lambda: np.empty(0, np.int64), init=False, repr=False)
 
+    @property
+    def n_listed(self) -> int:
+        """Number of pairs in the cached Verlet list (within ``R_p + R_q + s`` at the last build)."""
+        return len(self._i)
+
     def reset(self) -> None:
         self._ref_center = None
         self._ref_radius = None
