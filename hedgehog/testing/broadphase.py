@@ -30,10 +30,14 @@ from hypothesis import strategies as st
 from hedgehog.broadphase import BroadPhase, brute_force_pairs
 from hedgehog.geometry.segments import point_segment_distance
 
-Config = tuple[np.ndarray, np.ndarray]
-"""``(centers (N, 2) in m, radii (N,) in m)``."""
+Frame = tuple[np.ndarray, np.ndarray]
+"""One broad-phase input: ``(centers (N, 2) in m, radii (N,) in m)``."""
 
 BroadPhaseFactory = Callable[[], BroadPhase]
+
+__all__ = ["BroadPhaseFactory", "Frame", "check_broad_phase", "check_pairs", "check_sequence",
+           "check_wall_pairs", "configurations", "moving_configurations", "moving_sequences",
+           "static_configurations"]
 
 
 def _fail(context: str, message: str) -> None:
@@ -105,7 +109,7 @@ def check_wall_pairs(rows: np.ndarray, centers: np.ndarray, radii: np.ndarray, p
                            f"({int(missing[0] // w)}, {int(missing[0] % w)})")
 
 
-def check_sequence(bp: BroadPhase, frames: Sequence[Config], *, exact: bool = False,
+def check_sequence(bp: BroadPhase, frames: Sequence[Frame], *, exact: bool = False,
                    context: str = "sequence") -> None:
     """Call one broad phase on every frame in turn (its cache stays warm) and check each call.
 
@@ -125,13 +129,13 @@ def _box(n: int, radii: np.ndarray, packing: float) -> float:
     return float(np.sqrt(max(np.pi * np.sum(radii**2), 1e-300) / packing)) if n else 1.0
 
 
-def uniform(n: int, rng: np.random.Generator, packing: float = 0.8) -> Config:
+def uniform(n: int, rng: np.random.Generator, packing: float = 0.8) -> Frame:
     """Uniform random centres, radii in [0.8, 1.2] m, enveloping circles covering ``packing`` of the box."""
     r = rng.uniform(0.8, 1.2, n)
     return rng.uniform(0.0, _box(n, r, packing), (n, 2)), r
 
 
-def clustered(n: int, rng: np.random.Generator) -> Config:
+def clustered(n: int, rng: np.random.Generator) -> Frame:
     """Gaussian clusters of very different density, with some exactly coincident centres."""
     r = rng.uniform(0.5, 1.5, n)
     k = max(1, n // 20)
@@ -145,13 +149,13 @@ def clustered(n: int, rng: np.random.Generator) -> Config:
     return c, r
 
 
-def mixed_sizes(n: int, rng: np.random.Generator, ratio: float = 10.0) -> Config:
+def mixed_sizes(n: int, rng: np.random.Generator, ratio: float = 10.0) -> Frame:
     """Radii log-uniform over a ``ratio`` of sizes (a few large particles among many small)."""
     r = np.exp(rng.uniform(0.0, np.log(ratio), n)) * 0.2
     return rng.uniform(0.0, _box(n, r, 0.8), (n, 2)), r
 
 
-def touching_lattice(n: int, rng: np.random.Generator) -> Config:
+def touching_lattice(n: int, rng: np.random.Generator) -> Frame:
     """Integer lattice, radius 0.5 m: neighbours touch exactly (``|c_p - c_q| = R_p + R_q``)."""
     side = max(1, int(np.ceil(np.sqrt(n))))
     ij = np.stack(np.divmod(np.arange(n), side), axis=1).astype(float)
@@ -159,7 +163,7 @@ def touching_lattice(n: int, rng: np.random.Generator) -> Config:
 
 
 def static_configurations(seed: int = 0, sizes: Sequence[int] = (0, 1, 2, 3, 17, 150, 600)
-                          ) -> Iterator[tuple[str, Config]]:
+                          ) -> Iterator[tuple[str, Frame]]:
     """Named configurations: every layout above at every size, plus degenerate cases."""
     rng = np.random.default_rng(seed)
     for n in sizes:
@@ -180,7 +184,7 @@ def static_configurations(seed: int = 0, sizes: Sequence[int] = (0, 1, 2, 3, 17,
     yield "huge coordinates", (1e9 + rng.uniform(0, 20, (60, 2)), rng.uniform(0.8, 1.2, 60))
 
 
-def moving_sequences(seed: int = 0, n: int = 200) -> Iterator[tuple[str, list[Config]]]:
+def moving_sequences(seed: int = 0, n: int = 200) -> Iterator[tuple[str, list[Frame]]]:
     """Named sequences of frames of the same particles that exercise a cache with a skin.
 
     Slow creep (each step well inside a skin, the sum far beyond it), compaction of the
@@ -258,7 +262,7 @@ def check_broad_phase(factory: BroadPhaseFactory, *, exact: bool = False, seed: 
 
 # -- hypothesis strategies ---------------------------------------------------------------
 @st.composite
-def configurations(draw: st.DrawFn, min_size: int = 0, max_size: int = 60) -> Config:
+def configurations(draw: st.DrawFn, min_size: int = 0, max_size: int = 60) -> Frame:
     """Centres (m) and radii (m) of ``min_size..max_size`` particles.
 
     Dense or sparse, equal or mixed sizes; on a quantised grid (coordinates multiples of
@@ -294,7 +298,7 @@ _MOVES = st.one_of(
 
 @st.composite
 def moving_configurations(draw: st.DrawFn, min_size: int = 2, max_size: int = 60,
-                          max_frames: int = 12) -> list[Config]:
+                          max_frames: int = 12) -> list[Frame]:
     """A sequence of frames of the same particles: jiggles, affine shrinks, drifts, radius changes, swaps."""
     c, r = draw(configurations(min_size=min_size, max_size=max_size))
     moves = draw(st.lists(_MOVES, min_size=1, max_size=max_frames - 1))
