@@ -207,8 +207,10 @@ def load_class(kind: str, name: str) -> type:
     regs = registrations(kind)
     found = [r for r in regs if r.name == name]
     if not found:
+        elsewhere = [k for k in GROUPS if k != kind and name in names(k)]
+        hint = f"; {name!r} is a {' and a '.join(elsewhere)}" if elsewhere else ""
         raise PluginError(f"no {kind} named {name!r} in entry-point group {GROUPS[kind]!r}; "
-                          f"installed: {names(kind)} (or give a 'package.module:Class' path)")
+                          f"installed: {names(kind)} (or give a 'package.module:Class' path){hint}")
     if len({r.distribution for r in found}) > 1:
         claims = "; ".join(_describe(r) for r in found)
         raise PluginError(f"{kind} {name!r} is registered by {len(found)} distributions: {claims}. "

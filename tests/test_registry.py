@@ -88,6 +88,8 @@ def test_class_path_errors_name_the_problem() -> None:
         registry.load_class("spike_law", "hedgehog.laws:Nope")
     with pytest.raises(PluginError, match=r"installed: .*prandtl"):
         registry.load_class("spike_law", "no_such_law")
+    with pytest.raises(PluginError, match=r"no spike_law named 'nsquared'.*'nsquared' is a broad_phase"):
+        registry.load_class("spike_law", "nsquared")
     with pytest.raises(PluginError, match="unknown kind"):
         registry.load_class("material", "prandtl")
 
