@@ -184,7 +184,7 @@ def format_plugin_table(kind: str | None = None) -> str:
                        f"  {short_doc(p.doc)}")
                 lines.append(row.rstrip())
         lines.append("")
-    return "\n".join(lines).rstrip() + "\n"
+    return "\n".join(lines).rstrip()
 
 
 def _distribution_of_module(module: str) -> tuple[str | None, str | None]:
