@@ -5,6 +5,8 @@ See ``docs/broadphase.md`` for the algorithm, the skin rule and the guarantees.
 
 from __future__ import annotations
 
+from typing import ClassVar
+
 import attrs
 import numpy as np
 
@@ -71,6 +73,7 @@ class CellList(BroadPhase):
     """
 
     skin: float = attrs.field(default=0.3, converter=float, validator=_check_skin)
+    units: ClassVar[dict[str, str]] = {"skin": "mean radii"}
     n_builds: int = attrs.field(default=0, init=False)
     _ref_center: np.ndarray | None = attrs.field(default=None, init=False, repr=False)
     _ref_radius: np.ndarray | None = attrs.field(default=None, init=False, repr=False)
