@@ -13,7 +13,11 @@ Units: lengths in m (particle radius 1 mm), stresses in Pa, forces per unit dept
 Dimensionless numbers (MODEL.md section 5): ``kappa = 0.5``; the 1,000 case uses the
 die's affine background flow so that the compaction is homogeneous.
 
-Run: ``python benchmarks/area_loss.py [--case small|large|both] [--steps N]``.
+The ``poc`` case is ``examples/paper_poc.toml`` (the paper's 15 particles against a fixed
+background) with the punch driven for the travel that its first stage would need without
+area loss; ``small`` and ``large`` are built here (15 and 1,000 particles, affine background).
+
+Run: ``python benchmarks/area_loss.py [--case poc|small|large|all] [--steps N]``.
 """
 
 from __future__ import annotations
@@ -51,7 +55,10 @@ CONSTRAINTS: dict[str, tuple[str, dict[str, Any]]] = {
     "pressure": ("area_pressure", {"bulk_modulus": BULK_MODULUS}),
 }
 
+POC_CONFIG = ROOT / "examples" / "paper_poc.toml"
+
 CASES: dict[str, dict[str, Any]] = {
+    "poc": {"config": POC_CONFIG},
     "small": {"nx": 5, "ny": 3, "steps": 3000, "density": 0.95, "background": "die",
               "broad_phase": "nsquared"},
     "large": {"nx": 40, "ny": 25, "steps": 1500, "density": 0.95, "background": "die",
@@ -101,12 +108,42 @@ def build(nx: int, ny: int, constraint: str, steps: int, density: float, backgro
     return sim
 
 
+def build_poc(constraint: str, path: Path = POC_CONFIG) -> tuple[hh.Simulation, int]:
+    """The paper's proof of concept from its config; the punch moves at the first stage's speed.
+
+    Returns the simulation and the number of steps that bring the nominal relative density
+    (initial particle area over die area) to the first stage's ``until_density``: the same
+    punch travel for every constraint.
+    """
+    import attrs
+
+    from hedgehog.config import OperationConfig, load_config
+    from hedgehog.runner import build_simulation
+
+    cfg = load_config(path)
+    name, params = CONSTRAINTS[constraint]
+    cfg = attrs.evolve(cfg, constraint=OperationConfig(name, params))
+    sim = build_simulation(cfg)
+    stage = cfg.die.stages[0]
+    top, bottom = sim.walls.index("top"), sim.walls.index("bottom")
+    sim.walls.velocity[top] = (0.0, -float(stage.velocity))
+    width = cfg.die.width
+    height = float(sim.walls.p0[top, 1] - sim.walls.p0[bottom, 1])
+    travel = height - float(sim.initial_area.sum()) / (float(stage.until_density) * width)
+    sim.metadata.update(width=width, height=height, v_punch=float(stage.velocity), Lambda=float("nan"))
+    return sim, int(np.ceil(travel / (float(stage.velocity) * sim.dt)))
+
+
 def run(case: str, constraint: str, steps: int | None = None, record_every: int = 10) -> dict[str, Any]:
     cfg = dict(CASES[case])
+    if case == "poc":
+        sim, cfg["steps"] = build_poc(constraint, cfg["config"])
+        record_every = max(1, cfg["steps"] // 1000)
+    else:
+        sim = build(cfg["nx"], cfg["ny"], constraint, cfg["steps"], cfg["density"], cfg["background"],
+                    cfg["broad_phase"])
     if steps is not None:
         cfg["steps"] = steps
-    sim = build(cfg["nx"], cfg["ny"], constraint, cfg["steps"], cfg["density"], cfg["background"],
-                cfg["broad_phase"])
     a0 = sim.initial_area.copy()
     f0 = sim.free_area.copy()
     width = sim.metadata["width"]
@@ -115,6 +152,7 @@ def run(case: str, constraint: str, steps: int | None = None, record_every: int 
                                                   "density", "stress", "stress_bottom")}
     worst_with_free = 0.0
     worst_free_with_free = 0.0
+    worst_open = [0.0, 0.0]
     t0 = time.perf_counter()
     for k in range(cfg["steps"]):
         data = sim.step()
@@ -125,6 +163,12 @@ def run(case: str, constraint: str, steps: int | None = None, record_every: int 
             worst_with_free = max(worst_with_free, float(np.max(np.abs(ratio[has_free] - 1.0))))
             fr = sim.free_area[has_free] / f0[has_free]
             worst_free_with_free = max(worst_free_with_free, float(np.max(np.abs(fr - 1.0))))
+        has_open = np.bincount(sim.state.owner, weights=(~np.isfinite(data.crossings.distance)).astype(float),
+                               minlength=sim.n_particles) > 0
+        if has_open.any():
+            worst_open[0] = max(worst_open[0], float(np.max(np.abs(ratio[has_open] - 1.0))))
+            fr = sim.free_area[has_open] / f0[has_open]
+            worst_open[1] = max(worst_open[1], float(np.max(np.abs(fr - 1.0))))
         if (k + 1) % record_every == 0 or k + 1 == cfg["steps"]:
             gap = sim.walls.p0[top, 1] - sim.walls.p0[bottom, 1]
             free_ratio = sim.free_area / f0
@@ -150,6 +194,8 @@ def run(case: str, constraint: str, steps: int | None = None, record_every: int 
         "final_worst_free_ratio": float((sim.free_area / f0).min()),
         "max_deviation_while_free_spike": worst_with_free,
         "max_free_area_deviation_while_free_spike": worst_free_with_free,
+        "max_deviation_while_open_spike": worst_open[0],
+        "max_free_area_deviation_while_open_spike": worst_open[1],
         "final_relative_density": rec["density"][-1],
         "final_axial_stress": rec["stress"][-1], "final_bottom_stress": rec["stress_bottom"][-1],
         "particles_outside": outside,
@@ -167,7 +213,7 @@ def run(case: str, constraint: str, steps: int | None = None, record_every: int 
 def _smooth(y: np.ndarray, w: int) -> np.ndarray:
     if w <= 1 or len(y) < w:
         return y
-    return np.convolve(y, np.ones(w) / w, mode="same")
+    return np.convolve(y, np.ones(w), mode="same") / np.convolve(np.ones_like(y), np.ones(w), mode="same")
 
 
 def figures(case: str, results: dict[str, dict[str, Any]]) -> None:
@@ -202,11 +248,11 @@ def figures(case: str, results: dict[str, dict[str, Any]]) -> None:
 
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
-    ap.add_argument("--case", choices=["small", "large", "both"], default="both")
+    ap.add_argument("--case", choices=["poc", "small", "large", "all"], default="all")
     ap.add_argument("--steps", type=int, default=None, help="override the number of steps")
     ap.add_argument("--constraints", nargs="+", default=list(CONSTRAINTS), choices=list(CONSTRAINTS))
     args = ap.parse_args()
-    cases = ["small", "large"] if args.case == "both" else [args.case]
+    cases = ["poc", "small", "large"] if args.case == "all" else [args.case]
     for case in cases:
         results = {}
         for name in args.constraints:

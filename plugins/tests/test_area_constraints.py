@@ -362,4 +362,4 @@ def test_deficit_reported_is_exactly_what_is_missing(seed: int, angle_jitter: fl
     for _ in range(300):
         data = sim.step()
         assert np.allclose(sim.free_area + c.deficit, c.target, rtol=1e-11, atol=0.0)
-        assert np.all(sim.plastic_strain[~data.active] >= -0.01 * (sim.timestep + 1))
+        assert np.all(sim.plastic_strain[~data.active] >= -c.max_growth * (sim.timestep + 1))

@@ -195,7 +195,7 @@ class PlasticAreaConstraint(Constraint):
 
     measure: Literal["free", "current"] = attrs.field(default="free")
     tolerance: float = attrs.field(default=1e-12, converter=float, validator=_check_tolerance)
-    max_growth: float = attrs.field(default=0.01, converter=float, validator=_check_growth)
+    max_growth: float = attrs.field(default=0.1, converter=float, validator=_check_growth)
 
     units: ClassVar[dict[str, str]] = {"measure": "", "tolerance": "1", "max_growth": "1"}
 
@@ -279,7 +279,7 @@ class PressureAreaConstraint(Constraint):
 
     bulk_modulus: float = attrs.field(converter=float, validator=_check_modulus)
     relaxation: float = attrs.field(default=1.0, converter=float, validator=_check_fraction)
-    max_growth: float = attrs.field(default=0.01, converter=float, validator=_check_growth)
+    max_growth: float = attrs.field(default=0.1, converter=float, validator=_check_growth)
 
     units: ClassVar[dict[str, str]] = {"bulk_modulus": "Pa", "relaxation": "1", "max_growth": "1"}
 
