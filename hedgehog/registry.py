@@ -248,9 +248,12 @@ def _check_parameters(kind: str, cls: type, params: dict[str, Any]) -> None:
     if attrs.has(cls):
         for f in attrs.fields(cls):
             key = f.alias or f.name
-            if key in params and f.converter is not None and callable(f.converter):
+            conv = f.converter
+            simple = conv is not None and callable(conv) and not (
+                hasattr(attrs, "Converter") and isinstance(conv, attrs.Converter))
+            if key in params and simple:
                 try:
-                    f.converter(params[key])
+                    conv(params[key])
                 except Exception as exc:
                     raise ParameterError(f"{kind}.{key}", f"bad value {params[key]!r} for {label}: "
                                          f"{exc}") from exc

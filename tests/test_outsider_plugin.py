@@ -1,6 +1,7 @@
 """Proof that an outsider can ship a plugin: install examples/plugin_powerlaw into a fresh venv and use it.
 
-The venv sees hedgehog and its dependencies through ``--system-site-packages``; the
+The venv sees hedgehog and its dependencies through ``--system-site-packages`` (plus a
+``.pth`` to the running venv's site-packages when the tests run in a venv); the
 example is installed with ``--no-deps`` (and ``--no-build-isolation`` when the venv can
 build a wheel without downloading: setuptools >= 70.1 or the ``wheel`` package present;
 otherwise pip fetches only the build backend from its configured index). In the venv:
@@ -15,6 +16,7 @@ from __future__ import annotations
 import json
 import os
 import shutil
+import site
 import subprocess
 import sys
 import textwrap
@@ -45,6 +47,15 @@ def _can_build_offline(python: str, cwd: Path) -> bool:
     return _run([python, "-c", probe], cwd).stdout.strip() == "1"
 
 
+def _see_parent_environment(python: str, cwd: Path) -> None:
+    """Make the running venv's packages visible in the new one (``--system-site-packages`` reaches
+    only the base interpreter's), through a ``.pth`` that calls ``site.addsitedir`` so that the
+    parent's own ``.pth`` files (editable installs) are processed too."""
+    purelib = _run([python, "-c", "import sysconfig; print(sysconfig.get_paths()['purelib'])"], cwd)
+    lines = "; ".join(f"site.addsitedir({p!r})" for p in site.getsitepackages())
+    (Path(purelib.stdout.strip()) / "_hedgehog_parent_env.pth").write_text(f"import site; {lines}\n")
+
+
 @pytest.fixture(scope="module")
 def venv(tmp_path_factory: pytest.TempPathFactory) -> tuple[str, Path]:
     root = tmp_path_factory.mktemp("outsider")
@@ -53,6 +64,8 @@ def venv(tmp_path_factory: pytest.TempPathFactory) -> tuple[str, Path]:
                                                                  ".pytest_cache", "*_out"))
     _run([sys.executable, "-m", "venv", "--system-site-packages", str(root / "venv")], root)
     python = str(root / "venv" / "bin" / "python")
+    if sys.prefix != sys.base_prefix:
+        _see_parent_environment(python, root)
     flags = ["--no-deps", "--no-input", "-q"]
     if _can_build_offline(python, root):
         flags.append("--no-build-isolation")
