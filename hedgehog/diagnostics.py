@@ -32,6 +32,8 @@ if TYPE_CHECKING:
     from hedgehog.stages import StageRecord
 
 RATIO_TOLERANCE = 0.2  #: |F_bottom / F_top - 1| above this is "far from 1"
+JITTER_LIMIT = 0.2     #: share of contact-steps with an increment above 0.1 eps_y that is "jitter"
+OVER_YIELD_LIMIT = 1e-3  #: share of contact-steps allowed to jump more than eps_y in one step
 
 
 def _law_extremes(sim: Simulation) -> tuple[float, float, float]:
@@ -95,6 +97,7 @@ class Monitor:
     max_increment_step: int = -1
     contact_steps: int = 0
     jitter_steps: int = 0
+    over_yield_steps: int = 0
     max_punch_spikes: int = 0
     escaped: np.ndarray = attrs.field(factory=lambda: np.empty(0, dtype=np.int64))
     escaped_step: int = -1
@@ -113,6 +116,7 @@ class Monitor:
                 carried = data.active & (inc > 0)
                 self.contact_steps += int(np.count_nonzero(data.active))
                 self.jitter_steps += int(np.count_nonzero(carried & (inc > 0.1 * self._eps_y)))
+                self.over_yield_steps += int(np.count_nonzero(carried & (inc > self._eps_y)))
         kind = sim.metadata.get("stage_kind", "")
         if kind == "compact":
             self.compact_top.append(measures.punch_force(sim))
@@ -147,6 +151,7 @@ class Summary:
     max_strain_increment: float     #: largest per-step strain increment of a contact
     yield_strain: float             #: smallest sigma_y / E
     jitter_fraction: float          #: contact-steps with an increment above 0.1 eps_y
+    over_yield_fraction: float      #: contact-steps with an increment above eps_y
     particles_outside: int
     background: str
     warnings: tuple[str, ...]
@@ -167,7 +172,8 @@ class Summary:
             f"spikes on the punch: {self.punch_spikes}",
             f"  F_bottom / F_top (end of compaction) = {self.force_ratio:.3g}   (1 when quasi-static)",
             f"  largest per-step strain increment = {inc:.3g} = {rel:.3g} eps_y; "
-            f"{100 * self.jitter_fraction:.3g} % of contact-steps above 0.1 eps_y",
+            f"{100 * self.jitter_fraction:.3g} % of contact-steps above 0.1 eps_y, "
+            f"{100 * self.over_yield_fraction:.3g} % above eps_y",
             f"  particles outside the die: {self.particles_outside}",
         ]
         if self.warnings:
@@ -199,17 +205,23 @@ def summarize(sim: Simulation, monitor: Monitor, stages: Sequence[StageRecord], 
     if monitor.compact_top and not (np.isfinite(ratio) and abs(ratio - 1.0) <= RATIO_TOLERANCE):
         warn.append(f"F_bottom / F_top = {ratio:.3g} is far from 1: the compact is not in quasi-static "
                     "equilibrium")
-    if inc > d["yield_strain"]:
-        warn.append(f"the largest per-step strain increment {inc:.3g} exceeds the yield strain "
-                    f"{d['yield_strain']:.3g} (step {monitor.max_increment_step}): lower dt")
+    steps = max(monitor.contact_steps, 1)
+    jitter, over = monitor.jitter_steps / steps, monitor.over_yield_steps / steps
+    if jitter > JITTER_LIMIT:
+        warn.append(f"{100 * jitter:.3g} % of contact-steps got a strain increment above 0.1 eps_y: the "
+                    "contact forces jitter (MODEL.md section 5); lower integrator.kappa")
+    if over > OVER_YIELD_LIMIT:
+        warn.append(f"{100 * over:.3g} % of contact-steps jumped by more than the yield strain "
+                    f"{d['yield_strain']:.3g} in one step (largest {inc:.3g} at step "
+                    f"{monitor.max_increment_step}): lower integrator.kappa or the punch velocity")
     if len(monitor.escaped):
         warn.append(f"{len(monitor.escaped)} particle(s) left the die at step {monitor.escaped_step} "
                     f"(first: {int(monitor.escaped[0])}): the run is invalid")
     for rec in stages:
         if rec.reason == "max_steps":
             warn.append(f"stage {rec.name!r} ended at max_steps before reaching its target")
-    jitter = monitor.jitter_steps / monitor.contact_steps if monitor.contact_steps else 0.0
     return Summary(kappa=kappa, Lambda=lam, layers=layers, punch_spikes=monitor.max_punch_spikes,
                    force_ratio=ratio, max_strain_increment=inc, yield_strain=d["yield_strain"],
-                   jitter_fraction=jitter, particles_outside=len(monitor.escaped), background=background,
+                   jitter_fraction=jitter, over_yield_fraction=over,
+                   particles_outside=len(monitor.escaped), background=background,
                    warnings=tuple(warn), values=d)
