@@ -168,6 +168,11 @@ def _provenance(sim: Simulation) -> dict[str, Any]:
                            "broad_phase": provenance(sim.broad_phase),
                            "constraint": provenance(sim.constraint)}
     out["spike_laws"] = [provenance(g.law) for g in sim.groups]
+    for key, obj in (("integrator", sim.integrator), ("broad_phase", sim.broad_phase),
+                     ("constraint", sim.constraint)):
+        if attrs.has(type(obj)):
+            out[key]["parameters"] = {f.name: getattr(obj, f.name) for f in attrs.fields(type(obj))
+                                      if f.init and not f.name.startswith("_")}
     return out
 
 
