@@ -42,25 +42,36 @@ class LawGroup:
 NARROW_PHASES = ("numba", "numpy")
 
 
-def _crossings(g: FrozenGeometry, bp: BroadPhase, walls: WallArrays, sector: bool,
-               compiled: bool = False) -> tuple[np.ndarray, np.ndarray, Crossings]:
-    """Broad phase and narrow phase; ``compiled`` runs the numba kernels (same results)."""
-    if not compiled:
-        pairs = bp.particle_pairs(g.center, g.radius)
-        wall_pairs = bp.wall_pairs(g.center, g.radius, walls.p0, walls.p1)
-        return pairs, wall_pairs, binding_crossings(g, pairs, wall_pairs, walls.p0, walls.p1,
-                                                    sector=sector)
-    # The exact NSquared and the default wall test have compiled twins giving the same arrays.
-    if type(bp) is NSquared:
+def _broad(g: FrozenGeometry, bp: BroadPhase, walls: WallArrays, compiled: bool = False
+           ) -> tuple[np.ndarray, np.ndarray]:
+    """Step 1: candidate particle pairs and particle-wall pairs.
+
+    With ``compiled``, the exact NSquared and the default wall test run as compiled twins that
+    return the same arrays (same tests, same order).
+    """
+    if compiled and type(bp) is NSquared:
         pairs = kernels.all_pairs(g.center, g.radius)
     else:
         pairs = bp.particle_pairs(g.center, g.radius)
-    if type(bp).wall_pairs is BroadPhase.wall_pairs:
+    if compiled and type(bp).wall_pairs is BroadPhase.wall_pairs:
         wall_pairs = kernels.wall_pairs(g.center, g.radius, walls.p0, walls.p1)
     else:
         wall_pairs = bp.wall_pairs(g.center, g.radius, walls.p0, walls.p1)
-    return pairs, wall_pairs, kernels.compiled_crossings(g, pairs, wall_pairs, walls.p0, walls.p1,
-                                                         sector=sector)
+    return pairs, wall_pairs
+
+
+def _narrow(g: FrozenGeometry, pairs: np.ndarray, wall_pairs: np.ndarray, walls: WallArrays,
+            sector: bool, compiled: bool = False) -> Crossings:
+    """Step 2: the binding crossing of every spike (compiled kernel or the numpy reference)."""
+    find = kernels.compiled_crossings if compiled else binding_crossings
+    return find(g, pairs, wall_pairs, walls.p0, walls.p1, sector=sector)
+
+
+def _crossings(g: FrozenGeometry, bp: BroadPhase, walls: WallArrays, sector: bool,
+               compiled: bool = False) -> tuple[np.ndarray, np.ndarray, Crossings]:
+    """Steps 1-2: pairs, wall pairs and crossings."""
+    pairs, wall_pairs = _broad(g, bp, walls, compiled)
+    return pairs, wall_pairs, _narrow(g, pairs, wall_pairs, walls, sector, compiled)
 
 
 class Simulation:
@@ -178,9 +189,13 @@ class Simulation:
     def geometry(self) -> FrozenGeometry:
         """The frozen geometry the next step will read."""
         s = self.state
+        trig = self.__dict__.get("_angle_trig")
+        if trig is None or trig[0] is not s.angle:
+            trig = (s.angle, np.cos(s.angle), np.sin(s.angle))
+            self.__dict__["_angle_trig"] = trig
         make = kernels.compiled_geometry if self.compiled else frozen_geometry
         return make(s.center, s.rotation, s.first, s.owner, s.angle, s.sector_key,
-                    s.next_spike, s.ref_length, s.plastic_strain, s.length)
+                    s.next_spike, s.ref_length, s.plastic_strain, s.length, angle_trig=trig[1:])
 
     def detect(self) -> tuple[FrozenGeometry, np.ndarray, np.ndarray, Crossings]:
         """Steps 1-2 on the current state without changing it: geometry, pairs, crossings."""
@@ -213,6 +228,18 @@ class Simulation:
             old = {**grp.extra, "plastic_strain": old_eps_p[idx]}
             strain = law_strain[idx]
             sig, new = grp.law.stress(strain, old, dt)
+            if type(idx) is slice and not grp.relaxes:
+                # Every spike in one law without relaxation: merge, clamp and sum in one compiled pass.
+                kernels.merge_law_result(active, np.asarray(sig, dtype=np.float64),
+                                         np.asarray(new["plastic_strain"], dtype=np.float64),
+                                         stress, s.plastic_strain)
+                merged = {k: np.where(active, new[k], old[k]) for k in old if k != "plastic_strain"}
+                grp.extra = merged
+                density = grp.law.stored_energy_density(strain, {**merged,
+                                                                 "plastic_strain": s.plastic_strain})
+                stored += kernels.masked_energy(active, np.asarray(density, dtype=np.float64),
+                                                s.cross_section, s.ref_length)
+                continue
             act = active[idx]
             base = old
             if grp.relaxes:

@@ -12,23 +12,47 @@ from __future__ import annotations
 import numba as nb
 import numpy as np
 
-from hedgehog.geometry.narrowphase import _ANGLE_PAD, _RADIUS_PAD, TWO_PI, Crossings
+from hedgehog.geometry.narrowphase import _RADIUS_PAD, TWO_PI, Crossings
 from hedgehog.geometry.polygon import FrozenGeometry
 
 _NEAR = 1e-12
+#: angular pad (rad) of the sector bounds: 10 times the error bound of :func:`_atan2`
+_FAST_PAD = 1e-4
 
 
 @nb.njit(cache=True, inline="always")
-def _upper(angle: np.ndarray, lo: int, hi: int, x: float) -> int:
-    """Number of ``angle[lo:hi]`` (sorted) that are ``<= x``: ``searchsorted(side='right')``."""
-    a, b = lo, hi
-    while a < b:
-        m = (a + b) >> 1
-        if angle[m] <= x:
-            a = m + 1
-        else:
-            b = m
-    return a - lo
+def _angle(y: float, x: float) -> float:
+    """Polar angle of ``(x, y)`` in ``[0, 2 pi)`` to within 1e-5 rad (Abramowitz and Stegun 4.4.49).
+
+    Only for the conservative sector bounds (padded by ``_FAST_PAD``), never for a result.
+    """
+    ax = abs(x)
+    ay = abs(y)
+    big = max(ax, ay)
+    t = min(ax, ay) / big if big > 0.0 else 0.0
+    t2 = t * t
+    r = t * (0.9998660 + t2 * (-0.3302995 + t2 * (0.1801410 + t2 * (-0.0851330 + t2 * 0.0208351))))
+    r = 0.5 * np.pi - r if ay > ax else r
+    r = np.pi - r if x < 0.0 else r
+    r = TWO_PI - r if y < 0.0 else r
+    return r if r < TWO_PI else 0.0
+
+
+@nb.njit(cache=True, inline="always")
+def _sector(angle: np.ndarray, fb: int, nb_: int, x: float) -> int:
+    """Local index ``j`` of the edge whose cone ``[alpha_j, alpha_{j+1})`` holds angle ``x``.
+
+    ``searchsorted(alpha, x, 'right') - 1``, cyclic (``n - 1`` below ``alpha_0``); starts from the
+    guess of evenly spaced spikes and walks, one or two steps for the usual particles.
+    """
+    j = int(x * nb_ / TWO_PI)
+    if j >= nb_:
+        j = nb_ - 1
+    while j >= 0 and angle[fb + j] > x:
+        j -= 1
+    while j + 1 < nb_ and angle[fb + j + 1] <= x:
+        j += 1
+    return j if j >= 0 else nb_ - 1
 
 
 @nb.njit(cache=True, inline="always")
@@ -44,7 +68,8 @@ def _better(d: float, is_wall: int, other: int, best_d: float, best_wall: int, b
 
 
 @nb.njit(cache=True)
-def _narrow(center: np.ndarray, rotation: np.ndarray, first: np.ndarray, owner: np.ndarray,
+def _narrow(center: np.ndarray, cos_rotation: np.ndarray, sin_rotation: np.ndarray, first: np.ndarray,
+            owner: np.ndarray,
             angle: np.ndarray, direction: np.ndarray, probe: np.ndarray, tip: np.ndarray,
             next_spike: np.ndarray, radius: np.ndarray, pairs: np.ndarray, wall_pairs: np.ndarray,
             wall_p0: np.ndarray, wall_p1: np.ndarray, sector: bool
@@ -73,7 +98,8 @@ def _narrow(center: np.ndarray, rotation: np.ndarray, first: np.ndarray, owner: 
         c0 = ww - rb * rb
         fb = first[b]
         nbe = first[b + 1] - fb
-        rot_b = rotation[b]
+        cb_c = cos_rotation[b]
+        cb_s = sin_rotation[b]
         for i in range(first[a], first[a + 1]):
             ux = direction[i, 0]
             uy = direction[i, 1]
@@ -96,18 +122,23 @@ def _narrow(center: np.ndarray, rotation: np.ndarray, first: np.ndarray, owner: 
                 else:
                     v1x = cax + t_out * ux - cbx
                     v1y = cay + t_out * uy - cby
-                    ang0 = np.arctan2(v0y, v0x)
-                    dtheta = np.arctan2(v0x * v1y - v0y * v1x, v0x * v1x + v0y * v1y)
-                    lo = (ang0 + min(dtheta, 0.0) - rot_b - _ANGLE_PAD) % TWO_PI
-                    hi = lo + (abs(dtheta) + 2.0 * _ANGLE_PAD)
+                    # Both ends in b's frame; the chord runs counter-clockwise from lo to hi.
+                    x0 = cb_c * v0x + cb_s * v0y
+                    y0 = cb_c * v0y - cb_s * v0x
+                    x1 = cb_c * v1x + cb_s * v1y
+                    y1 = cb_c * v1y - cb_s * v1x
+                    a0 = _angle(y0, x0)
+                    a1 = _angle(y1, x1)
+                    if x0 * y1 - y0 * x1 < 0.0:
+                        a0, a1 = a1, a0
+                    lo = a0 - _FAST_PAD
+                    if lo < 0.0:
+                        lo += TWO_PI
+                    hi = a1 + _FAST_PAD
                     if hi >= TWO_PI:
                         hi -= TWO_PI
-                    j_lo = _upper(angle, fb, fb + nbe, lo) - 1
-                    if j_lo < 0:
-                        j_lo = nbe - 1
-                    j_hi = _upper(angle, fb, fb + nbe, hi) - 1
-                    if j_hi < 0:
-                        j_hi = nbe - 1
+                    j_lo = _sector(angle, fb, nbe, lo)
+                    j_hi = _sector(angle, fb, nbe, hi)
                     count = (j_hi - j_lo) % nbe + 1
             else:
                 j_lo = 0
@@ -197,8 +228,10 @@ def compiled_crossings(g: FrozenGeometry, pairs: np.ndarray, wall_pairs: np.ndar
     """
     pairs = np.ascontiguousarray(pairs, dtype=np.int64).reshape(-1, 2)
     wall_pairs = np.ascontiguousarray(wall_pairs, dtype=np.int64).reshape(-1, 2)
+    cr = g.cos_rotation if g.cos_rotation is not None else np.cos(g.rotation)
+    sr = g.sin_rotation if g.sin_rotation is not None else np.sin(g.rotation)
     dist, partner, wall, point, n_tests = _narrow(
-        g.center, g.rotation, g.first, g.owner, g.angle, g.direction, g.probe_length, g.tip,
+        g.center, cr, sr, g.first, g.owner, g.angle, g.direction, g.probe_length, g.tip,
         g.next_spike, g.radius, pairs, wall_pairs, np.ascontiguousarray(wall_p0, dtype=float).reshape(-1, 2),
         np.ascontiguousarray(wall_p1, dtype=float).reshape(-1, 2), bool(sector))
     return Crossings(distance=dist, partner=partner, wall=wall, point=point, n_tests=int(n_tests))
@@ -206,55 +239,56 @@ def compiled_crossings(g: FrozenGeometry, pairs: np.ndarray, wall_pairs: np.ndar
 
 # -- frozen geometry (MODEL.md section 1) -----------------------------------------------------
 @nb.njit(cache=True)
-def _spike_angles(rotation: np.ndarray, owner: np.ndarray, angle: np.ndarray) -> np.ndarray:
-    out = np.empty(angle.shape[0])
-    for i in range(angle.shape[0]):
-        out[i] = rotation[owner[i]] + angle[i]
-    return out
-
-
-@nb.njit(cache=True)
-def _probe_tip_radius(center: np.ndarray, first: np.ndarray, direction: np.ndarray,
-                      ref_length: np.ndarray, plastic_strain: np.ndarray, length: np.ndarray
-                      ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+def _geometry(center: np.ndarray, first: np.ndarray, cos_rotation: np.ndarray, sin_rotation: np.ndarray,
+              cos_angle: np.ndarray, sin_angle: np.ndarray, ref_length: np.ndarray,
+              plastic_strain: np.ndarray, length: np.ndarray
+              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     n = first.shape[0] - 1
-    probe = np.empty(ref_length.shape[0])
-    tip = np.empty((ref_length.shape[0], 2))
+    s = ref_length.shape[0]
+    direction = np.empty((s, 2))
+    probe = np.empty(s)
+    tip = np.empty((s, 2))
     radius = np.empty(n)
     for p in range(n):
         cx = center[p, 0]
         cy = center[p, 1]
+        c = cos_rotation[p]
+        sn = sin_rotation[p]
         r = -np.inf
         for i in range(first[p], first[p + 1]):
+            ux = c * cos_angle[i] - sn * sin_angle[i]
+            uy = sn * cos_angle[i] + c * sin_angle[i]
+            direction[i, 0] = ux
+            direction[i, 1] = uy
             ln = ref_length[i]
             free = ln * (1.0 - plastic_strain[i])
             pl = ln if ln >= free else free
             probe[i] = pl
             if pl > r:
                 r = pl
-            tip[i, 0] = cx + length[i] * direction[i, 0]
-            tip[i, 1] = cy + length[i] * direction[i, 1]
+            tip[i, 0] = cx + length[i] * ux
+            tip[i, 1] = cy + length[i] * uy
         radius[p] = r
-    return probe, tip, radius
+    return direction, probe, tip, radius
 
 
 def compiled_geometry(center: np.ndarray, rotation: np.ndarray, first: np.ndarray, owner: np.ndarray,
                       angle: np.ndarray, sector_key: np.ndarray, next_spike: np.ndarray,
                       ref_length: np.ndarray, plastic_strain: np.ndarray,
-                      length: np.ndarray) -> FrozenGeometry:
-    """:func:`~hedgehog.geometry.polygon.frozen_geometry`, compiled; ``cos``/``sin`` stay numpy's.
+                      length: np.ndarray, angle_trig: tuple[np.ndarray, np.ndarray] | None = None
+                      ) -> FrozenGeometry:
+    """:func:`~hedgehog.geometry.polygon.frozen_geometry` in one compiled pass over the spikes.
 
-    The one pass over the spikes gives the same arrays bit for bit (same operations in the
-    same order, the same numpy trigonometric functions).
+    Same operations in the same order and numpy's ``cos``/``sin`` of the rotations, so the arrays
+    are equal bit for bit.
     """
-    theta = _spike_angles(rotation, owner, angle)
-    direction = np.empty((len(angle), 2))
-    np.cos(theta, out=direction[:, 0])
-    np.sin(theta, out=direction[:, 1])
-    probe, tip, radius = _probe_tip_radius(center, first, direction, ref_length, plastic_strain, length)
+    ca, sa = angle_trig if angle_trig is not None else (np.cos(angle), np.sin(angle))
+    cr, sr = np.cos(rotation), np.sin(rotation)
+    direction, probe, tip, radius = _geometry(center, first, cr, sr, ca, sa, ref_length, plastic_strain,
+                                              length)
     return FrozenGeometry(center=center, rotation=rotation, first=first, owner=owner, angle=angle,
                           sector_key=sector_key, direction=direction, probe_length=probe, tip=tip,
-                          next_spike=next_spike, radius=radius)
+                          next_spike=next_spike, radius=radius, cos_rotation=cr, sin_rotation=sr)
 
 
 # -- broad phase for small N: the NSquared pair set and the default wall test ---------------------
@@ -341,6 +375,29 @@ def spike_strains(distance: np.ndarray, ref_length: np.ndarray, plastic_strain: 
         active[i] = False
         law_strain[i] = ep
     return law_strain, active, free
+
+
+@nb.njit(cache=True)
+def merge_law_result(active: np.ndarray, sig: np.ndarray, new_plastic_strain: np.ndarray,
+                     stress: np.ndarray, plastic_strain: np.ndarray) -> None:
+    """In place: ``stress = sig`` and ``plastic_strain = new`` where indented; 0 and unchanged elsewhere."""
+    for i in range(active.shape[0]):
+        if active[i]:
+            stress[i] = sig[i]
+            plastic_strain[i] = new_plastic_strain[i]
+        else:
+            stress[i] = 0.0
+
+
+@nb.njit(cache=True)
+def masked_energy(active: np.ndarray, density: np.ndarray, cross_section: np.ndarray,
+                  ref_length: np.ndarray) -> float:
+    """Stored elastic energy ``sum density A L`` over the indented spikes (J per unit depth)."""
+    total = 0.0
+    for i in range(active.shape[0]):
+        if active[i]:
+            total += density[i] * cross_section[i] * ref_length[i]
+    return total
 
 
 @nb.njit(cache=True)

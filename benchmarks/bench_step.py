@@ -1,0 +1,279 @@
+"""Time the hedgehog step on dense dies: throughput, tests, memory and where the time goes.
+
+    python benchmarks/bench_step.py            # full table: N in {15, 1e3, 1e4, 1e5} x spikes {16, 32}
+    python benchmarks/bench_step.py --quick    # N in {15, 1e3, 1e4}, fewer steps
+
+Dense states come from ``benchmarks/dense.py`` (built once, cached in ``benchmarks/.cache/``).
+Every configuration runs in its own subprocess pinned to one thread (``NUMBA_NUM_THREADS``,
+``OMP_NUM_THREADS`` etc. = 1), so its peak resident memory (``ru_maxrss``) is its own. Each
+subprocess (1) builds the simulation (CellList broad phase, NSquared for N = 15; the punch keeps
+compacting, background ``"die"``), (2) warms up, (3) times ``Simulation.step`` for the throughput,
+then (4) times the same number of steps phase by phase by calling the step's pieces in order
+(:func:`timed_step`) and (5) times one VTK frame (``hedgehog.io.vtk.write_frame``), charged as a
+frame every 100 steps. Also timed: the 15-particle proof of concept (16,277 steps, background
+``"none"``, no output), end to end in a fresh process. The table is printed and written to
+``benchmarks/results/step.md`` and ``step.csv``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import csv
+import json
+import math
+import os
+import subprocess
+import sys
+import tempfile
+import time
+from pathlib import Path
+
+HERE = Path(__file__).resolve().parent
+ONE_THREAD = {k: "1" for k in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS",
+                                "MKL_NUM_THREADS", "NUMEXPR_NUM_THREADS")}
+PHASES = ("geometry", "broad", "narrow", "laws", "constraint", "forces", "integration", "output")
+POC_STEPS = 16_277
+
+
+def timed_step(sim, clock: dict[str, float]) -> None:  # noqa: ANN001 - benchmark helper
+    """One step exactly as ``Simulation.step`` does it, adding each phase's seconds to ``clock``."""
+    from hedgehog import simulation as simmod
+
+    t = time.perf_counter
+    t0 = t()
+    g = sim.geometry()
+    t1 = t()
+    pairs, wall_pairs = simmod._broad(g, sim.broad_phase, sim.walls, sim.compiled)
+    t2 = t()
+    cr = simmod._narrow(g, pairs, wall_pairs, sim.walls, sim.sector_pruning, sim.compiled)
+    t3 = t()
+    data = sim._update_spikes(cr)
+    data.geometry, data.pairs, data.wall_pairs = g, pairs, wall_pairs
+    t4 = t()
+    sim.constraint.apply(sim, data)
+    t5 = t()
+    force, moment = sim._assemble(g, data)
+    t6 = t()
+    s = sim.state
+    s.center, s.rotation = sim.integrator.advance(s.center, s.rotation, force, moment, sim.walls)
+    sim.walls.move(sim.dt)
+    s.time += sim.dt
+    s.timestep += 1
+    sim.last = data
+    sim.last_force, sim.last_moment = force, moment
+    t7 = t()
+    for name, dt in zip(PHASES, (t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4, t6 - t5, t7 - t6),
+                        strict=False):
+        clock[name] = clock.get(name, 0.0) + dt
+
+
+def _peak_rss_mib() -> float:
+    import resource
+
+    return resource.getrusage(resource.RUSAGE_SELF).ru_maxrss / 1024.0
+
+
+def run_case(n: int, spikes: int, steps: int, packing: float, narrow_phase: str) -> dict:
+    """Measure one configuration in this process (called in a subprocess by :func:`main`)."""
+    import numpy as np
+
+    sys.path.insert(0, str(HERE))
+    import dense
+    from hedgehog.io.vtk import write_frame
+
+    st = dense.dense_state(n, spikes, packing=packing)
+    v = dense.STRAIN_PER_STEP * float(st.die[1]) / dense.DT
+    sim = dense.simulation(dense.particles(st, spikes), (float(st.die[0]), float(st.die[1])),
+                           punch_velocity=v, narrow_phase=narrow_phase)
+    warm = max(2, min(20, steps // 5))
+    sim.run(warm)
+    tests = []
+    crossing = []
+    active = []
+    t0, c0 = time.perf_counter(), time.process_time()
+    for _ in range(steps):
+        d = sim.step()
+        tests.append(d.crossings.n_tests)
+    wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    crossing.append(float(np.isfinite(sim.last.crossings.distance).mean()))
+    active.append(float(sim.last.active.mean()))
+    loaded = np.bincount(sim.state.owner, weights=sim.state.force > 0, minlength=n) > 0
+    clock: dict[str, float] = {}
+    t1 = time.perf_counter()
+    for _ in range(steps):
+        timed_step(sim, clock)
+    phased = time.perf_counter() - t1
+    with tempfile.TemporaryDirectory() as tmp:
+        write_frame(Path(tmp) / "warm.vtu", sim)
+        tf = time.perf_counter()
+        write_frame(Path(tmp) / "frame.vtu", sim)
+        frame = time.perf_counter() - tf
+    per_step = wall / steps
+    clock["output"] = frame / 100.0 * steps
+    total = sum(clock.values())
+    return {
+        "N": n, "spikes": spikes, "steps": steps, "narrow_phase": narrow_phase,
+        "packing": round(float(st.packing), 3),
+        "steps_per_s": 1.0 / per_step, "particle_steps_per_s": n / per_step,
+        "cpu_particle_steps_per_s": n * steps / cpu,
+        "us_per_particle_step": 1e6 * per_step / n,
+        "tests_per_step": float(np.mean(tests)), "tests_per_spike": float(np.mean(tests)) / (n * spikes),
+        "crossing_frac": crossing[0], "active_frac": active[0],
+        "particles_loaded": float(loaded.mean()),
+        "peak_rss_mib": _peak_rss_mib(), "phased_vs_step": phased / wall,
+        "frame_s": frame,
+        **{f"share_{k}": clock.get(k, 0.0) / total for k in PHASES},
+    }
+
+
+def run_poc(narrow_phase: str) -> dict:
+    """The 15-particle proof of concept: build and run 16,277 steps, no output (in this process)."""
+    import numpy as np
+
+    import hedgehog as hh
+
+    t0 = time.perf_counter()
+    rng = np.random.default_rng(2011)
+    law = hh.Prandtl(E=1.0, yield_stress=0.02)
+    b = (hh.SimulationBuilder().spike_law(law).narrow_phase(narrow_phase)
+         .add_die(hh.Die(8.7, 10.5, punch_velocity=5.0 / (POC_STEPS * 0.08), overhang=0.5))
+         .integrator("overdamped_euler", dt=0.08, translational_resistance=1.0,
+                     rotational_resistance=1.0, background="none"))
+    k = 0
+    for r in range(4):
+        for c in range(4):
+            if k == 15:
+                break
+            center = (1.2 + 2.1 * c + rng.uniform(-0.1, 0.1), 1.2 + 2.6 * r + rng.uniform(-0.1, 0.1))
+            b.add_particle(hh.Particle.random_star(16, 0.9, center, law, seed=rng))
+            k += 1
+    sim = b.build()
+    t1 = time.perf_counter()
+    sim.run(POC_STEPS)
+    t2 = time.perf_counter()
+    bottom = sim.wall_force[sim.walls.index("bottom")]
+    return {"build_s": t1 - t0, "run_s": t2 - t1, "total_s": t2 - t0,
+            "us_per_step": 1e6 * (t2 - t1) / POC_STEPS,
+            "area_ratio": float(sim.area.sum() / sim.initial_area.sum()),
+            "bottom_force_y": float(bottom[1]), "plastic_work": float(sim.state.plastic_work)}
+
+
+def _subprocess(args: list[str]) -> dict:
+    env = {**os.environ, **ONE_THREAD}
+    t0 = time.perf_counter()
+    out = subprocess.run([sys.executable, __file__, *args], env=env, capture_output=True, text=True,
+                         check=False)
+    if out.returncode != 0:
+        raise RuntimeError(f"benchmark case {args} failed:\n{out.stderr}")
+    res = json.loads(out.stdout.strip().splitlines()[-1])
+    res["process_s"] = time.perf_counter() - t0
+    return res
+
+
+def _commit() -> str:
+    try:
+        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=HERE, capture_output=True,
+                              text=True, check=True).stdout.strip()
+    except (OSError, subprocess.CalledProcessError):
+        return "unknown"
+
+
+def _cpu_model() -> str:
+    try:
+        for line in subprocess.run(["lscpu"], capture_output=True, text=True, check=True).stdout.splitlines():
+            if line.startswith("Model name"):
+                return line.split(":", 1)[1].strip()
+    except (OSError, subprocess.CalledProcessError):
+        pass
+    return "unknown"
+
+
+def _markdown(rows: list[dict], poc: list[dict], meta: dict) -> str:
+    head = ("| N | spikes | steps/s | particle-steps/s | us/particle-step | tests/step | tests/spike "
+            "| crossing % | loaded particles % | peak RSS MiB | "
+            + " | ".join(f"{p} %" for p in PHASES) + " |")
+    sep = "|" + "---|" * (11 + len(PHASES))
+    lines = [f"Commit `{meta['commit']}`, {meta['cpu']}, {meta['date']}, one thread, "
+             f"narrow phase `{meta['narrow_phase']}`, relative density {meta['packing']}, "
+             f"load average at start {meta['load']}.", "", head, sep]
+    for r in rows:
+        lines.append(
+            f"| {r['N']:,} | {r['spikes']} | {r['steps_per_s']:.4g} | {r['particle_steps_per_s']:.3g} | "
+            f"{r['us_per_particle_step']:.3g} | {r['tests_per_step']:.4g} | {r['tests_per_spike']:.3g} | "
+            f"{100 * r['crossing_frac']:.0f} | {100 * r['particles_loaded']:.0f} | {r['peak_rss_mib']:.0f} | "
+            + " | ".join(f"{100 * r['share_' + p]:.1f}" for p in PHASES) + " |")
+    by = {(r["N"], r["spikes"]): r for r in rows}
+    ratios = []
+    for sp in (16, 32):
+        if (100_000, sp) in by and (1000, sp) in by:
+            q = by[(100_000, sp)]["us_per_particle_step"] / by[(1000, sp)]["us_per_particle_step"]
+            ratios.append(f"time per particle-step, N = 1e5 over N = 1e3, {sp} spikes: {q:.2f}")
+        if (10_000, sp) in by and (1000, sp) in by:
+            q = by[(10_000, sp)]["us_per_particle_step"] / by[(1000, sp)]["us_per_particle_step"]
+            ratios.append(f"time per particle-step, N = 1e4 over N = 1e3, {sp} spikes: {q:.2f}")
+    if (10_000, 16) in by and (10_000, 32) in by:
+        q = by[(10_000, 16)]["particle_steps_per_s"] / by[(10_000, 32)]["particle_steps_per_s"]
+        ratios.append(f"throughput at N = 1e4, 16 spikes over 32 spikes: {q:.2f}")
+    lines += [""] + [f"- {x}" for x in ratios]
+    for p in poc:
+        lines.append(f"- proof of concept (15 particles, 16 spikes, {POC_STEPS:,} steps, `{p['mode']}`): "
+                     f"run {p['run_s']:.2f} s ({p['us_per_step']:.0f} us/step), build {p['build_s']:.2f} s, "
+                     f"whole process incl. imports {p['process_s']:.2f} s")
+    return "\n".join(lines) + "\n"
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    ap.add_argument("--quick", action="store_true", help="N up to 1e4 and fewer steps")
+    ap.add_argument("--packing", type=float, default=0.85, help="relative density of the dense states")
+    ap.add_argument("--narrow-phase", default="numba", choices=("numba", "numpy"))
+    ap.add_argument("--sizes", type=str, default=None, help="comma-separated N (overrides the default)")
+    ap.add_argument("--spikes", type=str, default="16,32")
+    ap.add_argument("--out", type=Path, default=HERE / "results")
+    ap.add_argument("--case", nargs=2, type=int, metavar=("N", "SPIKES"), help=argparse.SUPPRESS)
+    ap.add_argument("--steps", type=int, default=None, help=argparse.SUPPRESS)
+    ap.add_argument("--poc", action="store_true", help=argparse.SUPPRESS)
+    a = ap.parse_args()
+    if a.case:
+        print(json.dumps(run_case(a.case[0], a.case[1], a.steps, a.packing, a.narrow_phase)))
+        return
+    if a.poc:
+        print(json.dumps(run_poc(a.narrow_phase)))
+        return
+    sizes = ([int(float(x)) for x in a.sizes.split(",")] if a.sizes
+             else [15, 1000, 10_000] + ([] if a.quick else [100_000]))
+    spikes = [int(x) for x in a.spikes.split(",")]
+    budget = 2e5 if a.quick else 1e6  # particle-steps per timed pass
+    rows = []
+    poc = []
+    meta = {"commit": _commit(), "cpu": _cpu_model(), "narrow_phase": a.narrow_phase, "packing": a.packing,
+            "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
+            "load": " ".join(f"{x:.1f}" for x in os.getloadavg())}
+    print(f"# {meta}", file=sys.stderr)
+    p = _subprocess(["--poc", "--narrow-phase", a.narrow_phase])
+    p["mode"] = a.narrow_phase
+    poc.append(p)
+    print(f"proof of concept: {p}", file=sys.stderr)
+    for n in sizes:
+        for sp in spikes:
+            steps = int(min(2000, max(5, math.ceil(budget / n))))
+            subprocess.run([sys.executable, str(HERE / "dense.py"), str(n), str(sp), "--packing",
+                            str(a.packing)], env={**os.environ, **ONE_THREAD}, check=True,
+                           capture_output=True)
+            r = _subprocess(["--case", str(n), str(sp), "--steps", str(steps), "--packing", str(a.packing),
+                             "--narrow-phase", a.narrow_phase])
+            rows.append(r)
+            print(f"N={n} spikes={sp}: {r['particle_steps_per_s']:.3g} particle-steps/s, "
+                  f"{r['peak_rss_mib']:.0f} MiB", file=sys.stderr)
+    md = _markdown(rows, poc, meta)
+    print(md)
+    a.out.mkdir(parents=True, exist_ok=True)
+    (a.out / "step.md").write_text(md)
+    with open(a.out / "step.csv", "w", newline="") as fh:
+        w = csv.DictWriter(fh, fieldnames=list(rows[0]))
+        w.writeheader()
+        w.writerows(rows)
+
+
+if __name__ == "__main__":
+    main()
