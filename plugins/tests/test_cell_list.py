@@ -124,6 +124,12 @@ def test_registered_name_and_validation() -> None:
     c = np.array([[0.0, 0.0], [1.0, np.nan]])
     with pytest.raises(SimulationError, match="particle 1"):
         CellList().particle_pairs(c, np.ones(2))
+    c, r = uniform(50, np.random.default_rng(7))
+    cl = CellList()
+    cl.particle_pairs(c, r)
+    r[7] = np.inf
+    with pytest.raises(SimulationError, match="particle 7"):
+        cl.particle_pairs(c, r)
 
 
 # -- the kit must catch broken broad phases -----------------------------------------------
