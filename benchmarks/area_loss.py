@@ -219,16 +219,18 @@ def _smooth(y: np.ndarray, w: int) -> np.ndarray:
 def figures(case: str, results: dict[str, dict[str, Any]]) -> None:
     FIGURES.mkdir(parents=True, exist_ok=True)
     colors = {"none": "k", "plastic": "tab:blue", "plastic_current": "tab:green", "pressure": "tab:red"}
+    width = {"plastic_current": 3.5}
     fig, ax = plt.subplots(1, 2, figsize=(10, 4), sharex=True)
     for name, res in results.items():
         r = res["record"]
-        t = np.array(r["t"]) * 1e3
-        ax[0].plot(t, r["total"], color=colors[name], label=f"{name}: current area")
-        ax[0].plot(t, r["total_free"], color=colors[name], ls="--", label=f"{name}: stress-free area")
-        ax[1].plot(t, r["worst"], color=colors[name], label=name)
-    ax[0].set(xlabel="time (ms)", ylabel="total particle area / initial",
+        t = np.array(r["t"])
+        lw = width.get(name, 1.5)
+        ax[0].plot(t, r["total"], color=colors[name], lw=lw, label=f"{name}: current area")
+        ax[0].plot(t, r["total_free"], color=colors[name], lw=lw, ls="--", label=f"{name}: stress-free area")
+        ax[1].plot(t, r["worst"], color=colors[name], lw=lw, label=name)
+    ax[0].set(xlabel="time (s)", ylabel="total particle area / initial",
               title=f"Fig. 6, {results['none']['summary']['n_particles']} particles")
-    ax[1].set(xlabel="time (ms)", ylabel="smallest particle area / its initial")
+    ax[1].set(xlabel="time (s)", ylabel="smallest particle area / its initial")
     ax[0].legend(fontsize=7)
     ax[1].legend(fontsize=8)
     fig.tight_layout()
@@ -237,8 +239,9 @@ def figures(case: str, results: dict[str, dict[str, Any]]) -> None:
     fig, ax = plt.subplots(figsize=(5.5, 4))
     for name, res in results.items():
         r = res["record"]
-        ax.plot(r["density"], _smooth(np.array(r["stress"]), 5) / 1e6, color=colors[name], label=name)
-    ax.set(xlabel="relative density (particle area / die area)", ylabel="axial stress on punch (MPa)",
+        ax.plot(r["density"], _smooth(np.array(r["stress"]), 5), color=colors[name], lw=width.get(name, 1.5),
+                label=name)
+    ax.set(xlabel="relative density (particle area / die area)", ylabel="axial stress on punch (Pa)",
            title=f"Compaction, {results['none']['summary']['n_particles']} particles")
     ax.legend()
     fig.tight_layout()
