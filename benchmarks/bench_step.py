@@ -27,6 +27,10 @@ import sys
 import tempfile
 import time
 from pathlib import Path
+from typing import TYPE_CHECKING
+
+if TYPE_CHECKING:
+    from hedgehog.simulation import Simulation
 
 HERE = Path(__file__).resolve().parent
 ONE_THREAD = {k: "1" for k in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS",
@@ -35,7 +39,7 @@ PHASES = ("geometry", "broad", "narrow", "laws", "constraint", "forces", "integr
 POC_STEPS = 16_277
 
 
-def timed_step(sim, clock: dict[str, float]) -> None:  # noqa: ANN001 - benchmark helper
+def timed_step(sim: Simulation, clock: dict[str, float]) -> None:
     """One step exactly as ``Simulation.step`` does it, adding each phase's seconds to ``clock``."""
     from hedgehog import simulation as simmod
 
@@ -79,6 +83,7 @@ def run_case(n: int, spikes: int, steps: int, packing: float, narrow_phase: str)
 
     sys.path.insert(0, str(HERE))
     import dense
+
     from hedgehog.io.vtk import write_frame
 
     st = dense.dense_state(n, spikes, packing=packing)
@@ -148,18 +153,44 @@ def run_poc(narrow_phase: str) -> dict:
             b.add_particle(hh.Particle.random_star(16, 0.9, center, law, seed=rng))
             k += 1
     sim = b.build()
-    t1 = time.perf_counter()
+    t1, c1 = time.perf_counter(), time.process_time()
     sim.run(POC_STEPS)
-    t2 = time.perf_counter()
+    t2, c2 = time.perf_counter(), time.process_time()
     bottom = sim.wall_force[sim.walls.index("bottom")]
-    return {"build_s": t1 - t0, "run_s": t2 - t1, "total_s": t2 - t0,
+    return {"build_s": t1 - t0, "run_s": t2 - t1, "run_cpu_s": c2 - c1, "total_s": t2 - t0,
             "us_per_step": 1e6 * (t2 - t1) / POC_STEPS,
             "area_ratio": float(sim.area.sum() / sim.initial_area.sum()),
             "bottom_force_y": float(bottom[1]), "plastic_work": float(sim.state.plastic_work)}
 
 
-def _subprocess(args: list[str]) -> dict:
-    env = {**os.environ, **ONE_THREAD}
+def run_first_step() -> dict:
+    """Seconds for ``import hedgehog`` and for building and stepping a small die once (compiles or loads)."""
+    t0 = time.perf_counter()
+    import hedgehog as hh
+
+    t1 = time.perf_counter()
+    law = hh.Prandtl(E=1.0, yield_stress=0.02)
+    sim = (hh.SimulationBuilder().spike_law(law).add_die(hh.Die(6.0, 4.0, punch_velocity=0.01))
+           .integrator("overdamped_euler", dt=0.08, translational_resistance=1.0, rotational_resistance=1.0)
+           .add_particle(hh.Particle.regular(16, 1.0, (1.5, 1.5), law))
+           .add_particle(hh.Particle.regular(16, 1.0, (3.6, 1.5), law)).build())
+    sim.step()
+    t2 = time.perf_counter()
+    return {"import_s": t1 - t0, "first_step_s": t2 - t1}
+
+
+def compile_cost() -> dict:
+    """First-run cost of the compiled kernels: a fresh numba cache, then the warm cache."""
+    with tempfile.TemporaryDirectory() as cache:
+        env = {"NUMBA_CACHE_DIR": cache}
+        cold = _subprocess(["--first-step"], env)
+        warm = _subprocess(["--first-step"], env)
+    return {"cold_first_step_s": cold["first_step_s"], "warm_first_step_s": warm["first_step_s"],
+            "import_s": warm["import_s"]}
+
+
+def _subprocess(args: list[str], extra_env: dict[str, str] | None = None) -> dict:
+    env = {**os.environ, **ONE_THREAD, **(extra_env or {})}
     t0 = time.perf_counter()
     out = subprocess.run([sys.executable, __file__, *args], env=env, capture_output=True, text=True,
                          check=False)
@@ -214,6 +245,9 @@ def _markdown(rows: list[dict], poc: list[dict], meta: dict) -> str:
     if (10_000, 16) in by and (10_000, 32) in by:
         q = by[(10_000, 16)]["particle_steps_per_s"] / by[(10_000, 32)]["particle_steps_per_s"]
         ratios.append(f"throughput at N = 1e4, 16 spikes over 32 spikes: {q:.2f}")
+    ratios.append(f"first step in a fresh process: {meta['cold_first_step_s']:.1f} s with an empty numba "
+                  f"cache (compilation), {meta['warm_first_step_s']:.2f} s with the cache filled; "
+                  f"`import hedgehog` {meta['import_s']:.2f} s")
     lines += [""] + [f"- {x}" for x in ratios]
     for p in poc:
         lines.append(f"- proof of concept (15 particles, 16 spikes, {POC_STEPS:,} steps, `{p['mode']}`): "
@@ -233,12 +267,16 @@ def main() -> None:
     ap.add_argument("--case", nargs=2, type=int, metavar=("N", "SPIKES"), help=argparse.SUPPRESS)
     ap.add_argument("--steps", type=int, default=None, help=argparse.SUPPRESS)
     ap.add_argument("--poc", action="store_true", help=argparse.SUPPRESS)
+    ap.add_argument("--first-step", action="store_true", help=argparse.SUPPRESS)
     a = ap.parse_args()
     if a.case:
         print(json.dumps(run_case(a.case[0], a.case[1], a.steps, a.packing, a.narrow_phase)))
         return
     if a.poc:
         print(json.dumps(run_poc(a.narrow_phase)))
+        return
+    if a.first_step:
+        print(json.dumps(run_first_step()))
         return
     sizes = ([int(float(x)) for x in a.sizes.split(",")] if a.sizes
              else [15, 1000, 10_000] + ([] if a.quick else [100_000]))
@@ -250,6 +288,8 @@ def main() -> None:
             "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
             "load": " ".join(f"{x:.1f}" for x in os.getloadavg())}
     print(f"# {meta}", file=sys.stderr)
+    meta.update(compile_cost())
+    print(f"compile cost: {meta}", file=sys.stderr)
     p = _subprocess(["--poc", "--narrow-phase", a.narrow_phase])
     p["mode"] = a.narrow_phase
     poc.append(p)

@@ -186,19 +186,31 @@ class Simulation:
         """Whether the step runs the compiled kernels (``narrow_phase == "numba"``)."""
         return self.narrow_phase == "numba"
 
+    def _angle_trig(self) -> tuple[np.ndarray, np.ndarray]:
+        """``cos`` and ``sin`` of the reference angles, kept while ``state.angle`` is the same array."""
+        s = self.state
+        trig = self.__dict__.get("_angle_trig_cache")
+        if trig is None or trig[0] is not s.angle:
+            trig = (s.angle, np.cos(s.angle), np.sin(s.angle))
+            self.__dict__["_angle_trig_cache"] = trig
+        return trig[1], trig[2]
+
     def geometry(self) -> FrozenGeometry:
         """The frozen geometry the next step will read."""
         s = self.state
-        trig = self.__dict__.get("_angle_trig")
-        if trig is None or trig[0] is not s.angle:
-            trig = (s.angle, np.cos(s.angle), np.sin(s.angle))
-            self.__dict__["_angle_trig"] = trig
         make = kernels.compiled_geometry if self.compiled else frozen_geometry
         return make(s.center, s.rotation, s.first, s.owner, s.angle, s.sector_key,
-                    s.next_spike, s.ref_length, s.plastic_strain, s.length, angle_trig=trig[1:])
+                    s.next_spike, s.ref_length, s.plastic_strain, s.length, angle_trig=self._angle_trig())
 
     def detect(self) -> tuple[FrozenGeometry, np.ndarray, np.ndarray, Crossings]:
         """Steps 1-2 on the current state without changing it: geometry, pairs, crossings."""
+        bp = self.broad_phase
+        if self.compiled and type(bp) is NSquared and type(bp).wall_pairs is BroadPhase.wall_pairs:
+            s = self.state
+            return kernels.detect_all_pairs(s.center, s.rotation, s.first, s.owner, s.angle, s.sector_key,
+                                            s.next_spike, s.ref_length, s.plastic_strain, s.length,
+                                            self._angle_trig(), self.walls.p0, self.walls.p1,
+                                            self.sector_pruning)
         g = self.geometry()
         pairs, wall_pairs, cr = _crossings(g, self.broad_phase, self.walls, self.sector_pruning,
                                            self.compiled)

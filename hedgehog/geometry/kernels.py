@@ -218,6 +218,18 @@ def _narrow(center: np.ndarray, cos_rotation: np.ndarray, sin_rotation: np.ndarr
     return dist, partner, wall, point, n_tests
 
 
+def _index_rows(a: np.ndarray) -> np.ndarray:
+    if type(a) is np.ndarray and a.dtype == np.int64 and a.ndim == 2 and a.flags.c_contiguous:
+        return a
+    return np.ascontiguousarray(a, dtype=np.int64).reshape(-1, 2)
+
+
+def _point_rows(a: np.ndarray) -> np.ndarray:
+    if type(a) is np.ndarray and a.dtype == np.float64 and a.ndim == 2 and a.flags.c_contiguous:
+        return a
+    return np.ascontiguousarray(a, dtype=np.float64).reshape(-1, 2)
+
+
 def compiled_crossings(g: FrozenGeometry, pairs: np.ndarray, wall_pairs: np.ndarray,
                        wall_p0: np.ndarray, wall_p1: np.ndarray, *, sector: bool = True) -> Crossings:
     """Binding crossing of every spike, compiled; same contract and result as ``binding_crossings``.
@@ -226,14 +238,13 @@ def compiled_crossings(g: FrozenGeometry, pairs: np.ndarray, wall_pairs: np.ndar
     angular sector that the spike's chord through the enveloping circle subtends at the
     partner's centre (MODEL.md section 2, step 2; the pruning never changes the result).
     """
-    pairs = np.ascontiguousarray(pairs, dtype=np.int64).reshape(-1, 2)
-    wall_pairs = np.ascontiguousarray(wall_pairs, dtype=np.int64).reshape(-1, 2)
+    pairs = _index_rows(pairs)
+    wall_pairs = _index_rows(wall_pairs)
     cr = g.cos_rotation if g.cos_rotation is not None else np.cos(g.rotation)
     sr = g.sin_rotation if g.sin_rotation is not None else np.sin(g.rotation)
     dist, partner, wall, point, n_tests = _narrow(
         g.center, cr, sr, g.first, g.owner, g.angle, g.direction, g.probe_length, g.tip,
-        g.next_spike, g.radius, pairs, wall_pairs, np.ascontiguousarray(wall_p0, dtype=float).reshape(-1, 2),
-        np.ascontiguousarray(wall_p1, dtype=float).reshape(-1, 2), bool(sector))
+        g.next_spike, g.radius, pairs, wall_pairs, _point_rows(wall_p0), _point_rows(wall_p1), bool(sector))
     return Crossings(distance=dist, partner=partner, wall=wall, point=point, n_tests=int(n_tests))
 
 
@@ -473,3 +484,41 @@ def assemble(owner: np.ndarray, first: np.ndarray, direction: np.ndarray, f: np.
         force[p, 1] = -own[p, 1] + recv[p, 1] + extra_force[p, 1]
         moment[p] = moment[p] + extra_moment[p]
     return force, moment, wall_force, s_partner, s_wall, contact
+
+
+# -- small N: the whole detection (geometry, NSquared, default wall test, narrow phase) in one call --
+@nb.njit(cache=True)
+def _detect_all_pairs(center: np.ndarray, cos_rotation: np.ndarray, sin_rotation: np.ndarray,
+                      first: np.ndarray, owner: np.ndarray, angle: np.ndarray, cos_angle: np.ndarray,
+                      sin_angle: np.ndarray, ref_length: np.ndarray, plastic_strain: np.ndarray,
+                      length: np.ndarray, next_spike: np.ndarray, wall_p0: np.ndarray,
+                      wall_p1: np.ndarray, sector: bool) -> tuple:
+    direction, probe, tip, radius = _geometry(center, first, cos_rotation, sin_rotation, cos_angle,
+                                              sin_angle, ref_length, plastic_strain, length)
+    pairs = all_pairs(center, radius)
+    walls = wall_pairs(center, radius, wall_p0, wall_p1)
+    dist, partner, wall, point, n_tests = _narrow(center, cos_rotation, sin_rotation, first, owner, angle,
+                                                  direction, probe, tip, next_spike, radius, pairs, walls,
+                                                  wall_p0, wall_p1, sector)
+    return direction, probe, tip, radius, pairs, walls, dist, partner, wall, point, n_tests
+
+
+def detect_all_pairs(center: np.ndarray, rotation: np.ndarray, first: np.ndarray, owner: np.ndarray,
+                     angle: np.ndarray, sector_key: np.ndarray, next_spike: np.ndarray,
+                     ref_length: np.ndarray, plastic_strain: np.ndarray, length: np.ndarray,
+                     angle_trig: tuple[np.ndarray, np.ndarray], wall_p0: np.ndarray, wall_p1: np.ndarray,
+                     sector: bool) -> tuple[FrozenGeometry, np.ndarray, np.ndarray, Crossings]:
+    """Steps 1-2 with the NSquared broad phase and the default wall test, in one compiled call.
+
+    The same arrays as :func:`compiled_geometry`, :func:`all_pairs`, :func:`wall_pairs` and
+    :func:`compiled_crossings` in turn; one call saves their per-call overhead at small N.
+    """
+    cr, sr = np.cos(rotation), np.sin(rotation)
+    (direction, probe, tip, radius, pairs, walls, dist, partner, wall, point, n_tests) = _detect_all_pairs(
+        center, cr, sr, first, owner, angle, angle_trig[0], angle_trig[1], ref_length, plastic_strain,
+        length, next_spike, _point_rows(wall_p0), _point_rows(wall_p1), bool(sector))
+    g = FrozenGeometry(center=center, rotation=rotation, first=first, owner=owner, angle=angle,
+                       sector_key=sector_key, direction=direction, probe_length=probe, tip=tip,
+                       next_spike=next_spike, radius=radius, cos_rotation=cr, sin_rotation=sr)
+    return g, pairs, walls, Crossings(distance=dist, partner=partner, wall=wall, point=point,
+                                      n_tests=int(n_tests))
