@@ -237,8 +237,10 @@ class StageConfig:
     ``until_density`` or the punch force reaches ``until_force`` (N/m), whichever first.
     ``hold``: punch at rest for ``steps`` steps or ``duration`` s. ``unload``: punch moves up at
     ``velocity`` until the punch force stays below ``force_fraction`` times its value at the
-    start of the stage for ``settle_steps`` consecutive steps. Every stage ends after at most
-    ``max_steps`` steps.
+    start of the stage for ``settle_steps`` consecutive steps; with ``background = "none"``
+    (default) the integrator's affine die flow is switched off while unloading, so the particles
+    spring back by their contact forces only instead of being carried apart by the expanding
+    flow. Every stage ends after at most ``max_steps`` steps.
     """
 
     kind: str
@@ -251,6 +253,7 @@ class StageConfig:
     force_fraction: float = 1e-3
     settle_steps: int = 10
     max_steps: int = 1_000_000
+    background: str | None = None
 
 
 @attrs.frozen
@@ -535,7 +538,8 @@ def _parse_stage(data: Any, k: int, seen: set[str]) -> StageConfig:
     else:
         st = StageConfig(kind, name, velocity=t.number("velocity", None, gt=0.0),
                          force_fraction=t.number("force_fraction", 1e-3, gt=0.0, lt=1.0),
-                         settle_steps=t.number("settle_steps", 10, ge=1, integer=True), max_steps=max_steps)
+                         settle_steps=t.number("settle_steps", 10, ge=1, integer=True), max_steps=max_steps,
+                         background=t.string("background", "none", choices=("none", "die")))
     t.done()
     return st
 

@@ -11,7 +11,11 @@ history writer records. Stage kinds (keys in ``docs/config.md``):
 - ``hold``: the punch rests for ``steps`` steps or ``duration`` seconds;
 - ``unload``: the punch retracts at ``velocity`` until the punch force has stayed at or
   below ``force_fraction`` times its value at the start of the stage for
-  ``settle_steps`` consecutive steps: the compact has sprung back.
+  ``settle_steps`` consecutive steps: the compact has sprung back. Unless the stage
+  says ``background = "die"``, an integrator with the affine die flow
+  (``background = "die"``, MODEL.md section 2.5) runs with ``background = "none"``
+  during the unload: the expanding flow would otherwise carry the particles apart
+  (interactions are repulsive only) and exaggerate the spring-back.
 
 Every stage also ends after ``max_steps`` steps (recorded as its end reason). The
 stage boundaries, end reasons and wall-clock times are kept in :attr:`StageController.records`.
@@ -83,6 +87,7 @@ class StageController:
         self._settled = 0
         self._clock = 0.0
         self._normal = np.array([0.0, 1.0])
+        self._background: str | None = None
 
     @property
     def max_steps(self) -> int:
@@ -111,9 +116,20 @@ class StageController:
             return float(st.velocity) * n  # type: ignore[arg-type]
         return np.zeros(2)
 
+    def _set_background(self, sim: Simulation, st: StageConfig) -> None:
+        integ = sim.integrator
+        if self._background is None:
+            self._background = getattr(integ, "background", None)
+        if self._background is None or not attrs.has(type(integ)):
+            return
+        wanted = st.background if st.kind == "unload" and st.background else self._background
+        if getattr(integ, "background", None) != wanted:
+            sim.integrator = attrs.evolve(integ, background=wanted)
+
     def _enter(self, sim: Simulation, k: int) -> None:
         self.index = k
         st = self.stages[k]
+        self._set_background(sim, st)
         sim.walls.velocity[sim.walls.index("top")] = self._velocity(sim, st)
         sim.metadata["stage"] = st.name
         sim.metadata["stage_index"] = k

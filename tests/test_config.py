@@ -215,6 +215,8 @@ ERRORS: list[tuple[dict[str, Any], str, str]] = [
     ({"die__stages": [{"kind": "hold", "duration": -1.0}]}, "die.stages[0].duration", "> 0"),
     ({"die__stages": [{"kind": "unload"}]}, "die.stages[0].velocity", "no compact stage comes before"),
     ({"die__stages__1": {"kind": "unload", "force_fraction": 1.0}}, "die.stages[1].force_fraction", "< 1"),
+    ({"die__stages__1": {"kind": "unload", "background": "fluid"}}, "die.stages[1].background",
+     "one of ['none', 'die']"),
     ({"die__stages__1": {"kind": "unload", "settle_steps": 0}}, "die.stages[1].settle_steps", ">= 1"),
     ({"die__stages__1": {"kind": "compact", "name": "compact", "velocity": 1.0, "until_force": 2.0}},
      "die.stages[1].name", "used twice"),

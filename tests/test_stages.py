@@ -129,3 +129,29 @@ def test_controller_sets_punch_velocity_per_stage() -> None:
     assert sim.metadata["stage"] == "c" and sim.metadata["stage_kind"] == "compact"
     ctl._enter(sim, 1)
     assert sim.walls.velocity[top].tolist() == [0.0, 0.2]
+
+
+def test_unload_switches_the_affine_background_off_unless_asked() -> None:
+    p = Particle.regular(12, 1.0, (2.0, 1.05), LAW, rotation=0.0)
+
+    def sim_with_die_flow() -> Any:
+        return (SimulationBuilder().add_particle(p).add_die(Die(4.0, 2.5))
+                .integrator("overdamped_euler", dt=DT, translational_resistance=20.0,
+                            rotational_resistance=20.0, background="die")
+                .broad_phase("nsquared").build())
+
+    seen: list[tuple[str, str]] = []
+
+    def record(sim: Any) -> None:
+        seen.append((sim.metadata["stage"], sim.integrator.background))
+
+    for unload_bg, expected in (("none", "none"), ("die", "die")):
+        seen.clear()
+        sim = sim_with_die_flow()
+        ctl = StageController([StageConfig("compact", "c", velocity=V, until_force=1.0),
+                               StageConfig("unload", "u", velocity=V, background=unload_bg),
+                               StageConfig("compact", "c2", velocity=V, until_force=0.5, max_steps=5)])
+        ctl.start(sim)
+        sim.run(ctl.max_steps, [record, ctl])
+        by_stage = {name: {bg for n, bg in seen if n == name} for name in ("c", "u", "c2")}
+        assert by_stage == {"c": {"die"}, "u": {expected}, "c2": {"die"}}
