@@ -254,18 +254,24 @@ def main() -> None:
     ap.add_argument("--case", choices=["poc", "small", "large", "all"], default="all")
     ap.add_argument("--steps", type=int, default=None, help="override the number of steps")
     ap.add_argument("--constraints", nargs="+", default=list(CONSTRAINTS), choices=list(CONSTRAINTS))
+    ap.add_argument("--density", type=float, default=None,
+                    help="override the nominal final relative density of small/large (figures get a suffix)")
     args = ap.parse_args()
     cases = ["poc", "small", "large"] if args.case == "all" else [args.case]
     for case in cases:
+        tag = case
+        if args.density is not None and case != "poc":
+            CASES[case]["density"] = args.density
+            tag = f"{case}_density{args.density:g}"
         results = {}
         for name in args.constraints:
             res = run(case, name, args.steps)
             results[name] = res
             print(json.dumps(res["summary"]), flush=True)
         if set(results) == set(CONSTRAINTS):
-            figures(case, results)
+            figures(tag, results)
             FIGURES.mkdir(parents=True, exist_ok=True)
-            (FIGURES / f"area_loss_{case}.json").write_text(
+            (FIGURES / f"area_loss_{tag}.json").write_text(
                 json.dumps({k: v["summary"] for k, v in results.items()}, indent=2) + "\n")
 
 
