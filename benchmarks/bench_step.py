@@ -6,13 +6,14 @@
 Dense states come from ``benchmarks/dense.py`` (built once, cached in ``benchmarks/.cache/``).
 Every configuration runs in its own subprocess pinned to one thread (``NUMBA_NUM_THREADS``,
 ``OMP_NUM_THREADS`` etc. = 1), so its peak resident memory (``ru_maxrss``) is its own. Each
-subprocess (1) builds the simulation (CellList broad phase, NSquared for N = 15; the punch keeps
-compacting, background ``"die"``), (2) warms up, (3) times ``Simulation.step`` for the throughput,
-then (4) times the same number of steps phase by phase by calling the step's pieces in order
-(:func:`timed_step`) and (5) times one VTK frame (``hedgehog.io.vtk.write_frame``), charged as a
-frame every 100 steps. Also timed: the 15-particle proof of concept (16,277 steps, background
-``"none"``, no output), end to end in a fresh process. The table is printed and written to
-``benchmarks/results/step.md`` and ``step.csv``.
+subprocess (1) builds the simulation (CellList broad phase, NSquared for N = 15; the punch
+compacts the die by 0.5 % over the whole measurement, background ``"die"``), (2) warms up,
+(3) times ``Simulation.step`` for the throughput, then (4) times the same number of steps
+phase by phase by calling the step's pieces in order (:func:`timed_step`) and (5) times one
+VTK frame (``hedgehog.io.vtk.write_frame``), charged as a frame every 100 steps. Also timed:
+the 15-particle proof of concept (16,277 steps, background ``"none"``, no output) in a fresh
+process, and the first step with an empty numba cache (compilation). The table is printed
+and written to ``benchmarks/results/step.md`` and ``step.csv``.
 """
 
 from __future__ import annotations
@@ -37,6 +38,7 @@ ONE_THREAD = {k: "1" for k in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS
                                 "MKL_NUM_THREADS", "NUMEXPR_NUM_THREADS")}
 PHASES = ("geometry", "broad", "narrow", "laws", "constraint", "forces", "integration", "output")
 POC_STEPS = 16_277
+TIMED_STRAIN = 0.005  #: die height strain applied by the punch during one configuration's measurement
 
 
 def timed_step(sim: Simulation, clock: dict[str, float]) -> None:
@@ -87,10 +89,12 @@ def run_case(n: int, spikes: int, steps: int, packing: float, narrow_phase: str)
     from hedgehog.io.vtk import write_frame
 
     st = dense.dense_state(n, spikes, packing=packing)
-    v = dense.STRAIN_PER_STEP * float(st.die[1]) / dense.DT
+    warm = max(2, min(20, steps // 5))
+    # The punch compacts the die by TIMED_STRAIN over the whole measurement, whatever its length,
+    # so that every N is timed at the same density.
+    v = TIMED_STRAIN * float(st.die[1]) / ((warm + 2 * steps) * dense.DT)
     sim = dense.simulation(dense.particles(st, spikes), (float(st.die[0]), float(st.die[1])),
                            punch_velocity=v, narrow_phase=narrow_phase)
-    warm = max(2, min(20, steps // 5))
     sim.run(warm)
     tests = []
     crossing = []

@@ -39,7 +39,6 @@ KAPPA = 0.5             #: kappa = 2 pi E dt / r_t for A = 2 pi r / n (MODEL.md 
 DT = KAPPA * R_T / (2.0 * math.pi * E)  #: time step (s)
 SCALE = 0.995           #: affine map factor of one compaction stage
 RELAX = 4               #: relaxation steps after each affine stage
-STRAIN_PER_STEP = 2e-4  #: die height strain per step of the punch in the timed runs (dimensionless)
 
 
 @attrs.frozen(eq=False)

@@ -40,6 +40,10 @@ class LawGroup:
 
 
 NARROW_PHASES = ("numba", "numpy")
+#: Law groups of at least this many spikes evaluate the law on their indented spikes only ...
+_SUBSET_MIN = 4096
+#: ... when those are at most this fraction of the group (else one whole-group call is cheaper).
+_SUBSET_FRACTION = 0.5
 
 
 def _broad(g: FrozenGeometry, bp: BroadPhase, walls: WallArrays, compiled: bool = False
@@ -228,6 +232,34 @@ class Simulation:
             cache[id(grp)] = hit
         return slice(None) if hit[1] else grp.index
 
+    def _update_subset(self, grp: LawGroup, idx: np.ndarray | slice, sel: np.ndarray,
+                       law_strain: np.ndarray, old_eps_p: np.ndarray, stress: np.ndarray, dt: float
+                       ) -> float:
+        """Evaluate a rate-independent law only on its indented spikes ``sel`` (local positions).
+
+        Spike laws act spike by spike, so the law restricted to ``sel`` (:meth:`SpikeLaw.take`)
+        gives those spikes the values the whole-group call would, and every other spike keeps
+        its state with zero stress, as in the whole-group path. Returns the stored energy (J/m).
+        """
+        s = self.state
+        glob = sel if type(idx) is slice else idx[sel]
+        law = grp.law.take(sel)
+        old = {k: v[sel] for k, v in grp.extra.items()}
+        old["plastic_strain"] = old_eps_p[glob]
+        strain = law_strain[glob]
+        sig, new = law.stress(strain, old, dt)
+        stress[glob] = sig
+        s.plastic_strain[glob] = new["plastic_strain"]
+        merged = {}
+        for k, v in grp.extra.items():
+            m = v.copy()
+            m[sel] = new[k]
+            merged[k] = m
+        grp.extra = merged
+        density = law.stored_energy_density(strain, {**{k: new[k] for k in merged},
+                                                     "plastic_strain": s.plastic_strain[glob]})
+        return float(np.sum(density * s.cross_section[glob] * s.ref_length[glob]))
+
     def _update_spikes(self, cr: Crossings) -> StepData:
         s = self.state
         dt = self.dt
@@ -237,6 +269,12 @@ class Simulation:
         stored = 0.0
         for grp in self.groups:
             idx = self._group_slice(grp)
+            if not grp.relaxes and len(grp.index) >= _SUBSET_MIN:
+                act = active[idx]
+                sel = np.flatnonzero(act)
+                if len(sel) <= _SUBSET_FRACTION * len(act):
+                    stored += self._update_subset(grp, idx, sel, law_strain, old_eps_p, stress, dt)
+                    continue
             old = {**grp.extra, "plastic_strain": old_eps_p[idx]}
             strain = law_strain[idx]
             sig, new = grp.law.stress(strain, old, dt)

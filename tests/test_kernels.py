@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import numpy as np
+import pytest
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
@@ -193,3 +194,59 @@ def test_compiled_geometry_and_assembly_equal_numpy() -> None:
     g0, g1 = frozen_geometry(*args), compiled_geometry(*args)
     for name in ("direction", "probe_length", "tip", "radius"):
         np.testing.assert_array_equal(getattr(g1, name), getattr(g0, name), err_msg=name)
+
+
+@settings(max_examples=200, deadline=None)
+@given(x=st.floats(-1e3, 1e3), y=st.floats(-1e3, 1e3))
+def test_fast_angle_error_is_below_the_sector_pad(x: float, y: float) -> None:
+    """The sector bounds use a polynomial angle; its error must stay far below the pad ``_FAST_PAD``."""
+    from hedgehog.geometry.kernels import _FAST_PAD, _angle
+
+    a = _angle.py_func(y, x)
+    assert 0.0 <= a < 2 * np.pi
+    if x == 0.0 and y == 0.0:
+        return
+    exact = np.mod(np.arctan2(y, x), 2 * np.pi)
+    err = abs(a - exact)
+    assert min(err, 2 * np.pi - err) <= 2e-5 <= 0.2 * _FAST_PAD
+
+
+@settings(max_examples=100, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(3, 40))
+def test_sector_lookup_is_cyclic_searchsorted(seed: int, n: int) -> None:
+    from hedgehog.geometry.kernels import _sector
+
+    rng = np.random.default_rng(seed)
+    angles = np.sort(rng.uniform(0.0, 2 * np.pi, n))
+    padded = np.concatenate([rng.uniform(0, 6, 5), angles])
+    for x in np.concatenate([rng.uniform(0.0, 2 * np.pi, 20), angles]):
+        expected = int(np.searchsorted(angles, x, side="right")) - 1
+        expected = n - 1 if expected < 0 else expected
+        assert _sector.py_func(padded, 5, n, float(x)) == expected
+
+
+def test_law_on_indented_spikes_only_equals_whole_group(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Evaluating the law on the indented spikes only (large groups) changes nothing beyond rounding."""
+    import hedgehog.simulation as simmod
+
+    def run(subset: bool) -> hh.Simulation:
+        monkeypatch.setattr(simmod, "_SUBSET_MIN", 1 if subset else 10**12)
+        monkeypatch.setattr(simmod, "_SUBSET_FRACTION", 1.0)
+        rng = np.random.default_rng(5)
+        b = (_builder().add_die(hh.Die(9.0, 7.0, punch_velocity=0.1))
+             .integrator("overdamped_euler", dt=0.05, translational_resistance=1.0,
+                         rotational_resistance=1.0, background="die"))
+        for k in range(16):
+            law = hh.Prandtl(E=rng.uniform(0.5, 2.0, 12), yield_stress=0.02 * (1 + k % 3))
+            b.add_particle(hh.Particle.random_star(12, 1.0, (1.2 + 2.1 * (k % 4), 1.2 + 1.8 * (k // 4)), law,
+                                                   seed=rng))
+        sim = b.build()
+        sim.run(200)
+        return sim
+
+    whole, subset = run(False), run(True)
+    assert subset.state.plastic_work > 0
+    for name in ("center", "rotation", "length", "plastic_strain", "force"):
+        np.testing.assert_allclose(getattr(subset.state, name), getattr(whole.state, name), rtol=1e-12,
+                                   atol=1e-12, err_msg=name)
+    assert subset.elastic_energy == pytest.approx(whole.elastic_energy, rel=1e-12)
