@@ -237,10 +237,9 @@ class StageConfig:
     ``until_density`` or the punch force reaches ``until_force`` (N/m), whichever first.
     ``hold``: punch at rest for ``steps`` steps or ``duration`` s. ``unload``: punch moves up at
     ``velocity`` until the punch force stays below ``force_fraction`` times its value at the
-    start of the stage for ``settle_steps`` consecutive steps; with ``background = "none"``
-    (default) the integrator's affine die flow is switched off while unloading, so the particles
-    spring back by their contact forces only instead of being carried apart by the expanding
-    flow. Every stage ends after at most ``max_steps`` steps.
+    start of the stage for ``settle_steps`` consecutive steps; ``background`` (None: the
+    integrator's own) may switch the affine die flow off or on while unloading. Every stage
+    ends after at most ``max_steps`` steps.
     """
 
     kind: str
@@ -539,7 +538,7 @@ def _parse_stage(data: Any, k: int, seen: set[str]) -> StageConfig:
         st = StageConfig(kind, name, velocity=t.number("velocity", None, gt=0.0),
                          force_fraction=t.number("force_fraction", 1e-3, gt=0.0, lt=1.0),
                          settle_steps=t.number("settle_steps", 10, ge=1, integer=True), max_steps=max_steps,
-                         background=t.string("background", "none", choices=("none", "die")))
+                         background=t.string("background", None, choices=("none", "die")))
     t.done()
     return st
 

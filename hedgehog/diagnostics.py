@@ -185,10 +185,14 @@ class Summary:
 
 
 def summarize(sim: Simulation, monitor: Monitor, stages: Sequence[StageRecord], v_punch: float,
-              initial_height: float) -> Summary:
-    """The :class:`Summary` of a run, with a warning for every sign that it was not quasi-static."""
+              initial_height: float, background: str | None = None) -> Summary:
+    """The :class:`Summary` of a run, with a warning for every sign that it was not quasi-static.
+
+    ``background`` is the integrator's background flow during compaction (default: its current one).
+    """
     d = dimensionless(sim, v_punch)
-    background = str(getattr(sim.integrator, "background", "none"))
+    if background is None:
+        background = str(getattr(sim.integrator, "background", "none"))
     layers = initial_height / (2.0 * d["r"])
     ratio = monitor.force_ratio()
     inc = monitor.max_increment

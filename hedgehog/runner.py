@@ -232,7 +232,7 @@ def run(cfg: Config, out_dir: str | Path | None = None, *, progress: bool = True
         error = (f"{len(monitor.escaped)} particle(s) left the die at step {monitor.escaped_step} "
                  f"(first: particle {int(monitor.escaped[0])}); the run is invalid")
     v = cfg.compact_velocity or 0.0
-    diag = summarize(sim, monitor, controller.records, v, initial_height)
+    diag = summarize(sim, monitor, controller.records, v, initial_height, background=controller.background)
     figures: list[Path] = []
     if "figures" in cfg.output.formats:
         from hedgehog.plotting import plot_run

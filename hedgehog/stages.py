@@ -11,11 +11,12 @@ history writer records. Stage kinds (keys in ``docs/config.md``):
 - ``hold``: the punch rests for ``steps`` steps or ``duration`` seconds;
 - ``unload``: the punch retracts at ``velocity`` until the punch force has stayed at or
   below ``force_fraction`` times its value at the start of the stage for
-  ``settle_steps`` consecutive steps: the compact has sprung back. Unless the stage
-  says ``background = "die"``, an integrator with the affine die flow
-  (``background = "die"``, MODEL.md section 2.5) runs with ``background = "none"``
-  during the unload: the expanding flow would otherwise carry the particles apart
-  (interactions are repulsive only) and exaggerate the spring-back.
+  ``settle_steps`` consecutive steps: the compact has sprung back. With the
+  integrator's affine die flow (``background = "die"``, MODEL.md section 2.5) the
+  flow expands with the retracting punch, so the compact springs back homogeneously
+  (top and bottom forces decay together); a stage ``background = "none"`` switches
+  the flow off for the unload (the punch then leaves the compact at its own pace and
+  the spring-back happens, drag-limited, after the stage).
 
 Every stage also ends after ``max_steps`` steps (recorded as its end reason). The
 stage boundaries, end reasons and wall-clock times are kept in :attr:`StageController.records`.
@@ -93,6 +94,11 @@ class StageController:
     def max_steps(self) -> int:
         """Upper bound on the steps of all stages."""
         return sum(st.max_steps for st in self.stages)
+
+    @property
+    def background(self) -> str | None:
+        """The integrator's own background flow (before any unload stage changed it)."""
+        return self._background
 
     @property
     def current(self) -> StageConfig | None:

@@ -131,7 +131,7 @@ def test_controller_sets_punch_velocity_per_stage() -> None:
     assert sim.walls.velocity[top].tolist() == [0.0, 0.2]
 
 
-def test_unload_switches_the_affine_background_off_unless_asked() -> None:
+def test_unload_background_is_the_integrators_unless_the_stage_sets_it() -> None:
     p = Particle.regular(12, 1.0, (2.0, 1.05), LAW, rotation=0.0)
 
     def sim_with_die_flow() -> Any:
@@ -145,7 +145,7 @@ def test_unload_switches_the_affine_background_off_unless_asked() -> None:
     def record(sim: Any) -> None:
         seen.append((sim.metadata["stage"], sim.integrator.background))
 
-    for unload_bg, expected in (("none", "none"), ("die", "die")):
+    for unload_bg, expected in ((None, "die"), ("none", "none"), ("die", "die")):
         seen.clear()
         sim = sim_with_die_flow()
         ctl = StageController([StageConfig("compact", "c", velocity=V, until_force=1.0),
