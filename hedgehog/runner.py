@@ -181,7 +181,8 @@ def run(cfg: Config, out_dir: str | Path | None = None, *, progress: bool = True
     """Run the configured compaction, writing everything into ``out_dir``.
 
     Raises :class:`~hedgehog.errors.SimulationError` after writing the outputs when a
-    particle left the die (MODEL.md section 5: an error, not a result).
+    particle left the die (MODEL.md section 5: an error, not a result) or the run failed;
+    on Ctrl-C the outputs, figures and ``run.json`` (status ``failed``) are completed first.
     """
     import hedgehog
     from hedgehog.io.history import HistoryWriter
@@ -214,6 +215,7 @@ def run(cfg: Config, out_dir: str | Path | None = None, *, progress: bool = True
         w(sim)
     bar = _Progress(sim, cfg, controller, progress)
     error: str | None = None
+    interrupted = False
     try:
         sim.run(controller.max_steps, [*writers, monitor, controller, bar])
         if not controller.finished:
@@ -224,6 +226,10 @@ def run(cfg: Config, out_dir: str | Path | None = None, *, progress: bool = True
     except HedgehogError as exc:
         error = str(exc)
         controller.abort(sim, f"error: {exc}")
+    except KeyboardInterrupt:
+        interrupted = True
+        error = f"interrupted at step {sim.timestep}"
+        controller.abort(sim, "interrupted")
     finally:
         bar.close()
         for w in writers:
@@ -251,6 +257,8 @@ def run(cfg: Config, out_dir: str | Path | None = None, *, progress: bool = True
                        figures=figures, wall_clock=wall, error=error)
     if echo is not None:
         echo(result.summary())
+    if interrupted:
+        raise KeyboardInterrupt
     if error:
         raise SimulationError(error)
     return result

@@ -173,3 +173,25 @@ def test_paper_poc_shows_the_papers_three_facts(tmp_path: Path) -> None:
     sim = result.sim
     assert np.sum(sim.free_area) < np.sum(sim.initial_area), "plastic flow lost area for good (Fig. 6)"
     assert result.diagnostics.particles_outside == 0
+
+
+def test_ctrl_c_completes_the_outputs_and_exits_130(tiny: Path, tmp_path: Path,
+                                                     monkeypatch: pytest.MonkeyPatch,
+                                                     capsys: pytest.CaptureFixture[str]) -> None:
+    from hedgehog.diagnostics import Monitor
+
+    original = Monitor.__call__
+
+    def interrupt_at_step_30(self: Monitor, sim: object) -> bool:
+        if sim.timestep == 30:  # type: ignore[attr-defined]
+            raise KeyboardInterrupt
+        return original(self, sim)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(Monitor, "__call__", interrupt_at_step_30)
+    out = tmp_path / "int"
+    assert main(["run", str(tiny), "--out", str(out), "--no-progress"]) == 130
+    info = json.loads((out / "run.json").read_text())
+    assert info["status"] == "failed" and info["error"] == "interrupted at step 30"
+    assert info["stages"][0]["reason"] == "interrupted" and info["stages"][0]["end_step"] == 30
+    assert read_history(out / "history.csv")["step"][-1] == 30
+    assert "interrupted" in capsys.readouterr().err
