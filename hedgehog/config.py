@@ -619,6 +619,12 @@ def parse_config(data: Mapping[str, Any], source: str | None = None) -> Config:
                                                         "height follows) or die.height, not both")
     if particles.explicit is not None and die.height is None:
         raise ConfigError("die.height", "is required (m, > 0) with an explicit particles.list")
+    for k, e in enumerate(particles.explicit or ()):
+        x, y = e.center
+        if not (0.0 < x < die.width and 0.0 < y < float(die.height)):  # type: ignore[arg-type]
+            raise ConfigError(f"particles.list[{k}].center",
+                              f"must lie inside the die (0, {die.width:g}) x (0, {die.height:g}) m, "
+                              f"got [{x:g}, {y:g}]")
 
     iname, iparams = _parse_operation(top.raw("integrator", {}), "integrator", "overdamped_euler",
                                       extra=("kappa", "lambda"))

@@ -164,6 +164,8 @@ ERRORS: list[tuple[dict[str, Any], str, str]] = [
      "list of 2 numbers"),
     ({"particles": {"list": [{"center": [1, "a"]}]}, "die__height": 4.0}, "particles.list[0].center[1]",
      "must be a number"),
+    ({"particles": {"list": [{"center": [1, 4.5]}]}, "die__height": 4.0}, "particles.list[0].center",
+     "must lie inside the die (0, 6) x (0, 4) m"),
     ({"particles": {"list": [{"center": [1, 1], "material": 1}]}, "die__height": 4.0},
      "particles.list[0].material", "< 1"),
     ({"particles": {"list": [{"center": [1, 1], "size": 1}]}, "die__height": 4.0},
