@@ -391,6 +391,10 @@ def _check_params(kind: str, name: str, params: dict[str, Any], prefix: str, *,
         if key not in names:
             raise ConfigError(f"{prefix}.{key}", f"unknown parameter of {kind} {name!r}; "
                                                  f"parameters: {describe()}")
+        numeric = key in getattr(cls, "parameters", ())
+        if numeric and (isinstance(value, bool) or not isinstance(value, int | float)):
+            unit = f" ({units[key]})" if units.get(key) else ""
+            raise ConfigError(f"{prefix}.{key}", f"must be a number{unit}, got {_type_name(value)} {value!r}")
         if not isinstance(value, int | float | str | bool):
             raise ConfigError(f"{prefix}.{key}", f"must be a number, string or boolean, got "
                                                  f"{_type_name(value)}")

@@ -181,6 +181,8 @@ ERRORS: list[tuple[dict[str, Any], str, str]] = [
     ({"material__E": DELETE}, "material.E", "is required by spike_law 'prandtl'"),
     ({"material__E": -5.0}, "material.E", "must be finite and > 0"),
     ({"material__yield_stress": [1.0, 2.0]}, "material.yield_stress", "must be a number"),
+    ({"material__E": True}, "material.E", "must be a number (Pa), got a boolean"),
+    ({"material__E": "100"}, "material.E", "must be a number (Pa), got a string"),
     ({"material": {"mixture": [], "law": "prandtl"}}, "material.law", "not both"),
     ({"material": {"mixture": []}}, "material.mixture", "non-empty array"),
     ({"material": {"mixture": [{"law": "prandtl", "E": 1.0, "yield_stress": 0.1}]}},
