@@ -196,6 +196,8 @@ def run(cfg: Config, out_dir: str | Path | None = None, *, progress: bool = True
     out.mkdir(parents=True, exist_ok=True)
     controller = StageController(cfg.die.stages)
     monitor = Monitor()
+    for stale in (out / "frames").glob("frame_*.vtu"):
+        stale.unlink()
     writers: list[Any] = []
     if "vtk" in cfg.output.formats:
         writers.append(VTKWriter(out, cfg.output.frame_period))

@@ -96,6 +96,11 @@ def test_run_writes_the_output_folder_and_prints_the_summary(tiny: Path, tmp_pat
     assert {"forces.png", "area.png", "compaction.png", "snapshots.png"} <= names
     assert main(["plot", str(out)]) == 0
     assert "forces.png" in capsys.readouterr().out
+    stale = out / "frames" / "frame_99999999.vtu"
+    stale.write_text("from an older run")
+    assert main(["run", str(tiny), "--out", str(out), "--no-progress"]) == 0
+    assert not stale.exists()
+    assert sorted((out / "frames").glob("*.vtu")) == sorted(f for _, f in read_pvd(out / "frames.pvd"))
 
 
 def test_check_validates_without_running(tiny: Path, capsys: pytest.CaptureFixture[str]) -> None:
