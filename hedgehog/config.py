@@ -25,6 +25,7 @@ import math
 import tomllib
 from collections.abc import Mapping
 from pathlib import Path
+from types import MappingProxyType
 from typing import Any
 
 import attrs
@@ -39,6 +40,11 @@ DEFAULT_LAMBDA = 0.5
 STAGE_KINDS = ("compact", "hold", "unload")
 OUTPUT_FORMATS = ("vtk", "history", "figures")
 DISTRIBUTIONS = ("uniform", "normal", "lognormal")
+
+
+def _frozen_map(value: Mapping[str, Any]) -> Mapping[str, Any]:
+    """A read-only copy, so that a frozen config cannot be changed through its tables."""
+    return MappingProxyType(dict(value))
 
 
 def _type_name(value: Any) -> str:
@@ -138,7 +144,7 @@ class SizeDistribution:
     """
 
     kind: str
-    params: Mapping[str, float]
+    params: Mapping[str, float] = attrs.field(converter=_frozen_map)
 
     @property
     def mean(self) -> float:
@@ -221,7 +227,7 @@ class MaterialConfig:
     """One material: a spike law by registered name, its parameters and its number fraction."""
 
     law: str
-    params: Mapping[str, Any]
+    params: Mapping[str, Any] = attrs.field(converter=_frozen_map)
     fraction: float = 1.0
 
     def create(self) -> Any:
@@ -269,7 +275,7 @@ class OperationConfig:
     """An implementation by registered name with its parameters (integrator, broad phase, constraint)."""
 
     name: str
-    params: Mapping[str, Any]
+    params: Mapping[str, Any] = attrs.field(converter=_frozen_map)
 
 
 @attrs.frozen
