@@ -10,7 +10,8 @@ history writer records. Stage kinds (keys in ``docs/config.md``):
   ``until_density`` or the punch force (N/m) reaches ``until_force``;
 - ``hold``: the punch rests for ``steps`` steps or ``duration`` seconds;
 - ``unload``: the punch retracts at ``velocity`` until the punch force has stayed at or
-  below ``force_fraction`` times its value at the start of the stage for
+  below ``force_fraction`` times its value at the start of the stage (the larger of the
+  force then and the peak force of the stage before, so a jittery zero does not count) for
   ``settle_steps`` consecutive steps: the compact has sprung back. With the
   integrator's affine die flow (``background = "die"``, MODEL.md section 2.5) the
   flow expands with the retracting punch, so the compact springs back homogeneously
@@ -85,6 +86,7 @@ class StageController:
         self.finished = False
         self._steps_in_stage = 0
         self._unload_reference = 0.0
+        self._stage_peak = 0.0
         self._settled = 0
         self._clock = 0.0
         self._normal = np.array([0.0, 1.0])
@@ -142,7 +144,8 @@ class StageController:
         sim.metadata["stage_kind"] = st.kind
         self._steps_in_stage = 0
         self._settled = 0
-        self._unload_reference = max(measures.punch_force(sim), 0.0)
+        self._unload_reference = max(measures.punch_force(sim), self._stage_peak, 0.0)
+        self._stage_peak = 0.0
         self._clock = time.perf_counter()
         self.records.append(StageRecord(name=st.name, kind=st.kind, start_step=sim.timestep,
                                         start_time=sim.time,
@@ -189,6 +192,7 @@ class StageController:
         if st is None:
             raise SimulationError("StageController called before start()")
         self._steps_in_stage += 1
+        self._stage_peak = max(self._stage_peak, measures.punch_force(sim))
         if self.gap(sim) <= 0.0:
             raise SimulationError(f"stage {st.name!r}: the punch reached the bottom wall at step "
                                   f"{sim.timestep}; lower until_density/until_force")

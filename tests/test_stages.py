@@ -80,7 +80,7 @@ def test_compact_to_force_then_hold_then_unload() -> None:
     assert math.isclose(hold[0][2], comp[-1][2])
     assert unload[-1][2] > hold[-1][2], "the punch retracted"
     forces = [u[3] for u in unload]
-    f_ref = max(ctl.records[1].end_punch_force or 0.0, 0.0)
+    f_ref = max(h[3] for h in hold)  # the peak of the stage before the unload
     assert f_ref > 0
     assert all(f <= 1e-3 * f_ref for f in forces[-5:])
     assert forces[-6] > 1e-3 * f_ref or len(forces) == 5
