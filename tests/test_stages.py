@@ -83,7 +83,7 @@ def test_compact_to_force_then_hold_then_unload() -> None:
     f_ref = max(h[3] for h in hold)  # the peak of the stage before the unload
     assert f_ref > 0
     assert all(f <= 1e-3 * f_ref for f in forces[-5:])
-    assert forces[-6] > 1e-3 * f_ref or len(forces) == 5
+    assert len(forces) == 5 or forces[-6] > 1e-3 * f_ref
     recs = ctl.records
     assert [r.reason for r in recs] == ["target force", "steps", "unloaded"]
     assert recs[0].start_step == 0 and recs[-1].end_step == sim.timestep
