@@ -321,9 +321,10 @@ class Simulation:
         cr = data.crossings
         f = data.force
         if self.compiled:
-            force, moment, wall_force, partner, wall, contact = kernels.assemble(
+            contact = kernels.buffer((s.n_spikes, 2))
+            force, moment, wall_force, partner, wall = kernels.assemble(
                 s.owner, s.first, g.direction, f, cr.partner, cr.wall, cr.point, g.center,
-                data.extra_force, data.extra_moment, len(self.walls))
+                data.extra_force, data.extra_moment, len(self.walls), contact)
             self.walls.force = wall_force
             if self.external_force is not None:
                 force += self.external_force

@@ -250,3 +250,25 @@ def test_law_on_indented_spikes_only_equals_whole_group(monkeypatch: pytest.Monk
         np.testing.assert_allclose(getattr(subset.state, name), getattr(whole.state, name), rtol=1e-12,
                                    atol=1e-12, err_msg=name)
     assert subset.elastic_energy == pytest.approx(whole.elastic_energy, rel=1e-12)
+
+
+def test_buffer_pool_never_reuses_an_array_still_referenced(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Pooled (S, 2) outputs are reused only once nothing but the pool holds them."""
+    from hedgehog.geometry import kernels
+
+    monkeypatch.setattr(kernels, "_POOL_MIN_BYTES", 0)
+    monkeypatch.setattr(kernels, "_pool", [])
+    sim = _die_run("numba", True, "none", 5)
+    kept = sim.last
+    snapshot = {name: getattr(kept.geometry, name).copy() for name in ("direction", "tip")}
+    point, contact = kept.crossings.point.copy(), sim.state.contact_point
+    contact_copy = contact.copy()
+    sim.run(20)
+    for name, value in snapshot.items():
+        np.testing.assert_array_equal(getattr(kept.geometry, name), value)
+    np.testing.assert_array_equal(kept.crossings.point, point)
+    np.testing.assert_array_equal(contact, contact_copy)
+    assert len(kernels._pool) <= kernels._POOL_SIZE
+    ids = {id(a) for a in kernels._pool}
+    sim.run(20)
+    assert {id(a) for a in kernels._pool} & ids, "released arrays are reused"

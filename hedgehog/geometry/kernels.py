@@ -9,6 +9,9 @@ first use and cached on disk (``cache=True``); see ``docs/performance.md`` for t
 
 from __future__ import annotations
 
+import sys
+import threading
+
 import numba as nb
 import numpy as np
 
@@ -16,8 +19,34 @@ from hedgehog.geometry.narrowphase import _RADIUS_PAD, TWO_PI, Crossings
 from hedgehog.geometry.polygon import FrozenGeometry
 
 _NEAR = 1e-12
+#: (S, 2) outputs at least this large come from the pool: the C allocator maps such blocks
+#: afresh for every request (above its 32 MiB mmap limit) and each step would pay the page faults.
+_POOL_MIN_BYTES = 32 * 2**20
+_POOL_SIZE = 16
+_pool: list[np.ndarray] = []
+_pool_lock = threading.Lock()
 #: angular pad (rad) of the sector bounds: 10 times the error bound of :func:`_atan2`
 _FAST_PAD = 1e-4
+
+
+def buffer(shape: tuple[int, int]) -> np.ndarray:
+    """An uninitialised float64 array for a kernel to fill.
+
+    Large arrays are taken from a small pool when no one else references them any more (the
+    pool's own references only), so that a long run reuses the same memory; every other
+    request is a plain ``np.empty``.
+    """
+    if shape[0] * shape[1] * 8 < _POOL_MIN_BYTES:
+        return np.empty(shape)
+    with _pool_lock:
+        for a in _pool:
+            if a.shape == shape and sys.getrefcount(a) <= 3:  # the pool, ``a`` and the call's argument
+                return a
+        a = np.empty(shape)
+        _pool.append(a)
+        if len(_pool) > _POOL_SIZE:
+            _pool.pop(0)
+        return a
 
 
 @nb.njit(cache=True, inline="always")
@@ -72,8 +101,8 @@ def _narrow(center: np.ndarray, cos_rotation: np.ndarray, sin_rotation: np.ndarr
             owner: np.ndarray,
             angle: np.ndarray, direction: np.ndarray, probe: np.ndarray, tip: np.ndarray,
             next_spike: np.ndarray, radius: np.ndarray, pairs: np.ndarray, wall_pairs: np.ndarray,
-            wall_p0: np.ndarray, wall_p1: np.ndarray, sector: bool
-            ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, int]:
+            wall_p0: np.ndarray, wall_p1: np.ndarray, sector: bool, point: np.ndarray
+            ) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
     n_spikes = angle.shape[0]
     dist = np.full(n_spikes, np.inf)
     partner = np.full(n_spikes, -1, dtype=np.int64)
@@ -209,13 +238,14 @@ def _narrow(center: np.ndarray, cos_rotation: np.ndarray, sin_rotation: np.ndarr
                 partner[i] = -1
                 wall[i] = w
                 is_wall[i] = 1
-    point = np.full((n_spikes, 2), np.nan)
     for i in range(n_spikes):
+        point[i, 0] = np.nan
+        point[i, 1] = np.nan
         if dist[i] < np.inf:
             o = owner[i]
             point[i, 0] = center[o, 0] + dist[i] * direction[i, 0]
             point[i, 1] = center[o, 1] + dist[i] * direction[i, 1]
-    return dist, partner, wall, point, n_tests
+    return dist, partner, wall, n_tests
 
 
 def _index_rows(a: np.ndarray) -> np.ndarray:
@@ -242,9 +272,11 @@ def compiled_crossings(g: FrozenGeometry, pairs: np.ndarray, wall_pairs: np.ndar
     wall_pairs = _index_rows(wall_pairs)
     cr = g.cos_rotation if g.cos_rotation is not None else np.cos(g.rotation)
     sr = g.sin_rotation if g.sin_rotation is not None else np.sin(g.rotation)
-    dist, partner, wall, point, n_tests = _narrow(
+    point = buffer((len(g.angle), 2))
+    dist, partner, wall, n_tests = _narrow(
         g.center, cr, sr, g.first, g.owner, g.angle, g.direction, g.probe_length, g.tip,
-        g.next_spike, g.radius, pairs, wall_pairs, _point_rows(wall_p0), _point_rows(wall_p1), bool(sector))
+        g.next_spike, g.radius, pairs, wall_pairs, _point_rows(wall_p0), _point_rows(wall_p1), bool(sector),
+        point)
     return Crossings(distance=dist, partner=partner, wall=wall, point=point, n_tests=int(n_tests))
 
 
@@ -252,13 +284,11 @@ def compiled_crossings(g: FrozenGeometry, pairs: np.ndarray, wall_pairs: np.ndar
 @nb.njit(cache=True)
 def _geometry(center: np.ndarray, first: np.ndarray, cos_rotation: np.ndarray, sin_rotation: np.ndarray,
               cos_angle: np.ndarray, sin_angle: np.ndarray, ref_length: np.ndarray,
-              plastic_strain: np.ndarray, length: np.ndarray
-              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+              plastic_strain: np.ndarray, length: np.ndarray, direction: np.ndarray, tip: np.ndarray
+              ) -> tuple[np.ndarray, np.ndarray]:
     n = first.shape[0] - 1
     s = ref_length.shape[0]
-    direction = np.empty((s, 2))
     probe = np.empty(s)
-    tip = np.empty((s, 2))
     radius = np.empty(n)
     for p in range(n):
         cx = center[p, 0]
@@ -280,7 +310,7 @@ def _geometry(center: np.ndarray, first: np.ndarray, cos_rotation: np.ndarray, s
             tip[i, 0] = cx + length[i] * ux
             tip[i, 1] = cy + length[i] * uy
         radius[p] = r
-    return direction, probe, tip, radius
+    return probe, radius
 
 
 def compiled_geometry(center: np.ndarray, rotation: np.ndarray, first: np.ndarray, owner: np.ndarray,
@@ -295,8 +325,10 @@ def compiled_geometry(center: np.ndarray, rotation: np.ndarray, first: np.ndarra
     """
     ca, sa = angle_trig if angle_trig is not None else (np.cos(angle), np.sin(angle))
     cr, sr = np.cos(rotation), np.sin(rotation)
-    direction, probe, tip, radius = _geometry(center, first, cr, sr, ca, sa, ref_length, plastic_strain,
-                                              length)
+    direction = buffer((len(angle), 2))
+    tip = buffer((len(angle), 2))
+    probe, radius = _geometry(center, first, cr, sr, ca, sa, ref_length, plastic_strain, length,
+                              direction, tip)
     return FrozenGeometry(center=center, rotation=rotation, first=first, owner=owner, angle=angle,
                           sector_key=sector_key, direction=direction, probe_length=probe, tip=tip,
                           next_spike=next_spike, radius=radius, cos_rotation=cr, sin_rotation=sr)
@@ -424,11 +456,15 @@ def finish_spikes(active: np.ndarray, distance: np.ndarray, law_strain: np.ndarr
     work = 0.0
     for i in range(s):
         sig = stress[i]
-        if sig < 0.0:
-            sig = 0.0
-        a = cross_section[i]
-        force[i] = a * sig
-        work += a * ref_length[i] * sig * (plastic_strain[i] - old_plastic_strain[i])
+        if active[i] and sig != 0.0:
+            if sig < 0.0:
+                sig = 0.0
+            a = cross_section[i]
+            force[i] = a * sig
+            work += a * ref_length[i] * sig * (plastic_strain[i] - old_plastic_strain[i])
+        else:
+            # Zero stress: zero force and no work (A > 0 is finite); NaN propagates as in numpy.
+            force[i] = cross_section[i] * sig if sig != sig else 0.0
         if active[i]:
             increment[i] = law_strain[i] - old_strain[i] if old_force[i] > 0.0 else 0.0
             length[i] = distance[i]
@@ -441,8 +477,8 @@ def finish_spikes(active: np.ndarray, distance: np.ndarray, law_strain: np.ndarr
 @nb.njit(cache=True)
 def assemble(owner: np.ndarray, first: np.ndarray, direction: np.ndarray, f: np.ndarray,
              partner: np.ndarray, wall: np.ndarray, point: np.ndarray, center: np.ndarray,
-             extra_force: np.ndarray, extra_moment: np.ndarray, n_walls: int
-             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+             extra_force: np.ndarray, extra_moment: np.ndarray, n_walls: int, contact: np.ndarray
+             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
     """Particle forces and moments, wall forces and the recorded contacts (MODEL.md section 2, step 4).
 
     Sums run in spike order, as numpy's ``bincount`` does, so the result equals the numpy path.
@@ -455,8 +491,11 @@ def assemble(owner: np.ndarray, first: np.ndarray, direction: np.ndarray, f: np.
     wall_force = np.zeros((n_walls, 2))
     s_partner = np.full(s, -1, dtype=np.int64)
     s_wall = np.full(s, -1, dtype=np.int64)
-    contact = np.full((s, 2), np.nan)
     for i in range(s):
+        contact[i, 0] = np.nan
+        contact[i, 1] = np.nan
+        if f[i] == 0.0:
+            continue
         fx = f[i] * direction[i, 0]
         fy = f[i] * direction[i, 1]
         o = owner[i]
@@ -483,7 +522,7 @@ def assemble(owner: np.ndarray, first: np.ndarray, direction: np.ndarray, f: np.
         force[p, 0] = -own[p, 0] + recv[p, 0] + extra_force[p, 0]
         force[p, 1] = -own[p, 1] + recv[p, 1] + extra_force[p, 1]
         moment[p] = moment[p] + extra_moment[p]
-    return force, moment, wall_force, s_partner, s_wall, contact
+    return force, moment, wall_force, s_partner, s_wall
 
 
 # -- small N: the whole detection (geometry, NSquared, default wall test, narrow phase) in one call --
@@ -492,15 +531,16 @@ def _detect_all_pairs(center: np.ndarray, cos_rotation: np.ndarray, sin_rotation
                       first: np.ndarray, owner: np.ndarray, angle: np.ndarray, cos_angle: np.ndarray,
                       sin_angle: np.ndarray, ref_length: np.ndarray, plastic_strain: np.ndarray,
                       length: np.ndarray, next_spike: np.ndarray, wall_p0: np.ndarray,
-                      wall_p1: np.ndarray, sector: bool) -> tuple:
-    direction, probe, tip, radius = _geometry(center, first, cos_rotation, sin_rotation, cos_angle,
-                                              sin_angle, ref_length, plastic_strain, length)
+                      wall_p1: np.ndarray, sector: bool, direction: np.ndarray, tip: np.ndarray,
+                      point: np.ndarray) -> tuple:
+    probe, radius = _geometry(center, first, cos_rotation, sin_rotation, cos_angle, sin_angle, ref_length,
+                              plastic_strain, length, direction, tip)
     pairs = all_pairs(center, radius)
     walls = wall_pairs(center, radius, wall_p0, wall_p1)
-    dist, partner, wall, point, n_tests = _narrow(center, cos_rotation, sin_rotation, first, owner, angle,
-                                                  direction, probe, tip, next_spike, radius, pairs, walls,
-                                                  wall_p0, wall_p1, sector)
-    return direction, probe, tip, radius, pairs, walls, dist, partner, wall, point, n_tests
+    dist, partner, wall, n_tests = _narrow(center, cos_rotation, sin_rotation, first, owner, angle,
+                                           direction, probe, tip, next_spike, radius, pairs, walls,
+                                           wall_p0, wall_p1, sector, point)
+    return probe, radius, pairs, walls, dist, partner, wall, n_tests
 
 
 def detect_all_pairs(center: np.ndarray, rotation: np.ndarray, first: np.ndarray, owner: np.ndarray,
@@ -514,9 +554,10 @@ def detect_all_pairs(center: np.ndarray, rotation: np.ndarray, first: np.ndarray
     :func:`compiled_crossings` in turn; one call saves their per-call overhead at small N.
     """
     cr, sr = np.cos(rotation), np.sin(rotation)
-    (direction, probe, tip, radius, pairs, walls, dist, partner, wall, point, n_tests) = _detect_all_pairs(
+    direction, tip, point = (buffer((len(angle), 2)) for _ in range(3))
+    (probe, radius, pairs, walls, dist, partner, wall, n_tests) = _detect_all_pairs(
         center, cr, sr, first, owner, angle, angle_trig[0], angle_trig[1], ref_length, plastic_strain,
-        length, next_spike, _point_rows(wall_p0), _point_rows(wall_p1), bool(sector))
+        length, next_spike, _point_rows(wall_p0), _point_rows(wall_p1), bool(sector), direction, tip, point)
     g = FrozenGeometry(center=center, rotation=rotation, first=first, owner=owner, angle=angle,
                        sector_key=sector_key, direction=direction, probe_length=probe, tip=tip,
                        next_spike=next_spike, radius=radius, cos_rotation=cr, sin_rotation=sr)
