@@ -36,7 +36,7 @@ from hedgehog.io import (
     write_run_json,
 )
 from hedgehog.io import vtk as vtk_mod
-from hedgehog.io.history import columns_for, repair_trailing_line
+from hedgehog.io.history import clean_stage, columns_for, repair_trailing_line
 
 WIDTH, HEIGHT, V_PUNCH, DT = 6.0, 5.9, 1.0, 1e-3
 
@@ -368,7 +368,7 @@ def test_history_values_and_stage_names_round_trip(tmp_path_factory: pytest.Temp
     with HistoryWriter(path, 1) as w:
         w(sim)
     h = read_history(path)
-    assert h["stage"].tolist() == [" ".join(stage.splitlines())]
+    assert h["stage"].tolist() == [clean_stage(stage)]
     got = h["plastic_work"][0]
     assert (math.isnan(got) and math.isnan(x)) or got == x
 

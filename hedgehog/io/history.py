@@ -7,7 +7,7 @@ column                 unit      meaning
 =====================  ========  ===========================================================
 ``step``               --        number of steps done
 ``time``               s         simulated time
-``stage``              --        ``sim.metadata["stage"]`` (empty when unset; line breaks -> spaces)
+``stage``              --        ``sim.metadata["stage"]`` (empty when unset; control characters -> spaces)
 ``punch_position``     m         punch (wall ``top``) height above the bottom wall
 ``F_<wall>_x``         N/m       x force the particles exert on the wall, one pair per wall
 ``F_<wall>_y``         N/m       y force on the wall
@@ -74,11 +74,16 @@ def _fmt(x: float) -> str:
     return repr(float(x))
 
 
+def clean_stage(name: str) -> str:
+    """A stage name as recorded: line breaks and other control characters become spaces."""
+    return "".join(c if c.isprintable() else " " for c in " ".join(name.splitlines()))
+
+
 def history_row(sim: Simulation) -> list[str]:
     """The values of one history line for the current state, as strings, in column order."""
     wf = sim.walls.force
     forces = [_fmt(v) for k in range(len(sim.walls)) for v in wf[k]]
-    stage = " ".join(measures.stage(sim).splitlines())
+    stage = clean_stage(measures.stage(sim))
     area = measures.total_area(sim)
     width, height = measures.die_size(sim)
     return [str(int(sim.timestep)), _fmt(sim.time), stage, _fmt(height), *forces,
