@@ -2,25 +2,10 @@
 
 from __future__ import annotations
 
-import sys
-import textwrap
 from pathlib import Path
 
-import pytest
-
 from hedgehog import NoConstraint, NSquared, OverdampedEuler, Prandtl, plugin_info, registry
-
-
-def make_dist(root: Path, name: str, version: str, eps: dict[str, dict[str, str]],
-              modules: dict[str, str] | None = None) -> None:
-    info = root / f"{name.replace('-', '_')}-{version}.dist-info"
-    info.mkdir(parents=True)
-    (info / "METADATA").write_text(f"Metadata-Version: 2.1\nName: {name}\nVersion: {version}\n")
-    text = "".join(f"[{g}]\n" + "".join(f"{k} = {v}\n" for k, v in e.items()) for g, e in eps.items())
-    (info / "entry_points.txt").write_text(text)
-    for mod, src in (modules or {}).items():
-        (root / f"{mod}.py").write_text(textwrap.dedent(src))
-
+from tests.fakedist import make_dist
 
 LAW = """
     from typing import ClassVar
@@ -46,18 +31,6 @@ LAW = """
         def stress(self, strain, state, dt):
             return self.E * (strain - state["plastic_strain"]), dict(state)
 """
-
-
-@pytest.fixture
-def site(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
-    monkeypatch.syspath_prepend(str(tmp_path))
-    registry.clear_cache()
-    before = set(sys.modules)
-    yield tmp_path
-    for mod in set(sys.modules) - before:
-        if mod.startswith("fake_"):
-            del sys.modules[mod]
-    registry.clear_cache()
 
 
 def by_name(infos: list[plugin_info.PluginInfo], name: str) -> list[plugin_info.PluginInfo]:

@@ -6,7 +6,6 @@ temporary ``sys.path`` entry, so the tests exercise ``importlib.metadata`` itsel
 
 from __future__ import annotations
 
-import sys
 import textwrap
 from pathlib import Path
 
@@ -15,23 +14,7 @@ import pytest
 from hedgehog import OverdampedEuler, Prandtl, SimulationBuilder, registry
 from hedgehog.errors import PluginError, ValidationError
 from hedgehog.laws import SpikeLaw
-
-
-def make_dist(root: Path, name: str, version: str, entry_points: dict[str, dict[str, str]],
-              modules: dict[str, str] | None = None) -> None:
-    """Write a minimal installed distribution (``*.dist-info``) and its modules under ``root``."""
-    info = root / f"{name.replace('-', '_')}-{version}.dist-info"
-    info.mkdir(parents=True)
-    (info / "METADATA").write_text(f"Metadata-Version: 2.1\nName: {name}\nVersion: {version}\n")
-    lines = []
-    for group, eps in entry_points.items():
-        lines.append(f"[{group}]")
-        lines += [f"{k} = {v}" for k, v in eps.items()]
-        lines.append("")
-    (info / "entry_points.txt").write_text("\n".join(lines))
-    for mod, src in (modules or {}).items():
-        (root / f"{mod}.py").write_text(textwrap.dedent(src))
-
+from tests.fakedist import make_dist
 
 GOOD_LAW = """
     import attrs
@@ -41,19 +24,6 @@ GOOD_LAW = """
     class SoftPrandtl(Prandtl):
         '''A Prandtl law under another name (test fixture).'''
 """
-
-
-@pytest.fixture
-def site(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Path:
-    """A temporary site directory on sys.path; module and registry caches are cleaned afterwards."""
-    monkeypatch.syspath_prepend(str(tmp_path))
-    registry.clear_cache()
-    before = set(sys.modules)
-    yield tmp_path
-    for mod in set(sys.modules) - before:
-        if mod.startswith("fake_"):
-            del sys.modules[mod]
-    registry.clear_cache()
 
 
 def test_builtin_names_resolve_through_entry_points() -> None:
