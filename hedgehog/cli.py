@@ -1,6 +1,7 @@
 """The ``hedgehog`` command: run, check and plot die compactions from a TOML config.
 
-``hedgehog run CONFIG [--out DIR]``, ``hedgehog check CONFIG``, ``hedgehog plot DIR``,
+``hedgehog run CONFIG [--out DIR] [--steps N]``, ``hedgehog resume DIR [--steps N] [--previous]``,
+``hedgehog check CONFIG``, ``hedgehog plot DIR``,
 ``hedgehog plugins``, ``hedgehog --version``. Errors hedgehog raises on purpose
 (:class:`~hedgehog.errors.HedgehogError`) print one line to stderr and exit with status 2.
 """
@@ -29,8 +30,25 @@ def _cmd_run(args: argparse.Namespace) -> int:
     from hedgehog.runner import run
 
     cfg = load_config(args.config)
-    run(cfg, args.out, progress=not args.no_progress, echo=print)
+    run(cfg, args.out, progress=not args.no_progress, echo=print, max_steps=args.steps)
     return 0
+
+
+def _cmd_resume(args: argparse.Namespace) -> int:
+    from hedgehog.runner import resume
+
+    resume(args.dir, steps=args.steps, previous=args.previous, progress=not args.no_progress, echo=print)
+    return 0
+
+
+def _steps(text: str) -> int:
+    try:
+        n = int(text)
+    except ValueError:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {text!r}") from None
+    if n < 0:
+        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {n}")
+    return n
 
 
 def _cmd_check(args: argparse.Namespace) -> int:
@@ -93,7 +111,21 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--out", metavar="DIR", default=None,
                    help="output folder (default: output.dir, else <config stem>_out)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.add_argument("--steps", metavar="N", type=_steps, default=None,
+                   help="stop after N steps (a checkpoint is written; continue with `hedgehog resume`)")
     p.set_defaults(func=_cmd_run)
+
+    p = sub.add_parser("resume", help="continue a run from its checkpoint",
+                       description="Continue the run in DIR from DIR/checkpoint.npz (written every "
+                                   "output.checkpoint_period steps, at stage ends and on Ctrl-C/SIGTERM): "
+                                   "the state continues exactly, history.csv and the frames without a "
+                                   "gap or a duplicate (docs/reliability.md).")
+    p.add_argument("dir", metavar="DIR", help="output folder of `hedgehog run`")
+    p.add_argument("--steps", metavar="N", type=_steps, default=None, help="run at most N more steps")
+    p.add_argument("--previous", action="store_true",
+                   help="resume from DIR/checkpoint.prev.npz (when checkpoint.npz is damaged)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    p.set_defaults(func=_cmd_resume)
 
     p = sub.add_parser("check", help="validate a config without running it",
                        description="Validate a config (and place the particles) without running.")
@@ -126,10 +158,15 @@ def main(argv: Sequence[str] | None = None) -> int:
     except HedgehogError as exc:
         message = " ".join(str(exc).split())
         print(f"hedgehog: error: {message}", file=sys.stderr)
+        suggestion = getattr(exc, "suggestion", "")
+        if suggestion:
+            print(f"hedgehog: suggestion: {' '.join(suggestion.split())}", file=sys.stderr)
         return EXIT_ERROR
-    except KeyboardInterrupt:
-        print("hedgehog: interrupted", file=sys.stderr)
-        return 130
+    except KeyboardInterrupt as exc:
+        signum = int(getattr(exc, "signum", 2))
+        print("hedgehog: interrupted" + (" (a checkpoint was written; continue with `hedgehog resume "
+                                         "DIR`)" if hasattr(exc, "signum") else ""), file=sys.stderr)
+        return 128 + signum
     except BrokenPipeError:  # output piped into e.g. `head`, which closed early
         os.dup2(os.open(os.devnull, os.O_WRONLY), sys.stdout.fileno())
         return 0

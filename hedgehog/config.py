@@ -288,13 +288,28 @@ class IntegratorConfig(OperationConfig):
 
 @attrs.frozen
 class OutputConfig:
-    """``[output]``: folder, write periods (steps) and formats."""
+    """``[output]``: folder, write periods (steps), formats and the checkpoint period (0: stage ends only)."""
 
     dir: str | None
     frame_period: int
     history_period: int
     formats: tuple[str, ...]
     progress_period: int
+    checkpoint_period: int = 1000
+
+
+@attrs.frozen
+class GuardsConfig:
+    """``[guards]``: the run-time checks of :mod:`hedgehog.guards` (docs/reliability.md).
+
+    ``max_indentation``: largest strain increment (indentation change over the spike length
+    ``L``, dimensionless) a loaded spike may take in one step; ``snapshot_period``: steps
+    between the in-memory snapshots a failure is replayed from (the last good state).
+    """
+
+    enabled: bool = True
+    max_indentation: float = 0.1
+    snapshot_period: int = 100
 
 
 @attrs.frozen
@@ -310,6 +325,9 @@ class Config:
     output: OutputConfig
     description: str = ""
     source: str | None = None
+    guards: GuardsConfig = GuardsConfig()
+    #: The validated TOML document as JSON text, to rebuild the run from a checkpoint.
+    document: str = attrs.field(default="", eq=False, repr=False)
 
     @property
     def compact_velocity(self) -> float | None:
@@ -335,6 +353,7 @@ class Config:
                          value_serializer=lambda _i, _a, v: dict(v) if isinstance(v, Mapping) else v)
         d["integrator"]["params"] = self.integrator_params()
         d["integrator"]["lambda"] = d["integrator"].pop("lambda_")
+        d.pop("document", None)
         return d
 
 
@@ -603,13 +622,32 @@ def _parse_output(t: _Table) -> OutputConfig:
             raise ConfigError(f"{t.key('formats')}[{k}]", f"must be one of {list(OUTPUT_FORMATS)}, got {f!r}")
     if "figures" in formats and "history" not in formats:
         raise ConfigError(t.key("formats"), "'figures' are drawn from history.csv: add 'history'")
+    checkpoint = t.number("checkpoint_period", 1000, ge=0, integer=True)
     t.done()
     return OutputConfig(dir=directory, frame_period=frame, history_period=history,
-                        formats=tuple(dict.fromkeys(formats)), progress_period=progress)
+                        formats=tuple(dict.fromkeys(formats)), progress_period=progress,
+                        checkpoint_period=checkpoint)
+
+
+def _parse_guards(t: _Table) -> GuardsConfig:
+    enabled = t.raw("enabled", True)
+    if not isinstance(enabled, bool):
+        raise ConfigError(t.key("enabled"), f"must be a boolean (true or false), got {_type_name(enabled)}")
+    frac = t.number("max_indentation", 0.1, gt=0.0, le=1.0)
+    period = t.number("snapshot_period", 100, ge=1, integer=True)
+    t.done()
+    return GuardsConfig(enabled=enabled, max_indentation=frac, snapshot_period=period)
+
+
+def _document(data: Mapping[str, Any]) -> str:
+    """The TOML document as JSON text (dates as ISO strings)."""
+    import json
+
+    return json.dumps(data, default=str, sort_keys=True)
 
 
 TOP_LEVEL = ("description", "particles", "material", "die", "integrator", "broad_phase", "constraint",
-             "output")
+             "output", "guards")
 
 
 def parse_config(data: Mapping[str, Any], source: str | None = None) -> Config:
@@ -645,13 +683,15 @@ def parse_config(data: Mapping[str, Any], source: str | None = None) -> Config:
     bname, bparams = _parse_operation(top.raw("broad_phase", {}), "broad_phase", default_broad_phase())
     cname, cparams = _parse_operation(top.raw("constraint", {}), "constraint", "none")
     output = _parse_output(top.table("output"))
+    guards = _parse_guards(top.table("guards"))
     top.done()
 
     _check_params("integrator", iname, iparams, "integrator",
                   provided=("dt", "translational_resistance", "rotational_resistance"))
     cfg = Config(particles=particles, materials=materials, die=die, integrator=integ,
                  broad_phase=OperationConfig(bname, bparams), constraint=OperationConfig(cname, cparams),
-                 output=output, description=description, source=source)
+                 output=output, description=description, source=source, guards=guards,
+                 document=_document(data))
     _instantiate("integrator", iname, cfg.integrator_params(), "integrator")
     background = cfg.integrator_params().get("background", "none")
     if background == "die" and cfg.compact_velocity is None:

@@ -29,3 +29,11 @@ class PluginError(HedgehogError):
 
 class SimulationError(HedgehogError, RuntimeError):
     """A run went wrong at run time (non-finite state, particle left the die, ...)."""
+
+
+class CheckpointError(HedgehogError):
+    """A checkpoint file cannot be used: truncated, corrupted, of another format or another run."""
+
+    def __init__(self, path: str, message: str) -> None:
+        self.path = path
+        super().__init__(f"{path}: {message}")

@@ -176,18 +176,158 @@ def _provenance(sim: Simulation) -> dict[str, Any]:
     return out
 
 
+class Interrupted(KeyboardInterrupt):
+    """The run stopped on SIGINT or SIGTERM after writing a checkpoint; ``signum`` is the signal."""
+
+    def __init__(self, signum: int) -> None:
+        self.signum = signum
+        super().__init__(f"signal {signum}")
+
+
+class _StopFlag:
+    """Set by the signal handlers; checked after every step so that the stop happens between steps."""
+
+    def __init__(self) -> None:
+        self.signum: int | None = None
+
+    def handler(self, signum: int, frame: Any) -> None:
+        if self.signum is not None:
+            raise KeyboardInterrupt  # a second signal: stop at once
+        self.signum = signum
+
+
+def _install_signals(flag: _StopFlag) -> dict[int, Any]:
+    """SIGINT and SIGTERM set ``flag`` (main thread only); returns the previous handlers."""
+    import signal
+    import threading
+
+    if threading.current_thread() is not threading.main_thread():
+        return {}
+    old = {}
+    for sig in (signal.SIGINT, signal.SIGTERM):
+        old[sig] = signal.signal(sig, flag.handler)
+    return old
+
+
+def _restore_signals(old: dict[int, Any]) -> None:
+    import signal
+
+    for sig, h in old.items():
+        signal.signal(sig, h)
+
+
+class _Stopper:
+    """Last callback of a step: stops at a step limit or on a signal, and marks the step as complete."""
+
+    period: int = 1
+
+    def __init__(self, stop_at: int | None, flag: _StopFlag) -> None:
+        self.stop_at = stop_at
+        self.flag = flag
+        self.last_complete = -1
+
+    def __call__(self, sim: Simulation) -> bool:
+        self.last_complete = sim.timestep
+        return self.flag.signum is not None or (self.stop_at is not None and sim.timestep >= self.stop_at)
+
+
+class _Checkpointer:
+    """A checkpoint every ``every`` steps (0: never) and at every stage end; in-memory snapshots."""
+
+    period: int = 1
+
+    def __init__(self, every: int, snapshot_every: int, save: Callable[[], None],
+                 snap: Callable[[], Any], controller: StageController) -> None:
+        self.every = every
+        self.snapshot_every = snapshot_every
+        self.save = save
+        self.snap = snap
+        self.controller = controller
+        self._stages = self._stage_mark()
+        self.last_saved = -1
+        self.snapshot = snap()
+
+    def _stage_mark(self) -> int:
+        return len(self.controller.records) + int(self.controller.finished)
+
+    def __call__(self, sim: Simulation) -> None:
+        step = sim.timestep
+        mark = self._stage_mark()
+        if (self.every and step % self.every == 0) or mark != self._stages:
+            self._stages = mark
+            self.save()
+            self.last_saved = step
+        if step % self.snapshot_every == 0:
+            self.snapshot = self.snap()
+
+
+def _writers(cfg: Config, out: Path, sim: Simulation, resume_step: int | None = None) -> list[Any]:
+    """The VTK and history writers; with ``resume_step`` they continue the folder's files after that step.
+
+    Lines and frames after the checkpoint's step, and the out-of-period final line and frame a
+    stopped run wrote at that step, are dropped, so the continued files have no gap and no duplicate.
+    """
+    import re
+
+    from hedgehog.io.history import HistoryWriter
+    from hedgehog.io.vtk import VTKWriter, pvd_text
+
+    writers: list[Any] = []
+    if "vtk" in cfg.output.formats:
+        period = cfg.output.frame_period
+        vw = VTKWriter(out, period, append=resume_step is not None)
+        if resume_step is not None:
+            def keep(step: int) -> bool:
+                return step < resume_step or (step == resume_step and step % period == 0)  # type: ignore[operator]
+
+            kept = []
+            for t, f in vw.entries:
+                m = re.search(r"frame_(\d+)\.vtu$", f)
+                if m is None or keep(int(m.group(1))):
+                    kept.append((t, f))
+            vw.entries = kept
+            listed = {f for _, f in kept}
+            for f in (out / "frames").glob("frame_*.vtu"):
+                m = re.search(r"frame_(\d+)\.vtu$", f.name)
+                if m and not keep(int(m.group(1))) and f.relative_to(out).as_posix() not in listed:
+                    f.unlink(missing_ok=True)
+            from hedgehog.io.atomic import atomic_write_text
+
+            atomic_write_text(vw.pvd_path, pvd_text(kept))
+        writers.append(vw)
+    if "history" in cfg.output.formats:
+        period = cfg.output.history_period
+        if resume_step is None:
+            writers.append(HistoryWriter(out / "history.csv", period))
+        else:
+            keep_to = resume_step if resume_step % period == 0 else resume_step - 1
+            hw = HistoryWriter(out / "history.csv", period, append=True, resume_step=keep_to)
+            hw._fh = hw._open(sim)  # trim now, even if no line follows
+            writers.append(hw)
+    return writers
+
+
+def _checkpoint_meta(cfg: Config, initial_height: float) -> dict[str, Any]:
+    return {"writers": {"frame_period": cfg.output.frame_period, "history_period": cfg.output.history_period},
+            "initial_height": initial_height}
+
+
 def run(cfg: Config, out_dir: str | Path | None = None, *, progress: bool = True,
-        echo: Callable[[str], None] | None = None) -> RunResult:
+        echo: Callable[[str], None] | None = None, max_steps: int | None = None) -> RunResult:
     """Run the configured compaction, writing everything into ``out_dir``.
 
     Raises :class:`~hedgehog.errors.SimulationError` after writing the outputs when a
-    particle left the die (MODEL.md section 5: an error, not a result) or the run failed;
-    on Ctrl-C the outputs, figures and ``run.json`` (status ``failed``) are completed first.
+    particle left the die (MODEL.md section 5: an error, not a result), a run-time guard
+    failed (:mod:`hedgehog.guards`; a checkpoint of the last good state is saved) or the run
+    failed. A checkpoint (``checkpoint.npz``, docs/reliability.md) is written every
+    ``output.checkpoint_period`` steps, at every stage end and when the run stops; on
+    SIGINT/SIGTERM the run stops after the current step, writes it, completes the outputs,
+    figures and ``run.json`` (status ``failed``) and raises :class:`Interrupted`.
+    ``max_steps`` stops the run after that many steps (continue it with :func:`resume`).
     """
     import hedgehog
-    from hedgehog.io.history import HistoryWriter
+    from hedgehog.io.checkpoint import CHECKPOINT, PREVIOUS
     from hedgehog.io.runinfo import write_run_json
-    from hedgehog.io.vtk import VTKWriter
 
     out = Path(out_dir) if out_dir is not None else default_out_dir(cfg)
     started = _now()
@@ -198,11 +338,9 @@ def run(cfg: Config, out_dir: str | Path | None = None, *, progress: bool = True
     monitor = Monitor()
     for stale in (out / "frames").glob("frame_*.vtu"):
         stale.unlink()
-    writers: list[Any] = []
-    if "vtk" in cfg.output.formats:
-        writers.append(VTKWriter(out, cfg.output.frame_period))
-    if "history" in cfg.output.formats:
-        writers.append(HistoryWriter(out / "history.csv", cfg.output.history_period))
+    for name in (CHECKPOINT, PREVIOUS):
+        (out / name).unlink(missing_ok=True)
+    writers = _writers(cfg, out, sim)
     info: dict[str, Any] = {
         "status": "running", "hedgehog_version": hedgehog.__version__, "python": platform.python_version(),
         "numpy": np.__version__, "config_file": cfg.source, "config": cfg.to_dict(),
@@ -215,24 +353,107 @@ def run(cfg: Config, out_dir: str | Path | None = None, *, progress: bool = True
     controller.start(sim)
     for w in writers:
         w(sim)
+    return _execute(cfg, sim, controller, monitor, out, writers, info, initial_height, clock,
+                    stop_at=max_steps, progress=progress, echo=echo)
+
+
+def resume(out_dir: str | Path, *, steps: int | None = None, previous: bool = False, progress: bool = True,
+           echo: Callable[[str], None] | None = None) -> RunResult:
+    """Continue the run in ``out_dir`` from its checkpoint (``checkpoint.prev.npz`` with ``previous``).
+
+    The state, stages and diagnostics continue exactly where the checkpoint left them
+    (docs/reliability.md); ``history.csv`` and the frames continue without a gap or a
+    duplicate. ``steps`` limits the number of further steps. A truncated or corrupted
+    checkpoint raises :class:`~hedgehog.errors.CheckpointError` naming the file (and offering
+    the previous one).
+    """
+    from hedgehog.io import checkpoint as ckpt
+    from hedgehog.io.runinfo import read_run_json, write_run_json
+
+    out = Path(out_dir)
+    if not out.is_dir():
+        raise ValidationError("DIR", f"{out} is not a directory (give a run's output folder)")
+    if steps is not None and (isinstance(steps, bool) or not isinstance(steps, int) or steps < 0):
+        raise ValidationError("steps", f"must be an integer >= 0, got {steps!r}")
+    clock = time.perf_counter()
+    ck = ckpt.load(ckpt.find(out, previous=previous))
+    cfg, sim, controller, monitor = ckpt.restore(ck)
+    writers = _writers(cfg, out, sim, resume_step=sim.timestep)
+    run_json = out / "run.json"
+    try:
+        info = read_run_json(run_json) if run_json.exists() else {}
+    except (OSError, ValueError):
+        info = {}
+    info.setdefault("config", cfg.to_dict())
+    info["status"] = "running"
+    info.setdefault("resumed", []).append({"at": _now(), "step": sim.timestep, "checkpoint": ck.path.name})
+    write_run_json(run_json, info)
+    initial_height = float(ck.meta.get("initial_height", measures.punch_position(sim)))
+    stop_at = sim.timestep + steps if steps is not None else None
+    return _execute(cfg, sim, controller, monitor, out, writers, info, initial_height, clock,
+                    stop_at=stop_at, progress=progress, echo=echo)
+
+
+def _execute(cfg: Config, sim: Simulation, controller: StageController, monitor: Monitor, out: Path,
+             writers: list[Any], info: dict[str, Any], initial_height: float, clock: float, *,
+             stop_at: int | None, progress: bool, echo: Callable[[str], None] | None) -> RunResult:
+    """The step loop with its callbacks, checkpoints, guards and signal handling; then the outputs."""
+    from hedgehog.guards import Guard, GuardError
+    from hedgehog.io import checkpoint as ckpt
+    from hedgehog.io.runinfo import write_run_json
+
+    meta = _checkpoint_meta(cfg, initial_height)
+
+    def save() -> None:
+        arrays, m = ckpt.capture(sim, controller, monitor, config=cfg, extra=meta)
+        ckpt.write(out / ckpt.CHECKPOINT, arrays, m)
+
+    def snap() -> Any:
+        return ckpt.capture(sim, controller, monitor)
+
+    flag = _StopFlag()
+    stopper = _Stopper(stop_at, flag)
+    stopper.last_complete = sim.timestep
+    checkpointer = _Checkpointer(cfg.output.checkpoint_period, cfg.guards.snapshot_period, save, snap,
+                                 controller)
+    guard = [Guard(cfg.guards.max_indentation)] if cfg.guards.enabled else []
     bar = _Progress(sim, cfg, controller, progress)
     error: str | None = None
-    interrupted = False
+    failure: HedgehogError | None = None
+    interrupted: int | None = None
+    old_handlers = _install_signals(flag)
     try:
-        sim.run(controller.max_steps, [*writers, monitor, controller, bar])
-        if not controller.finished:
+        remaining = controller.max_steps if not controller.finished else 0
+        if stop_at is not None:
+            remaining = max(0, min(remaining, stop_at - sim.timestep))
+        if not controller.finished and remaining:
+            sim.run(remaining, [monitor, *guard, *writers, controller, checkpointer, bar, stopper])
+        if checkpointer.last_saved != sim.timestep:
+            save()
+        if flag.signum is not None:
+            interrupted = flag.signum
+            error = f"interrupted by signal {flag.signum} at step {sim.timestep}; checkpoint saved, " \
+                    f"continue with `hedgehog resume {out}`"
+            controller.abort(sim, "interrupted")
+        elif not controller.finished:
             controller.abort(sim, "particle left the die" if len(monitor.escaped) else "stopped")
         for w in writers:
             if sim.timestep % w.period != 0:
                 w(sim)
     except HedgehogError as exc:
+        failure = exc
         error = str(exc)
+        good = stopper.last_complete
+        saved = _save_last_good(sim, controller, monitor, checkpointer.snapshot, good, save)
+        if saved:
+            error += f"; the last good state (step {good}) is saved in {out / ckpt.CHECKPOINT}"
         controller.abort(sim, f"error: {exc}")
     except KeyboardInterrupt:
-        interrupted = True
+        interrupted = 2
         error = f"interrupted at step {sim.timestep}"
         controller.abort(sim, "interrupted")
     finally:
+        _restore_signals(old_handlers)
         bar.close()
         for w in writers:
             w.close()
@@ -247,7 +468,8 @@ def run(cfg: Config, out_dir: str | Path | None = None, *, progress: bool = True
 
         figures = plot_run(out)
     wall = time.perf_counter() - clock
-    info.update(status="failed" if error else "finished", finished=_now(), wall_clock=wall,
+    status = "failed" if error else ("finished" if controller_done(controller) else "stopped")
+    info.update(status=status, finished=_now(), wall_clock=wall,
                 steps=sim.timestep, time=sim.time, error=error,
                 stages=[r.to_dict() for r in controller.records],
                 wall_clock_per_stage={r.name: r.wall_clock for r in controller.records},
@@ -259,8 +481,42 @@ def run(cfg: Config, out_dir: str | Path | None = None, *, progress: bool = True
                        figures=figures, wall_clock=wall, error=error)
     if echo is not None:
         echo(result.summary())
-    if interrupted:
-        raise KeyboardInterrupt
+    if interrupted is not None:
+        raise Interrupted(interrupted)
     if error:
+        if isinstance(failure, GuardError):
+            raise GuardError(error, failure.suggestion, failure.step)
         raise SimulationError(error)
     return result
+
+
+def controller_done(controller: StageController) -> bool:
+    """Whether the last stage ended by its own criterion (not stopped, aborted or interrupted)."""
+    return bool(controller.records) and controller.records[-1].reason not in ("stopped", "interrupted") \
+        and len(controller.records) == len(controller.stages)
+
+
+def _save_last_good(sim: Simulation, controller: StageController, monitor: Monitor, snapshot: Any,
+                    good: int, save: Callable[[], None]) -> bool:
+    """Replay from the in-memory ``snapshot`` to step ``good`` (deterministic) and checkpoint it.
+
+    Returns False when there is no snapshot at or before ``good`` or the replay fails.
+    """
+    from hedgehog.io import checkpoint as ckpt
+
+    if snapshot is None:
+        return False
+    arrays = snapshot[0]
+    start = int(arrays["state.timestep"])
+    if start > good:
+        return False
+    try:
+        ckpt.restore_snapshot(snapshot, sim, controller, monitor)
+        if good > start:
+            sim.run(good - start, [monitor, controller])
+        if sim.timestep != good:
+            return False
+        save()
+    except (HedgehogError, FloatingPointError, ValueError):
+        return False
+    return True

@@ -27,7 +27,7 @@ from __future__ import annotations
 
 import time
 from collections.abc import Sequence
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import attrs
 import numpy as np
@@ -206,6 +206,33 @@ class StageController:
         sim.walls.velocity[sim.walls.index("top")] = 0.0
         self.finished = True
         return True
+
+    def get_state(self) -> dict[str, Any]:
+        """The controller's run-time state for a checkpoint: scalars, the punch normal, the records (JSON)."""
+        import json
+
+        return {"index": self.index, "finished": self.finished, "steps_in_stage": self._steps_in_stage,
+                "unload_reference": self._unload_reference, "stage_peak": self._stage_peak,
+                "settled": self._settled, "normal": self._normal.copy(),
+                "background": "" if self._background is None else self._background,
+                "records": json.dumps([r.to_dict() for r in self.records])}
+
+    def set_state(self, state: dict[str, Any]) -> None:
+        """Restore :meth:`get_state` (wall velocities and the integrator come with the simulation)."""
+        import json
+
+        self.index = int(state["index"])
+        self.finished = bool(state["finished"])
+        self._steps_in_stage = int(state["steps_in_stage"])
+        self._unload_reference = float(state["unload_reference"])
+        self._stage_peak = float(state["stage_peak"])
+        self._settled = int(state["settled"])
+        self._normal = np.array(state["normal"], dtype=float)
+        self._background = str(state["background"]) or None
+        self.records = [StageRecord(**r) for r in json.loads(str(state["records"]))]
+        self._clock = time.perf_counter()
+        if self.records:
+            self._clock -= self.records[-1].wall_clock
 
     def abort(self, sim: Simulation, reason: str) -> None:
         """Close the running stage early (the run stopped for ``reason``)."""

@@ -13,7 +13,7 @@ spike forces ``data.force`` (N/m) and add per-particle forces and moments to
 from __future__ import annotations
 
 import abc
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import attrs
 
@@ -31,6 +31,16 @@ class Constraint(abc.ABC):
 
     def bind(self, sim: Simulation) -> None:  # noqa: B027 - optional hook
         """Called once when the simulation is built (to read initial areas, say)."""
+
+    def get_state(self) -> dict[str, Any]:
+        """The constraint's mutable run-time state (arrays and scalars) for a checkpoint; default none.
+
+        Everything :meth:`bind` derives from the simulation is rebuilt, not stored.
+        """
+        return {}
+
+    def set_state(self, state: dict[str, Any]) -> None:  # noqa: B027 - optional hook
+        """Restore what :meth:`get_state` returned (after :meth:`bind` on the rebuilt simulation)."""
 
 
 @attrs.frozen

@@ -233,6 +233,16 @@ class PlasticAreaConstraint(Constraint):
         self.deficit = left
         self.confined = left > 0.0
 
+    def get_state(self) -> dict[str, np.ndarray | float]:
+        """Target areas (m^2), deficits (m^2) and the confined flags, for a checkpoint."""
+        return {"target": self.target.copy(), "deficit": self.deficit.copy(),
+                "confined": self.confined.copy()}
+
+    def set_state(self, state: dict[str, np.ndarray | float]) -> None:
+        self.target = np.array(state["target"], dtype=float)
+        self.deficit = np.array(state["deficit"], dtype=float)
+        self.confined = np.array(state["confined"], dtype=bool)
+
 
 def _check_modulus(instance: object, attribute: attrs.Attribute, value: float) -> None:
     positive_finite(f"constraint.{attribute.name}", value)
@@ -316,6 +326,17 @@ class PressureAreaConstraint(Constraint):
         self.pressure = p
         self.deficit = deficit
         self.energy = float(np.sum(0.5 * p * np.maximum(deficit, 0.0)))
+
+    def get_state(self) -> dict[str, np.ndarray | float]:
+        """Target areas (m^2), pressures (Pa), deficits (m^2) and the energy (J/m), for a checkpoint."""
+        return {"target": self.target.copy(), "pressure": self.pressure.copy(),
+                "deficit": self.deficit.copy(), "energy": float(self.energy)}
+
+    def set_state(self, state: dict[str, np.ndarray | float]) -> None:
+        self.target = np.array(state["target"], dtype=float)
+        self.pressure = np.array(state["pressure"], dtype=float)
+        self.deficit = np.array(state["deficit"], dtype=float)
+        self.energy = float(state["energy"])
 
 
 __all__ = ["AreaTopology", "PlasticAreaConstraint", "PressureAreaConstraint", "growth_bound", "restore_area"]

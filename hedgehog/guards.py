@@ -1,0 +1,157 @@
+"""Run-time guards: cheap per-step checks that stop a run which has gone wrong (docs/reliability.md).
+
+:class:`Guard` is a callback (``period = 1``) the runner calls after every step. It checks
+that
+
+- particle centres and rotations, particle forces (N/m), spike forces (N/m) and spike
+  lengths (m) are finite;
+- no particle centre has left the die (walls named as :class:`~hedgehog.walls.Die` makes
+  them; MODEL.md section 5: an error, not a result);
+- no loaded spike's strain increment (its indentation change over its length ``L`` in
+  the step, ``sim.last.strain_increment``) exceeds ``max_indentation``: the sign of too
+  large a time step.
+
+Each check is one vectorised reduction over arrays the step already made (a sum is finite
+only when every term is, so the common case costs one pass and no temporary array); only a
+failing check looks for the offending particle. A failure raises :class:`GuardError`,
+naming the step, the particle (and spike) and the quantity, with a suggested fix: the
+largest stable time step ``dt_max = r_t r / (n E A)`` (``kappa = 1``, MODEL.md section 5).
+"""
+
+from __future__ import annotations
+
+import math
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+from hedgehog.errors import SimulationError
+
+if TYPE_CHECKING:
+    from hedgehog.simulation import Simulation
+
+DIE_WALLS = ("bottom", "right", "top", "left")
+
+
+class GuardError(SimulationError):
+    """A run-time check failed at ``step``; ``suggestion`` says what to change."""
+
+    def __init__(self, message: str, suggestion: str = "", step: int = -1) -> None:
+        self.suggestion = suggestion
+        self.step = step
+        super().__init__(message)
+
+
+def stable_dt(sim: Simulation) -> tuple[float, float]:
+    """``(dt_max, kappa)``: the time step (s) at which ``kappa = n (E A / r) dt / r_t`` is 1, and kappa now.
+
+    NaN for an integrator without a translational resistance.
+    """
+    from hedgehog.diagnostics import dimensionless
+
+    d = dimensionless(sim, 0.0)
+    kappa = float(d["kappa"])
+    return (sim.dt / kappa if kappa > 0 else float("nan")), kappa
+
+
+def dt_suggestion(sim: Simulation) -> str:
+    """A suggested fix for a blow-up: the largest stable dt (MODEL.md section 5)."""
+    dt_max, kappa = stable_dt(sim)
+    if not math.isfinite(dt_max):
+        return "reduce integrator.dt"
+    return (f"reduce the time step: dt = {sim.dt:.4g} s gives kappa = n (E A / r) dt / r_t = {kappa:.3g}; "
+            f"kappa < 1 needs dt < r_t r / (n E A) = {dt_max:.4g} s (MODEL.md section 5): set "
+            f"integrator.dt <= {0.5 * dt_max:.4g} or integrator.kappa <= 0.5")
+
+
+def _first_bad_row(a: np.ndarray) -> int:
+    bad = ~np.isfinite(a)
+    if bad.ndim > 1:
+        bad = bad.any(axis=1)
+    return int(np.flatnonzero(bad)[0])
+
+
+class Guard:
+    """The per-step checks of the module docstring; raises :class:`GuardError`, else returns False."""
+
+    period: int = 1
+
+    def __init__(self, max_indentation: float = 0.1) -> None:
+        if not (math.isfinite(max_indentation) and max_indentation > 0.0):
+            from hedgehog.errors import ValidationError
+
+            raise ValidationError("guards.max_indentation", f"must be a number > 0, got {max_indentation!r}")
+        self.max_indentation = float(max_indentation)
+        self._die: tuple[int, int, int, int] | bool | None = False
+
+    def _die_walls(self, sim: Simulation) -> tuple[int, int, int, int] | None:
+        if self._die is False:
+            names = sim.walls.names
+            self._die = (tuple(names.index(n) for n in DIE_WALLS)  # type: ignore[assignment]
+                         if all(names.count(n) == 1 for n in DIE_WALLS) else None)
+        return self._die  # type: ignore[return-value]
+
+    def _fail(self, sim: Simulation, what: str, suggestion: str | None = None) -> GuardError:
+        step = sim.timestep
+        return GuardError(f"step {step}: {what}", dt_suggestion(sim) if suggestion is None else suggestion,
+                          step)
+
+    def _spike(self, sim: Simulation, k: int) -> str:
+        p = int(sim.state.owner[k])
+        return f"particle {p} spike {k - int(sim.state.first[p])} (global spike {k})"
+
+    def check_finite(self, sim: Simulation) -> None:
+        s = sim.state
+        force = getattr(sim, "last_force", None)
+        for label, arr, per in (("centre", s.center, "particle"), ("rotation", s.rotation, "particle"),
+                                ("force", force, "particle"), ("spike length", s.length, "spike"),
+                                ("spike force", s.force, "spike")):
+            if arr is None or math.isfinite(float(np.sum(arr))) or np.all(np.isfinite(arr)):
+                continue
+            k = _first_bad_row(np.asarray(arr))
+            value = np.asarray(arr)[k]
+            where = f"particle {k}" if per == "particle" else self._spike(sim, k)
+            raise self._fail(sim, f"{where}: {label} is not finite ({value!r}); the run blew up")
+
+    def check_die(self, sim: Simulation) -> None:
+        die = self._die_walls(sim)
+        if die is None:
+            return
+        b, r, t, left = die
+        w = sim.walls
+        x0, x1 = float(w.p0[left, 0]), float(w.p0[r, 0])
+        y0, y1 = float(w.p0[b, 1]), float(w.p0[t, 1])
+        c = sim.state.center
+        x, y = c[:, 0], c[:, 1]
+        if x.min() >= x0 and x.max() <= x1 and y.min() >= y0 and y.max() <= y1:
+            return
+        out = np.flatnonzero((x < x0) | (x > x1) | (y < y0) | (y > y1))
+        p = int(out[0])
+        raise self._fail(sim, f"particle {p}: centre ({x[p]:.6g}, {y[p]:.6g}) m left the die "
+                              f"[{x0:.6g}, {x1:.6g}] x [{y0:.6g}, {y1:.6g}] m ({len(out)} particle(s) "
+                              "outside; MODEL.md section 5: an error, not a result)",
+                         dt_suggestion(sim) + "; or slow the punch (lower integrator.lambda or the stage "
+                                              "velocity)")
+
+    def check_indentation(self, sim: Simulation) -> None:
+        data = sim.last
+        if data is None or not len(data.strain_increment):
+            return
+        inc = data.strain_increment
+        m = float(inc.max())
+        if not m > self.max_indentation:
+            return
+        k = int(np.argmax(inc))
+        length = float(sim.state.ref_length[k])
+        raise self._fail(sim, f"{self._spike(sim, k)}: strain increment {m:.4g} in one step exceeds "
+                              f"guards.max_indentation = {self.max_indentation:g} (indented by "
+                              f"{m * length:.4g} m of its {length:.4g} m length): the time step is too large")
+
+    def __call__(self, sim: Simulation) -> bool:
+        self.check_finite(sim)
+        self.check_die(sim)
+        self.check_indentation(sim)
+        return False
+
+
+__all__ = ["Guard", "GuardError", "dt_suggestion", "stable_dt"]

@@ -1,0 +1,390 @@
+"""Checkpoints: the complete mutable state of a run in one file, for an exact restart.
+
+What is stored (``docs/reliability.md``): every :class:`~hedgehog.state.State` array and
+scalar (time, step, plastic work), the walls (positions, velocities, forces), each law
+group's extra state, ``sim.elastic_energy``, ``sim.initial_area``, ``sim.metadata``, the
+integrator's parameters (a stage may change its background flow), the constraint's
+:meth:`~hedgehog.constraints.Constraint.get_state`, the stage controller's and the
+diagnostics monitor's state, the writers' periods and the validated config document. No
+random numbers are drawn after the placement (which the config's seed reproduces), so
+there is no generator state to keep.
+
+The static parts (laws, integrator, broad phase, constraint objects) are rebuilt from the
+stored config (:func:`restore`); the rebuilt topology is compared with the stored one,
+then the state is loaded and the broad phase :meth:`~hedgehog.broadphase.BroadPhase.reset`.
+
+Format: an uncompressed ``.npz`` (readable with :func:`numpy.load`) holding the arrays, a
+JSON document ``meta`` (as uint8 bytes) and a JSON ``header`` with ``format_version``, the
+hedgehog version, the step, the time and the SHA-256 of every other entry (name, dtype,
+shape and bytes, in name order). Written atomically (:mod:`hedgehog.io.atomic`); the
+previous checkpoint is kept as ``checkpoint.prev.npz``.
+"""
+
+from __future__ import annotations
+
+import hashlib
+import io
+import json
+import os
+import zipfile
+from collections.abc import Mapping
+from pathlib import Path
+from typing import TYPE_CHECKING, Any
+
+import attrs
+import numpy as np
+
+from hedgehog.errors import CheckpointError
+
+if TYPE_CHECKING:
+    from hedgehog.config import Config
+    from hedgehog.diagnostics import Monitor
+    from hedgehog.simulation import Simulation
+    from hedgehog.stages import StageController
+
+FORMAT_VERSION = 1
+CHECKPOINT = "checkpoint.npz"
+PREVIOUS = "checkpoint.prev.npz"
+MAGIC = "hedgehog-checkpoint"
+
+#: State fields fixed at build time: compared with the rebuilt simulation, not overwritten.
+STATIC_FIELDS = ("first", "owner", "angle", "ref_length", "cross_section", "next_spike", "sector_key")
+#: State scalars.
+SCALARS = ("time", "timestep", "plastic_work")
+
+
+def _array_fields() -> list[str]:
+    from hedgehog.state import State
+
+    return [f.name for f in attrs.fields(State) if f.name not in SCALARS]
+
+
+def _digest(arrays: Mapping[str, np.ndarray]) -> str:
+    """SHA-256 over every array's name, dtype, shape and bytes, in name order."""
+    h = hashlib.sha256()
+    for name in sorted(arrays):
+        a = np.ascontiguousarray(arrays[name])
+        h.update(name.encode())
+        h.update(a.dtype.str.encode())
+        h.update(repr(a.shape).encode())
+        h.update(a.tobytes())
+    return h.hexdigest()
+
+
+def _scalar_or_array(prefix: str, d: Mapping[str, Any], arrays: dict[str, np.ndarray]) -> list[str]:
+    """Store ``d`` under ``prefix.<key>`` as arrays (scalars as 0-d arrays); returns the keys."""
+    keys = []
+    for k, v in d.items():
+        if isinstance(v, str):
+            arrays[f"{prefix}.{k}"] = np.frombuffer(v.encode(), dtype=np.uint8).copy()
+            keys.append(f"s:{k}")
+        else:
+            arrays[f"{prefix}.{k}"] = np.array(v, copy=True)
+            keys.append(f"a:{k}")
+    return keys
+
+
+def _unpack(prefix: str, keys: list[str], arrays: Mapping[str, np.ndarray]) -> dict[str, Any]:
+    out: dict[str, Any] = {}
+    for tagged in keys:
+        tag, k = tagged.split(":", 1)
+        a = arrays[f"{prefix}.{k}"]
+        if tag == "s":
+            out[k] = a.tobytes().decode()
+        elif a.ndim == 0:
+            out[k] = a.item()
+        else:
+            out[k] = a.copy()
+    return out
+
+
+def _monitor_state(monitor: Monitor | None) -> dict[str, Any]:
+    if monitor is None:
+        return {}
+    return {f.name: (np.asarray(getattr(monitor, f.name), dtype=float) if isinstance(getattr(monitor, f.name),
+                                                                                     list)
+                     else getattr(monitor, f.name)) for f in attrs.fields(type(monitor))}
+
+
+def _set_monitor_state(monitor: Monitor, state: Mapping[str, Any]) -> None:
+    for f in attrs.fields(type(monitor)):
+        if f.name not in state:
+            continue
+        v = state[f.name]
+        cur = getattr(monitor, f.name)
+        if isinstance(cur, list):
+            v = [float(x) for x in np.asarray(v)]
+        elif isinstance(cur, np.ndarray):
+            v = np.asarray(v, dtype=cur.dtype)
+        elif isinstance(cur, bool):
+            v = bool(v)
+        elif isinstance(cur, int):
+            v = int(v)
+        elif isinstance(cur, float):
+            v = float(v)
+        object.__setattr__(monitor, f.name, v)
+
+
+def _integrator_params(sim: Simulation) -> dict[str, Any]:
+    integ = sim.integrator
+    if not attrs.has(type(integ)):
+        return {}
+    out = {}
+    for f in attrs.fields(type(integ)):
+        v = getattr(integ, f.name)
+        if f.init and isinstance(v, bool | int | float | str):
+            out[f.alias] = v
+    return out
+
+
+def capture(sim: Simulation, controller: StageController | None = None, monitor: Monitor | None = None,
+            *, config: Config | None = None, writers: Mapping[str, Any] | None = None,
+            extra: Mapping[str, Any] | None = None) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
+    """Copies of the mutable state of ``sim`` (and the controller and monitor): ``(arrays, meta)``.
+
+    ``meta`` is JSON-able; ``arrays`` are fresh copies, so a capture is a snapshot that the
+    following steps do not change.
+    """
+    from hedgehog.io.runinfo import to_jsonable
+
+    s = sim.state
+    arrays: dict[str, np.ndarray] = {}
+    for name in _array_fields():
+        arrays[f"state.{name}"] = np.array(getattr(s, name), copy=True)
+    for name in SCALARS:
+        arrays[f"state.{name}"] = np.array(getattr(s, name))
+    w = sim.walls
+    for name in ("p0", "p1", "velocity", "force"):
+        arrays[f"walls.{name}"] = np.array(getattr(w, name), dtype=float, copy=True)
+    arrays["sim.elastic_energy"] = np.array(float(sim.elastic_energy))
+    arrays["sim.initial_area"] = np.array(sim.initial_area, copy=True)
+    groups = []
+    for i, g in enumerate(sim.groups):
+        arrays[f"group{i}.index"] = np.array(g.index, copy=True)
+        for k, v in g.extra.items():
+            arrays[f"group{i}.extra.{k}"] = np.array(v, copy=True)
+        groups.append({"law": type(g.law).__name__, "extra": sorted(g.extra)})
+    meta: dict[str, Any] = {
+        "groups": groups, "wall_names": list(w.names), "metadata": to_jsonable(dict(sim.metadata)),
+        "integrator": {"class": type(sim.integrator).__name__, "params": _integrator_params(sim)},
+        "constraint": {"class": type(sim.constraint).__name__,
+                       "keys": _scalar_or_array("constraint", sim.constraint.get_state(), arrays)},
+        "broad_phase": type(sim.broad_phase).__name__, "narrow_phase": sim.narrow_phase,
+        "rng": None,
+    }
+    if controller is not None:
+        meta["controller"] = _scalar_or_array("controller", controller.get_state(), arrays)
+    if monitor is not None:
+        meta["monitor"] = _scalar_or_array("monitor", _monitor_state(monitor), arrays)
+    if config is not None:
+        meta["config_document"] = config.document
+        meta["config_source"] = config.source
+        meta["config"] = to_jsonable(config.to_dict())
+    if writers is not None:
+        meta["writers"] = to_jsonable(dict(writers))
+    if extra is not None:
+        meta.update(to_jsonable(dict(extra)))
+    return arrays, meta
+
+
+def _encode(arrays: Mapping[str, np.ndarray], meta: Mapping[str, Any]) -> bytes:
+    import hedgehog
+
+    payload = dict(arrays)
+    payload["meta"] = np.frombuffer(json.dumps(meta, allow_nan=False).encode(), dtype=np.uint8).copy()
+    header = {"magic": MAGIC, "format_version": FORMAT_VERSION, "hedgehog_version": hedgehog.__version__,
+              "step": int(arrays["state.timestep"]), "time": float(arrays["state.time"]),
+              "sha256": _digest(payload)}
+    payload["header"] = np.frombuffer(json.dumps(header).encode(), dtype=np.uint8).copy()
+    buf = io.BytesIO()
+    np.savez(buf, **payload)
+    return buf.getvalue()
+
+
+def write(path: str | os.PathLike[str], arrays: Mapping[str, np.ndarray], meta: Mapping[str, Any], *,
+          keep_previous: bool = True, fsync: bool = True) -> Path:
+    """Write a checkpoint atomically; an existing one is first renamed to ``checkpoint.prev.npz``.
+
+    The rename of the old file and the replacement of the new one are each atomic, so a
+    kill at any moment leaves at least one complete checkpoint (the old, the previous or the new).
+    """
+    from hedgehog.io.atomic import atomic_write_bytes
+
+    target = Path(path)
+    data = _encode(arrays, meta)
+    if keep_previous and target.exists():
+        os.replace(target, previous_path(target))
+    atomic_write_bytes(target, data, fsync=fsync)
+    return target
+
+
+def save(path: str | os.PathLike[str], sim: Simulation, controller: StageController | None = None,
+         monitor: Monitor | None = None, *, config: Config | None = None,
+         writers: Mapping[str, Any] | None = None, keep_previous: bool = True, fsync: bool = True) -> Path:
+    """Capture ``sim`` (and the controller, monitor, config) and :func:`write` it to ``path``."""
+    arrays, meta = capture(sim, controller, monitor, config=config, writers=writers)
+    return write(path, arrays, meta, keep_previous=keep_previous, fsync=fsync)
+
+
+def previous_path(path: str | os.PathLike[str]) -> Path:
+    """``checkpoint.prev.npz`` beside ``checkpoint.npz`` (``<stem>.prev<suffix>`` in general)."""
+    p = Path(path)
+    return p.with_name(f"{p.stem}.prev{p.suffix}")
+
+
+@attrs.define
+class Checkpoint:
+    """A checkpoint read and verified by :func:`load`."""
+
+    path: Path
+    header: dict[str, Any]
+    meta: dict[str, Any]
+    arrays: dict[str, np.ndarray]
+
+    @property
+    def step(self) -> int:
+        return int(self.header["step"])
+
+    def config(self) -> Config:
+        """The validated config the run was started with."""
+        from hedgehog.config import parse_config
+
+        doc = self.meta.get("config_document")
+        if not doc:
+            raise CheckpointError(str(self.path), "holds no config (written without one): it cannot be "
+                                                  "resumed from the command line; use restore_into()")
+        return parse_config(json.loads(doc), source=self.meta.get("config_source"))
+
+
+def _refuse(path: Path, why: str) -> CheckpointError:
+    prev = previous_path(path)
+    hint = ""
+    if path.name != prev.name and prev.exists():
+        try:
+            ok = load(prev, _check_previous=False)
+            hint = (f"; the previous checkpoint {prev} (step {ok.step}) is intact: resume from it with "
+                    "`hedgehog resume DIR --previous`")
+        except CheckpointError:
+            hint = f"; the previous checkpoint {prev} is unusable too"
+    return CheckpointError(str(path), f"{why}; refusing to resume from it{hint}")
+
+
+def load(path: str | os.PathLike[str], *, _check_previous: bool = True) -> Checkpoint:
+    """Read and verify a checkpoint: format, version and checksum; :class:`CheckpointError` otherwise.
+
+    The error names the file and, when ``checkpoint.prev.npz`` beside it is intact, offers it.
+    """
+    p = Path(path)
+
+    def refuse(why: str) -> CheckpointError:
+        return _refuse(p, why) if _check_previous else CheckpointError(str(p), why)
+
+    if not p.is_file():
+        raise refuse("no such checkpoint file")
+    try:
+        with np.load(p, allow_pickle=False) as z:
+            arrays = {k: z[k] for k in z.files}
+    except (OSError, ValueError, EOFError, zipfile.BadZipFile, KeyError) as exc:
+        raise refuse(f"truncated or corrupted (cannot be read: {exc})") from None
+    try:
+        header = json.loads(arrays.pop("header").tobytes().decode())
+    except (KeyError, ValueError, UnicodeDecodeError):
+        raise refuse("not a hedgehog checkpoint (no header)") from None
+    if header.get("magic") != MAGIC:
+        raise refuse("not a hedgehog checkpoint (wrong magic)")
+    if header.get("format_version") != FORMAT_VERSION:
+        raise refuse(f"checkpoint format {header.get('format_version')!r}; this hedgehog reads "
+                     f"format {FORMAT_VERSION}")
+    if _digest(arrays) != header.get("sha256"):
+        raise refuse("corrupted: the SHA-256 checksum of its content does not match its header")
+    try:
+        meta = json.loads(arrays.pop("meta").tobytes().decode())
+    except (KeyError, ValueError, UnicodeDecodeError):
+        raise refuse("corrupted: its metadata cannot be read") from None
+    return Checkpoint(path=p, header=header, meta=meta, arrays=arrays)
+
+
+def restore_into(ck: Checkpoint, sim: Simulation, controller: StageController | None = None,
+                 monitor: Monitor | None = None) -> None:
+    """Load the checkpoint's state into ``sim`` (built from the same config), controller and monitor.
+
+    The rebuilt topology (spike layout, walls, law groups) must match the stored one, else
+    :class:`CheckpointError`. The broad phase is reset (a cached neighbour list is rebuilt).
+    """
+    a = ck.arrays
+    m = ck.meta
+    s = sim.state
+    where = str(ck.path)
+    for name in STATIC_FIELDS:
+        stored = a.get(f"state.{name}")
+        if stored is None or not np.array_equal(stored, getattr(s, name)):
+            raise CheckpointError(where, f"state.{name} differs from the simulation rebuilt from its config "
+                                         "(another hedgehog version or config?); cannot restore")
+    if list(m["wall_names"]) != list(sim.walls.names):
+        raise CheckpointError(where, f"walls {m['wall_names']} differ from the rebuilt {sim.walls.names}")
+    if len(m["groups"]) != len(sim.groups):
+        raise CheckpointError(where, f"{len(m['groups'])} law groups stored, {len(sim.groups)} rebuilt")
+    for i, (g, gm) in enumerate(zip(sim.groups, m["groups"], strict=True)):
+        if gm["law"] != type(g.law).__name__ or sorted(g.extra) != gm["extra"] \
+                or not np.array_equal(a[f"group{i}.index"], g.index):
+            raise CheckpointError(where, f"law group {i} ({gm['law']}) differs from the rebuilt one")
+    if m["constraint"]["class"] != type(sim.constraint).__name__:
+        raise CheckpointError(where, f"constraint {m['constraint']['class']} stored, "
+                                     f"{type(sim.constraint).__name__} rebuilt")
+    for name in _array_fields():
+        if name not in STATIC_FIELDS:
+            setattr(s, name, a[f"state.{name}"].copy())
+    s.time = float(a["state.time"])
+    s.timestep = int(a["state.timestep"])
+    s.plastic_work = float(a["state.plastic_work"])
+    w = sim.walls
+    for name in ("p0", "p1", "velocity", "force"):
+        setattr(w, name, a[f"walls.{name}"].copy())
+    sim.elastic_energy = float(a["sim.elastic_energy"])
+    sim.initial_area = a["sim.initial_area"].copy()
+    for i, g in enumerate(sim.groups):
+        g.extra = {k: a[f"group{i}.extra.{k}"].copy() for k in g.extra}
+    sim.metadata.clear()
+    sim.metadata.update(m["metadata"])
+    params = m["integrator"]["params"]
+    if params and attrs.has(type(sim.integrator)) and _integrator_params(sim) != params:
+        sim.integrator = attrs.evolve(sim.integrator, **params)
+    sim.constraint.set_state(_unpack("constraint", m["constraint"]["keys"], a))
+    if controller is not None and "controller" in m:
+        controller.set_state(_unpack("controller", m["controller"], a))
+    if monitor is not None and "monitor" in m:
+        _set_monitor_state(monitor, _unpack("monitor", m["monitor"], a))
+    sim.last = None
+    sim.broad_phase.reset()
+
+
+def restore_snapshot(snapshot: tuple[dict[str, np.ndarray], dict[str, Any]], sim: Simulation,
+                     controller: StageController | None = None, monitor: Monitor | None = None) -> None:
+    """Load an in-memory :func:`capture` back into the simulation it was taken from."""
+    arrays, meta = snapshot
+    restore_into(Checkpoint(path=Path("<memory snapshot>"), header={"step": int(arrays["state.timestep"])},
+                            meta=json.loads(json.dumps(meta)), arrays=arrays), sim, controller, monitor)
+
+
+def restore(ck: Checkpoint) -> tuple[Config, Simulation, StageController, Monitor]:
+    """Rebuild the run of a checkpoint from its config and load its state."""
+    from hedgehog.diagnostics import Monitor
+    from hedgehog.runner import build_simulation
+    from hedgehog.stages import StageController
+
+    cfg = ck.config()
+    sim = build_simulation(cfg)
+    controller = StageController(cfg.die.stages)
+    monitor = Monitor()
+    restore_into(ck, sim, controller, monitor)
+    return cfg, sim, controller, monitor
+
+
+def find(out_dir: str | os.PathLike[str], *, previous: bool = False) -> Path:
+    """The checkpoint of a run folder (``checkpoint.prev.npz`` with ``previous``)."""
+    d = Path(out_dir)
+    return d / (PREVIOUS if previous else CHECKPOINT)
+
+
+__all__ = ["CHECKPOINT", "FORMAT_VERSION", "PREVIOUS", "Checkpoint", "capture", "find", "load",
+           "previous_path", "restore", "restore_into", "restore_snapshot", "save", "write"]
