@@ -397,7 +397,28 @@ def resume(out_dir: str | Path, *, steps: int | None = None, previous: bool = Fa
 def _execute(cfg: Config, sim: Simulation, controller: StageController, monitor: Monitor, out: Path,
              writers: list[Any], info: dict[str, Any], initial_height: float, clock: float, *,
              stop_at: int | None, progress: bool, echo: Callable[[str], None] | None) -> RunResult:
-    """The step loop with its callbacks, checkpoints, guards and signal handling; then the outputs."""
+    """The step loop with its callbacks, checkpoints, guards and signal handling; then the outputs.
+
+    SIGINT and SIGTERM set a flag from here until the outputs are complete: in the loop the
+    run stops after the current step (and writes a checkpoint); later the outputs are
+    finished first. A second signal stops at once.
+    """
+    flag = _StopFlag()
+    old_handlers = _install_signals(flag)
+    try:
+        result = _execute_steps(cfg, sim, controller, monitor, out, writers, info, initial_height, clock,
+                                flag, stop_at=stop_at, progress=progress, echo=echo)
+    finally:
+        _restore_signals(old_handlers)
+    if flag.signum is not None:
+        raise Interrupted(flag.signum)
+    return result
+
+
+def _execute_steps(cfg: Config, sim: Simulation, controller: StageController, monitor: Monitor, out: Path,
+                   writers: list[Any], info: dict[str, Any], initial_height: float, clock: float,
+                   flag: _StopFlag, *, stop_at: int | None, progress: bool,
+                   echo: Callable[[str], None] | None) -> RunResult:
     from hedgehog.guards import Guard, GuardError
     from hedgehog.io import checkpoint as ckpt
     from hedgehog.io.runinfo import write_run_json
@@ -411,7 +432,6 @@ def _execute(cfg: Config, sim: Simulation, controller: StageController, monitor:
     def snap() -> Any:
         return ckpt.capture(sim, controller, monitor)
 
-    flag = _StopFlag()
     stopper = _Stopper(stop_at, flag)
     stopper.last_complete = sim.timestep
     checkpointer = _Checkpointer(cfg.output.checkpoint_period, cfg.guards.snapshot_period, save, snap,
@@ -421,13 +441,12 @@ def _execute(cfg: Config, sim: Simulation, controller: StageController, monitor:
     error: str | None = None
     failure: HedgehogError | None = None
     interrupted: int | None = None
-    old_handlers = _install_signals(flag)
     try:
         remaining = controller.max_steps if not controller.finished else 0
         if stop_at is not None:
             remaining = max(0, min(remaining, stop_at - sim.timestep))
         if not controller.finished and remaining:
-            sim.run(remaining, [monitor, *guard, *writers, controller, checkpointer, bar, stopper])
+            sim.run(remaining, [*guard, *writers, monitor, controller, checkpointer, bar, stopper])
         if checkpointer.last_saved != sim.timestep:
             save()
         if flag.signum is not None:
@@ -449,11 +468,10 @@ def _execute(cfg: Config, sim: Simulation, controller: StageController, monitor:
             error += f"; the last good state (step {good}) is saved in {out / ckpt.CHECKPOINT}"
         controller.abort(sim, f"error: {exc}")
     except KeyboardInterrupt:
-        interrupted = 2
+        interrupted = 0
         error = f"interrupted at step {sim.timestep}"
         controller.abort(sim, "interrupted")
     finally:
-        _restore_signals(old_handlers)
         bar.close()
         for w in writers:
             w.close()
@@ -481,6 +499,8 @@ def _execute(cfg: Config, sim: Simulation, controller: StageController, monitor:
                        figures=figures, wall_clock=wall, error=error)
     if echo is not None:
         echo(result.summary())
+    if interrupted == 0:
+        raise KeyboardInterrupt
     if interrupted is not None:
         raise Interrupted(interrupted)
     if error:

@@ -203,18 +203,34 @@ def _encode(arrays: Mapping[str, np.ndarray], meta: Mapping[str, Any]) -> bytes:
 
 def write(path: str | os.PathLike[str], arrays: Mapping[str, np.ndarray], meta: Mapping[str, Any], *,
           keep_previous: bool = True, fsync: bool = True) -> Path:
-    """Write a checkpoint atomically; an existing one is first renamed to ``checkpoint.prev.npz``.
+    """Write a checkpoint atomically; an existing one becomes ``checkpoint.prev.npz``.
 
-    The rename of the old file and the replacement of the new one are each atomic, so a
-    kill at any moment leaves at least one complete checkpoint (the old, the previous or the new).
+    The new file is written in full (temporary file, flush, fsync) first; then the old one is
+    hard-linked to the previous name (an atomic replace) and the new one renamed over the
+    target, so ``path`` always exists and a kill at any moment leaves complete checkpoints only.
     """
-    from hedgehog.io.atomic import atomic_write_bytes
+    from hedgehog.io.atomic import _fsync_dir, _temp_name, atomic_path
 
     target = Path(path)
     data = _encode(arrays, meta)
-    if keep_previous and target.exists():
-        os.replace(target, previous_path(target))
-    atomic_write_bytes(target, data, fsync=fsync)
+    with atomic_path(target, fsync=False) as tmp:
+        with open(tmp, "wb") as fh:
+            fh.write(data)
+            fh.flush()
+            if fsync:
+                os.fsync(fh.fileno())
+        if keep_previous and target.exists():
+            prev = previous_path(target)
+            link = _temp_name(prev)
+            link.unlink()
+            try:
+                os.link(target, link)
+            except OSError:  # no hard links here: a plain rename (the target is briefly absent)
+                os.replace(target, prev)
+            else:
+                os.replace(link, prev)
+    if fsync:
+        _fsync_dir(target.parent)
     return target
 
 
