@@ -106,7 +106,11 @@ class Guard:
         for label, arr, per in (("centre", s.center, "particle"), ("rotation", s.rotation, "particle"),
                                 ("force", force, "particle"), ("spike length", s.length, "spike"),
                                 ("spike force", s.force, "spike")):
-            if arr is None or math.isfinite(float(np.sum(arr))) or np.all(np.isfinite(arr)):
+            if arr is None:
+                continue
+            with np.errstate(over="ignore", invalid="ignore"):
+                total = float(np.sum(arr))
+            if math.isfinite(total) or np.all(np.isfinite(arr)):
                 continue
             k = _first_bad_row(np.asarray(arr))
             value = np.asarray(arr)[k]
