@@ -158,11 +158,14 @@ def run_poc(narrow_phase: str) -> dict:
             k += 1
     sim = b.build()
     t1, c1 = time.perf_counter(), time.process_time()
-    sim.run(POC_STEPS)
+    sim.run(1)
+    tf = time.perf_counter()
+    sim.run(POC_STEPS - 1)
     t2, c2 = time.perf_counter(), time.process_time()
     bottom = sim.wall_force[sim.walls.index("bottom")]
     return {"build_s": t1 - t0, "run_s": t2 - t1, "run_cpu_s": c2 - c1, "total_s": t2 - t0,
-            "us_per_step": 1e6 * (t2 - t1) / POC_STEPS,
+            "us_per_step": 1e6 * (t2 - t1) / POC_STEPS, "first_step_s": tf - t1,
+            "us_per_later_step": 1e6 * (t2 - tf) / (POC_STEPS - 1),
             "area_ratio": float(sim.area.sum() / sim.initial_area.sum()),
             "bottom_force_y": float(bottom[1]), "plastic_work": float(sim.state.plastic_work)}
 
@@ -255,7 +258,9 @@ def _markdown(rows: list[dict], poc: list[dict], meta: dict) -> str:
     lines += [""] + [f"- {x}" for x in ratios]
     for p in poc:
         lines.append(f"- proof of concept (15 particles, 16 spikes, {POC_STEPS:,} steps, `{p['mode']}`): "
-                     f"run {p['run_s']:.2f} s ({p['us_per_step']:.0f} us/step), build {p['build_s']:.2f} s, "
+                     f"run {p['run_s']:.2f} s ({p['us_per_step']:.0f} us/step; first step "
+                     f"{p['first_step_s']:.2f} s (numba start), then {p['us_per_later_step']:.0f} us/step), "
+                     f"build {p['build_s']:.2f} s, "
                      f"whole process incl. imports {p['process_s']:.2f} s")
     return "\n".join(lines) + "\n"
 
