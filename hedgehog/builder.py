@@ -249,6 +249,12 @@ class SimulationBuilder:
         g = frozen_geometry(s.center, s.rotation, s.first, s.owner, s.angle, s.sector_key,
                             s.next_spike, s.ref_length, s.plastic_strain, s.length)
         pairs = sim.broad_phase.particle_pairs(g.center, g.radius)
+        same = np.flatnonzero(np.all(g.center[pairs[:, 0]] == g.center[pairs[:, 1]], axis=1))
+        if len(same):
+            p, q = (int(k) for k in pairs[same[0]])
+            raise ValidationError(f"particle[{p}].center",
+                                  f"coincides with particle[{q}]'s centre {g.center[p].tolist()} (the "
+                                  "particles overlap entirely); move the particles apart")
         wall_pairs = sim.broad_phase.wall_pairs(g.center, g.radius, sim.walls.p0, sim.walls.p1)
         cr = binding_crossings(g, pairs, wall_pairs, sim.walls.p0, sim.walls.p1)
         overlap = np.isfinite(cr.distance) & (cr.distance < s.free_length)

@@ -40,6 +40,8 @@ DEFAULT_LAMBDA = 0.5
 STAGE_KINDS = ("compact", "hold", "unload")
 OUTPUT_FORMATS = ("vtk", "history", "figures")
 DISTRIBUTIONS = ("uniform", "normal", "lognormal")
+#: Largest die side in particle radii (a sanity bound: 1e6 particles at packing 0.05 need ~8,000).
+MAX_DIE_RADII = 1e7
 
 
 def _frozen_map(value: Mapping[str, Any]) -> Mapping[str, Any]:
@@ -380,7 +382,7 @@ def derived_defaults(cfg: Config) -> dict[str, float]:
     params = cfg.integrator.params
     v = cfg.compact_velocity
     if "translational_resistance" in params:
-        r_t = float(params["translational_resistance"])
+        r_t = check_number("integrator.translational_resistance", params["translational_resistance"], gt=0.0)
     elif v is not None:
         r_t = cfg.integrator.lambda_ * s_min * area / v
     else:
@@ -646,12 +648,36 @@ def _document(data: Mapping[str, Any]) -> str:
     return json.dumps(data, default=str, sort_keys=True)
 
 
+def _check_die_scale(particles: ParticlesConfig, die: DieConfig) -> None:
+    """Each die side at most :data:`MAX_DIE_RADII` particle radii (beyond, the geometry overflows)."""
+    upper = particles.radius.upper if isinstance(particles.radius, SizeDistribution) else particles.radius
+    if particles.explicit:
+        upper = max([upper, *(p.radius for p in particles.explicit if p.radius is not None)])
+    grown = upper * (1.0 + particles.length_jitter)
+    limit = MAX_DIE_RADII * upper
+    if die.width > limit:
+        raise ConfigError("die.width", f"is {die.width:g} m, more than {MAX_DIE_RADII:g} particle radii "
+                                       f"({upper:g} m): the die is too large for its particles")
+    if die.height is not None and die.height > limit:
+        raise ConfigError("die.height", f"is {die.height:g} m, more than {MAX_DIE_RADII:g} particle radii "
+                                        f"({upper:g} m): the die is too large for its particles")
+    if particles.packing_fraction is not None:
+        est = particles.count * math.pi * grown * grown / (particles.packing_fraction * die.width)
+        if not (math.isfinite(est) and est <= limit):
+            raise ConfigError("particles.packing_fraction",
+                              f"gives a die of {die.width:g} x about {est:g} m for particles of radius "
+                              f"{upper:g} m: too dilute (each side at most {MAX_DIE_RADII:g} radii); raise "
+                              "particles.packing_fraction or lower die.width")
+
+
 TOP_LEVEL = ("description", "particles", "material", "die", "integrator", "broad_phase", "constraint",
              "output", "guards")
 
 
 def parse_config(data: Mapping[str, Any], source: str | None = None) -> Config:
     """Validate a parsed TOML document into a :class:`Config` (ConfigError naming the key otherwise)."""
+    if not isinstance(data, Mapping):
+        raise ConfigError("config", f"must be a table (a mapping of sections), got {_type_name(data)}")
     top = _Table(dict(data), "")
     description = top.string("description", "")
     if "material" not in top.data:
@@ -665,6 +691,7 @@ def parse_config(data: Mapping[str, Any], source: str | None = None) -> Config:
     if particles.packing_fraction is not None and die.height is not None:
         raise ConfigError("particles.packing_fraction", "give either particles.packing_fraction (the die "
                                                         "height follows) or die.height, not both")
+    _check_die_scale(particles, die)
     if particles.explicit is not None and die.height is None:
         raise ConfigError("die.height", "is required (m, > 0) with an explicit particles.list")
     for k, e in enumerate(particles.explicit or ()):
