@@ -103,13 +103,12 @@ class Guard:
     def check_finite(self, sim: Simulation) -> None:
         s = sim.state
         force = getattr(sim, "last_force", None)
-        for label, arr, per in (("centre", s.center, "particle"), ("rotation", s.rotation, "particle"),
-                                ("force", force, "particle"), ("spike length", s.length, "spike"),
-                                ("spike force", s.force, "spike")):
-            if arr is None:
-                continue
-            with np.errstate(over="ignore", invalid="ignore"):
-                total = float(np.sum(arr))
+        checks = (("centre", s.center, "particle"), ("rotation", s.rotation, "particle"),
+                  ("force", force, "particle"), ("spike length", s.length, "spike"),
+                  ("spike force", s.force, "spike"))
+        with np.errstate(over="ignore", invalid="ignore"):
+            totals = [float(arr.sum()) if arr is not None else 0.0 for _, arr, _ in checks]
+        for (label, arr, per), total in zip(checks, totals, strict=True):
             if math.isfinite(total) or np.all(np.isfinite(arr)):
                 continue
             k = _first_bad_row(np.asarray(arr))

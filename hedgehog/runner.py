@@ -329,6 +329,9 @@ def run(cfg: Config, out_dir: str | Path | None = None, *, progress: bool = True
     from hedgehog.io.checkpoint import CHECKPOINT, PREVIOUS
     from hedgehog.io.runinfo import write_run_json
 
+    if max_steps is not None and (isinstance(max_steps, bool) or not isinstance(max_steps, int)
+                                  or max_steps < 0):
+        raise ValidationError("max_steps", f"must be an integer >= 0, got {max_steps!r}")
     out = Path(out_dir) if out_dir is not None else default_out_dir(cfg)
     started = _now()
     clock = time.perf_counter()

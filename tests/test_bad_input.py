@@ -114,6 +114,18 @@ def test_bad_api_call_gives_a_clear_error(make: Any, error: type, message: str) 
     assert message in str(exc.value)
 
 
+def test_bad_run_calls(tmp_path: Path) -> None:
+    from hedgehog.runner import run
+
+    cfg = parse_config(BASE)
+    for bad in (-1, 2.5, True, "10"):
+        with pytest.raises(ValidationError, match="max_steps"):
+            run(cfg, tmp_path, progress=False, max_steps=bad)
+    with pytest.raises(SystemExit) as exc:
+        main(["run", "nowhere.toml", "--steps", "-3"])
+    assert exc.value.code == 2
+
+
 def test_bad_resume_calls(tmp_path: Path) -> None:
     with pytest.raises(ValidationError, match="DIR"):
         resume(tmp_path / "nowhere")

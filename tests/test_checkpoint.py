@@ -122,6 +122,9 @@ def test_chained_resumes_across_stages_are_exact(reference: Path, tmp_path: Path
     assert mid.sim.timestep == 790 and mid.sim.metadata["stage"] == "hold"
     resume(tmp_path, progress=False)
     assert_same_run(reference, tmp_path)
+    done = resume(tmp_path, progress=False)  # a finished run: nothing to do, nothing changes
+    assert done.sim.timestep == 818
+    assert_same_run(reference, tmp_path)
 
 
 def test_two_n_equals_n_plus_n(tmp_path: Path) -> None:
