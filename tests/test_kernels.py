@@ -272,3 +272,26 @@ def test_buffer_pool_never_reuses_an_array_still_referenced(monkeypatch: pytest.
     ids = {id(a) for a in kernels._pool}
     sim.run(20)
     assert {id(a) for a in kernels._pool} & ids, "released arrays are reused"
+
+
+def test_whole_simulation_does_not_depend_on_particle_order() -> None:
+    """The same die with its particles listed in another order: same motion (MODEL.md section 2)."""
+    rng = np.random.default_rng(21)
+    parts = [hh.Particle.random_star(int(rng.integers(6, 20)), 1.0,
+                                     (1.2 + 2.0 * (k % 5), 1.2 + 1.9 * (k // 5)), LAW, seed=rng)
+             for k in range(20)]
+
+    def run(order: np.ndarray) -> hh.Simulation:
+        b = (_builder().add_die(hh.Die(10.2, 7.9, punch_velocity=0.1))
+             .add_particles([parts[i] for i in order]))
+        sim = b.build()
+        sim.run(150)
+        return sim
+
+    base = run(np.arange(20))
+    assert base.state.plastic_work > 0
+    order = rng.permutation(20)
+    other = run(order)
+    np.testing.assert_allclose(other.state.center, base.state.center[order], rtol=0, atol=1e-10)
+    np.testing.assert_allclose(other.state.rotation, base.state.rotation[order], rtol=0, atol=1e-10)
+    np.testing.assert_allclose(other.wall_force, base.wall_force, rtol=1e-9, atol=1e-12)
