@@ -7,11 +7,17 @@ diagnostics monitor, shows a tqdm progress bar (steps, stage, relative density,
 punch force, ETA), writes ``run.json`` (the resolved config, seed, versions, start
 and end times, stages with wall-clock times, diagnostics) and the figures, and
 returns a :class:`RunResult` whose :meth:`~RunResult.summary` is what ``hedgehog run`` prints.
+
+Reliability (``docs/reliability.md``): checkpoints (:mod:`hedgehog.io.checkpoint`) every
+``output.checkpoint_period`` steps, at stage ends, at the end and on SIGINT/SIGTERM;
+:func:`resume` continues a run exactly; the per-step :class:`~hedgehog.guards.Guard`
+stops a run that blew up and saves its last good state.
 """
 
 from __future__ import annotations
 
 import datetime as _dt
+import os
 import platform
 import time
 from collections.abc import Callable
@@ -30,6 +36,9 @@ from hedgehog.placement import particles_from_config
 from hedgehog.simulation import Simulation
 from hedgehog.stages import StageController, StageRecord
 from hedgehog.walls import Die
+
+#: Where ``resume(previous=True)`` sets the checkpoint it skipped aside.
+SKIPPED = "checkpoint.skipped.npz"
 
 
 def build_simulation(cfg: Config) -> Simulation:
@@ -381,6 +390,9 @@ def resume(out_dir: str | Path, *, steps: int | None = None, previous: bool = Fa
     clock = time.perf_counter()
     ck = ckpt.load(ckpt.find(out, previous=previous))
     cfg, sim, controller, monitor = ckpt.restore(ck)
+    if previous and (out / ckpt.CHECKPOINT).exists():
+        # Set the skipped (possibly damaged) checkpoint aside, so that it never becomes the previous one.
+        os.replace(out / ckpt.CHECKPOINT, out / SKIPPED)
     writers = _writers(cfg, out, sim, resume_step=sim.timestep)
     run_json = out / "run.json"
     try:

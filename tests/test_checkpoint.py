@@ -156,6 +156,9 @@ def test_truncated_checkpoint_is_refused_and_previous_offered(tmp_path: Path) ->
     assert "--previous" in msg
     assert main(["resume", str(tmp_path), "--no-progress", "--steps", "1"]) == 2
     assert main(["resume", str(tmp_path), "--no-progress", "--previous", "--steps", "1"]) == 0
+    assert (tmp_path / "checkpoint.skipped.npz").read_bytes() == data[: len(data) // 2]
+    assert ckpt.load(tmp_path / ckpt.CHECKPOINT).step == 201
+    assert ckpt.load(tmp_path / ckpt.PREVIOUS).step == 200
 
 
 def test_corrupted_payload_is_refused(tmp_path: Path) -> None:
