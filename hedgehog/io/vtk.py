@@ -120,7 +120,7 @@ def frame_mesh(sim: Simulation) -> meshio.Mesh:
     return meshio.Mesh(points, cells, cell_data=cell_data)
 
 
-def write_frame(path: str | os.PathLike[str], sim: Simulation, *, compression: str | None = "zlib",
+def write_frame(path: str | os.PathLike[str], sim: Simulation, *, compression: str | None = None,
                 fsync: bool = True) -> Path:
     """Write the current state to the ``.vtu`` file ``path`` atomically; returns the path."""
     mesh = frame_mesh(sim)
@@ -156,11 +156,13 @@ class VTKWriter:
     after each frame. With ``append=True`` (a restart) the frames already listed
     in an existing ``frames.pvd`` are kept, except those at or after the time of
     the next frame written; otherwise the collection starts empty.
-    ``compression`` is ``"zlib"`` (default), ``"lzma"`` or ``None``.
+    ``compression`` is ``None`` (default: raw binary, about 0.1 s per frame of 10^4 particles of
+    16 spikes, 31 MB), ``"zlib"`` (4x smaller files, 5x slower: meshio compresses at zlib's
+    default level) or ``"lzma"``. See ``docs/performance.md``.
     """
 
     def __init__(self, out_dir: str | os.PathLike[str], period: int, *,
-                 compression: str | None = "zlib", append: bool = False, fsync: bool = True) -> None:
+                 compression: str | None = None, append: bool = False, fsync: bool = True) -> None:
         if not isinstance(period, int | np.integer) or isinstance(period, bool) or period < 1:
             raise ValidationError("output.vtk.period", f"must be an integer >= 1, got {period!r}")
         if compression not in COMPRESSIONS:
