@@ -57,6 +57,11 @@ CASES = {
                                           {"name": "area_plastic", "measure": "current"}),
     "prandtl+area_pressure": ({"law": "prandtl"}, {"name": "area_pressure", "bulk_modulus": 80.0,
                                                    "relaxation": 0.5}),
+    "mixture+none": ({"mixture": [
+        {"fraction": 0.5, "law": "linear_hardening", "E": 100.0, "yield_stress": 5.0,
+         "isotropic_modulus": 30.0},
+        {"fraction": 0.5, "law": "viscoplastic", "E": 80.0, "yield_stress": 4.0, "viscosity": 1.0}]},
+        {"name": "none"}),
 }
 
 N = 200
@@ -64,7 +69,7 @@ N = 200
 
 def config(material: dict, constraint: dict):
     data = tomllib.loads(BASE)
-    data["material"].update(material)
+    data["material"] = material if "mixture" in material else {**data["material"], **material}
     data["constraint"] = constraint
     return parse_config(data)
 
@@ -81,7 +86,8 @@ def test_two_n_steps_equal_n_plus_n(case: str, tmp_path: Path) -> None:
     resume(b, steps=N, progress=False)
     ca, cb = ckpt.load(a / ckpt.CHECKPOINT), ckpt.load(b / ckpt.CHECKPOINT)
     assert ca.step == cb.step == 2 * N
-    assert any(k.startswith("constraint.") for k in ca.arrays)
+    assert any(k.startswith("constraint.") for k in ca.arrays) or case.endswith("+none")
+    assert len(full.sim.groups) == (2 if case.startswith("mixture") else 1)
     for k in ca.arrays:
         if k != "controller.records":
             assert ca.arrays[k].tobytes() == cb.arrays[k].tobytes(), f"{case}: {k} differs"
