@@ -116,10 +116,10 @@ def test_resume_mid_stage_is_exact(reference: Path, tmp_path: Path) -> None:
 
 
 def test_chained_resumes_across_stages_are_exact(reference: Path, tmp_path: Path) -> None:
-    """Stopped mid-compaction, then mid-hold (at a history and frame step), then run to the end."""
+    """Stopped mid-compaction at a frame step, then mid-hold at a history step, then run to the end."""
     run(tiny_config(), tmp_path, progress=False, max_steps=300)
-    mid = resume(tmp_path, steps=490, progress=False)
-    assert mid.sim.timestep == 790 and mid.sim.metadata["stage"] == "hold"
+    mid = resume(tmp_path, steps=491, progress=False)
+    assert mid.sim.timestep == 791 == 7 * 113 and mid.sim.metadata["stage"] == "hold"
     resume(tmp_path, progress=False)
     assert_same_run(reference, tmp_path)
     done = resume(tmp_path, progress=False)  # a finished run: nothing to do, nothing changes
