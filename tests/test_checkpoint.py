@@ -244,3 +244,27 @@ def test_cli_step_limit_and_sigterm_then_resume(tmp_path: Path) -> None:
     assert 900 <= stopped < 3700
     assert main(["resume", str(out), "--no-progress"]) == 0
     assert_same_run(ref, out)
+
+
+def test_ctrl_c_stops_after_the_step_with_a_checkpoint(reference: Path, tmp_path: Path,
+                                                       monkeypatch: pytest.MonkeyPatch) -> None:
+    """A real SIGINT in the middle of a step's callbacks: the run stops after that step, checkpoints it."""
+    from hedgehog.diagnostics import Monitor
+    from hedgehog.runner import Interrupted
+
+    original = Monitor.__call__
+
+    def ctrl_c_at_step_50(self: Monitor, sim: object) -> bool:
+        if sim.timestep == 50:  # type: ignore[attr-defined]
+            signal.raise_signal(signal.SIGINT)
+        return original(self, sim)  # type: ignore[arg-type]
+
+    monkeypatch.setattr(Monitor, "__call__", ctrl_c_at_step_50)
+    with pytest.raises(Interrupted) as exc:
+        run(tiny_config(), tmp_path, progress=False)
+    assert exc.value.signum == signal.SIGINT
+    assert ckpt.load(tmp_path / ckpt.CHECKPOINT).step == 50
+    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    monkeypatch.setattr(Monitor, "__call__", original)
+    resume(tmp_path, progress=False)
+    assert_same_run(reference, tmp_path)
