@@ -11,8 +11,7 @@ from hedgehog import registry
 from hedgehog.broadphase import BroadPhase
 from hedgehog.constraints import Constraint
 from hedgehog.errors import ValidationError
-from hedgehog.geometry.narrowphase import binding_crossings
-from hedgehog.geometry.polygon import frozen_geometry, next_spike_index
+from hedgehog.geometry.polygon import next_spike_index
 from hedgehog.integrators import Integrator
 from hedgehog.laws import SpikeLaw
 from hedgehog.particles import Particle
@@ -246,17 +245,13 @@ class SimulationBuilder:
 
     def _check_overlaps(self, sim: Simulation) -> None:
         s = sim.state
-        g = frozen_geometry(s.center, s.rotation, s.first, s.owner, s.angle, s.sector_key,
-                            s.next_spike, s.ref_length, s.plastic_strain, s.length)
-        pairs = sim.broad_phase.particle_pairs(g.center, g.radius)
+        g, pairs, _, cr = sim.detect()
         same = np.flatnonzero(np.all(g.center[pairs[:, 0]] == g.center[pairs[:, 1]], axis=1))
         if len(same):
             p, q = (int(k) for k in pairs[same[0]])
             raise ValidationError(f"particle[{p}].center",
                                   f"coincides with particle[{q}]'s centre {g.center[p].tolist()} (the "
                                   "particles overlap entirely); move the particles apart")
-        wall_pairs = sim.broad_phase.wall_pairs(g.center, g.radius, sim.walls.p0, sim.walls.p1)
-        cr = binding_crossings(g, pairs, wall_pairs, sim.walls.p0, sim.walls.p1)
         overlap = np.isfinite(cr.distance) & (cr.distance < s.free_length)
         if overlap.any():
             k = int(np.flatnonzero(overlap)[0])

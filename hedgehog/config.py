@@ -298,6 +298,7 @@ class OutputConfig:
     formats: tuple[str, ...]
     progress_period: int
     checkpoint_period: int = 1000
+    vtk_compression: str = "none"
 
 
 @attrs.frozen
@@ -602,13 +603,24 @@ def _parse_operation(data: Any, prefix: str, default: str, extra: tuple[str, ...
     return name, params
 
 
-def default_broad_phase() -> str:
-    """``cell_list`` if a plugin provides it, else ``nsquared``."""
+#: Up to this many particles the default broad phase is ``nsquared``: it then runs fused with the
+#: compiled narrow phase in one call per step, faster than a cell list (docs/performance.md).
+SMALL_N = 200
+
+
+def default_broad_phase(n_particles: int | None = None) -> str:
+    """``nsquared`` for at most :data:`SMALL_N` particles, else ``cell_list`` if installed."""
+    if n_particles is not None and n_particles <= SMALL_N:
+        return "nsquared"
     try:
         registry.load_class("broad_phase", "cell_list")
     except PluginError:
         return "nsquared"
     return "cell_list"
+
+
+#: ``output.vtk_compression``: raw binary frames (fast) or meshio's zlib / lzma (smaller).
+VTK_COMPRESSIONS = ("none", "zlib", "lzma")
 
 
 def _parse_output(t: _Table) -> OutputConfig:
@@ -625,10 +637,11 @@ def _parse_output(t: _Table) -> OutputConfig:
     if "figures" in formats and "history" not in formats:
         raise ConfigError(t.key("formats"), "'figures' are drawn from history.csv: add 'history'")
     checkpoint = t.number("checkpoint_period", 1000, ge=0, integer=True)
+    compression = t.string("vtk_compression", "none", choices=VTK_COMPRESSIONS)
     t.done()
     return OutputConfig(dir=directory, frame_period=frame, history_period=history,
                         formats=tuple(dict.fromkeys(formats)), progress_period=progress,
-                        checkpoint_period=checkpoint)
+                        checkpoint_period=checkpoint, vtk_compression=compression)
 
 
 def _parse_guards(t: _Table) -> GuardsConfig:
@@ -707,7 +720,8 @@ def parse_config(data: Mapping[str, Any], source: str | None = None) -> Config:
     kappa = it.number("kappa", DEFAULT_KAPPA, gt=0.0, lt=2.0)
     lam = it.number("lambda", DEFAULT_LAMBDA, gt=0.0)
     integ = IntegratorConfig(iname, iparams, kappa=kappa, lambda_=lam)
-    bname, bparams = _parse_operation(top.raw("broad_phase", {}), "broad_phase", default_broad_phase())
+    bname, bparams = _parse_operation(top.raw("broad_phase", {}), "broad_phase",
+                                      default_broad_phase(particles.count))
     cname, cparams = _parse_operation(top.raw("constraint", {}), "constraint", "none")
     output = _parse_output(top.table("output"))
     guards = _parse_guards(top.table("guards"))

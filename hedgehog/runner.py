@@ -284,7 +284,8 @@ def _writers(cfg: Config, out: Path, sim: Simulation, resume_step: int | None = 
     writers: list[Any] = []
     if "vtk" in cfg.output.formats:
         period = cfg.output.frame_period
-        vw = VTKWriter(out, period, append=resume_step is not None)
+        compression = None if cfg.output.vtk_compression == "none" else cfg.output.vtk_compression
+        vw = VTKWriter(out, period, compression=compression, append=resume_step is not None)
         if resume_step is not None:
             def keep(step: int) -> bool:
                 return step < resume_step or (step == resume_step and step % period == 0)  # type: ignore[operator]

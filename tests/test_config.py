@@ -296,3 +296,17 @@ def test_shipped_examples_are_valid() -> None:
     for name in ("paper_poc.toml", "die_1000.toml"):
         cfg = load_config(root / name)
         assert cfg.die.stages[0].kind == "compact"
+
+
+def test_vtk_compression_key_and_small_n_broad_phase(tmp_path) -> None:
+    from hedgehog.config import load_config
+
+    text = (Path(__file__).resolve().parents[1] / "examples" / "paper_poc.toml").read_text()
+    cfg_file = tmp_path / "c.toml"
+    cfg_file.write_text(text.replace("[output]", '[output]\nvtk_compression = "zlib"'))
+    cfg = load_config(cfg_file)
+    assert cfg.output.vtk_compression == "zlib"
+    assert cfg.broad_phase.name == "nsquared"  # 15 particles: the fused all-pairs path
+    cfg_file.write_text(text.replace("[output]", '[output]\nvtk_compression = "gzip"'))
+    with pytest.raises(ConfigError, match=r"output\.vtk_compression.*'none', 'zlib', 'lzma'"):
+        load_config(cfg_file)
