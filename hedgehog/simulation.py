@@ -169,6 +169,11 @@ class Simulation:
         return self.walls.force
 
     @property
+    def plastic_work(self) -> float:
+        """Dissipated plastic work so far, ``sum A L s d(eps_p)`` (J per unit depth), MODEL.md section 3."""
+        return self.state.plastic_work
+
+    @property
     def area(self) -> np.ndarray:
         """(N,) polygon area of every particle (m^2), MODEL.md section 1."""
         s = self.state

@@ -48,7 +48,7 @@ def test_head_on_contact_by_hand() -> None:
     np.testing.assert_allclose(sim.centers, [[-f / RT * DT, 0.0], [1.6 + f / RT * DT, 0.2]],
                                rtol=1e-14, atol=1e-15)
     np.testing.assert_allclose(sim.rotations, [0.0, math.pi / 4 + moment2 / RR * DT], rtol=1e-14)
-    assert sim.state.plastic_work == pytest.approx(1.0 * A * SY * eps_p, rel=1e-13)
+    assert sim.plastic_work == pytest.approx(1.0 * A * SY * eps_p, rel=1e-13)
     assert sim.elastic_energy == pytest.approx(0.5 * E * A * 1.0 * (SY / E) ** 2, rel=1e-13)
     # Area of particle 1 after the step: the square with one spike shortened to d.
     area1 = 0.5 * (d * 1 + 1 * 1 + 1 * 1 + 1 * d)
