@@ -24,6 +24,7 @@ from hedgehog.laws.prandtl import Prandtl
 from hedgehog.runner import build_simulation, resume
 from hedgehog.stages import StageController
 from hedgehog.walls import Die
+from tests.configs import die_config
 
 CORPUS = Path(__file__).parent / "bad_configs"
 CASES = sorted(CORPUS.glob("*.toml"))
@@ -137,32 +138,8 @@ def test_bad_resume_calls(tmp_path: Path) -> None:
 
 
 # -- fuzzing -------------------------------------------------------------------------------------------
-VALID = """
-[particles]
-count = 3
-spikes = 8
-radius = 1.0
-seed = 1
-packing_fraction = 0.3
-[material]
-law = "prandtl"
-E = 100.0
-yield_stress = 5.0
-[die]
-width = 5.0
-[[die.stages]]
-kind = "compact"
-velocity = 0.01
-until_density = 0.4
-[[die.stages]]
-kind = "unload"
-[integrator]
-kappa = 0.5
-[broad_phase]
-name = "nsquared"
-[output]
-history_period = 2
-"""
+VALID = die_config(count=3, spikes=8, seed=1, until_density=0.4, hold_steps=None,
+                   integrator="kappa = 0.5", output="history_period = 2")
 BASE = tomllib.loads(VALID)
 LISTED = copy.deepcopy(BASE)
 LISTED["particles"] = {"spikes": 8, "radius": 0.8, "list": [{"center": [1.2, 1.2]}, {"center": [3.5, 1.5],

@@ -20,41 +20,12 @@ from hedgehog.errors import CheckpointError
 from hedgehog.io import checkpoint as ckpt
 from hedgehog.io.vtk import read_pvd
 from hedgehog.runner import resume, run
+from tests.configs import die_config
 
-TINY = """
-description = "restart test"
-[particles]
-count = 4
-spikes = 12
-radius = 1.0
-seed = 2
-packing_fraction = 0.3
-[material]
-law = "prandtl"
-E = 100.0
-yield_stress = 5.0
-[die]
-width = 5.0
-[[die.stages]]
-kind = "compact"
-velocity = 0.01
-until_density = 0.45
-[[die.stages]]
-kind = "hold"
-steps = 20
-[[die.stages]]
-kind = "unload"
-[integrator]
-kappa = 0.5
-lambda = 2.0
-[broad_phase]
-name = "nsquared"
-[output]
-frame_period = 150
+TINY = die_config(description="restart test", output="""frame_period = 150
 history_period = 7
 checkpoint_period = 100
-formats = ["vtk", "history"]
-"""
+formats = ["vtk", "history"]""")
 
 
 def tiny_config(**output: object):

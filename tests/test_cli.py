@@ -17,41 +17,11 @@ from hedgehog.config import parse_config
 from hedgehog.io.history import read_history
 from hedgehog.io.vtk import read_pvd
 from hedgehog.runner import run
+from tests.configs import die_config
 
 EXAMPLES = Path(__file__).resolve().parents[1] / "examples"
 
-TINY = """
-description = "tiny CLI test"
-[particles]
-count = 4
-spikes = 12
-radius = 1.0
-seed = 2
-packing_fraction = 0.3
-[material]
-law = "prandtl"
-E = 100.0
-yield_stress = 5.0
-[die]
-width = 5.0
-[[die.stages]]
-kind = "compact"
-velocity = 0.01
-until_density = 0.45
-[[die.stages]]
-kind = "hold"
-steps = 20
-[[die.stages]]
-kind = "unload"
-[integrator]
-kappa = 0.5
-lambda = 2.0
-[broad_phase]
-name = "nsquared"
-[output]
-frame_period = 200
-history_period = 5
-"""
+TINY = die_config(description="tiny CLI test", output="frame_period = 200\nhistory_period = 5")
 
 
 @pytest.fixture

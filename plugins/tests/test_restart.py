@@ -16,37 +16,11 @@ import pytest
 from hedgehog.config import parse_config
 from hedgehog.io import checkpoint as ckpt
 from hedgehog.runner import resume, run
+from tests.configs import die_config
 
-BASE = """
-[particles]
-count = 6
-spikes = 12
-radius = 1.0
-seed = 4
-packing_fraction = 0.42
-[material]
-law = "prandtl"
-E = 100.0
-yield_stress = 5.0
-[die]
-width = 5.0
-[[die.stages]]
-kind = "compact"
-velocity = 0.01
-until_density = 0.75
-[[die.stages]]
-kind = "unload"
-[integrator]
-kappa = 0.5
-lambda = 4.0
-background = "die"
-[broad_phase]
-name = "cell_list"
-[output]
-history_period = 3
-checkpoint_period = 40
-formats = ["history"]
-"""
+BASE = die_config(count=6, seed=4, packing_fraction=0.42, until_density=0.75, hold_steps=None,
+                  integrator='kappa = 0.5\nlambda = 4.0\nbackground = "die"', broad_phase="cell_list",
+                  output='history_period = 3\ncheckpoint_period = 40\nformats = ["history"]')
 
 CASES = {
     "prandtl+area_plastic": ({"law": "prandtl"}, {"name": "area_plastic"}),
