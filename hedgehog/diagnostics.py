@@ -71,19 +71,24 @@ def outside_die(sim: Simulation) -> np.ndarray:
     """Indices of particles whose centre is outside the die rectangle (walls named as by Die)."""
     w = sim.walls
     c = sim.state.center
-    x_left = float(w.p0[w.index("left")][0])
-    x_right = float(w.p0[w.index("right")][0])
-    y_bottom = float(w.p0[w.index("bottom")][1])
-    y_top = float(w.p0[w.index("top")][1])
+    die = measures.die_walls(sim)
+    if die is None:
+        b, r, t, left = (w.index(n) for n in measures.DIE_WALLS)
+    else:
+        b, r, t, left = die
+    p0 = w.p0.tolist()
+    x_left, x_right, y_bottom, y_top = p0[left][0], p0[r][0], p0[b][1], p0[t][1]
+    if len(c):
+        (x_min, y_min), (x_max, y_max) = c.min(axis=0).tolist(), c.max(axis=0).tolist()
+        if x_min >= x_left and x_max <= x_right and y_min >= y_bottom and y_max <= y_top:
+            return np.empty(0, dtype=np.intp)
     out = (c[:, 0] < x_left) | (c[:, 0] > x_right) | (c[:, 1] < y_bottom) | (c[:, 1] > y_top)
     return np.flatnonzero(out)
 
 
 def bottom_force(sim: Simulation) -> float:
     """Force the particles press the bottom wall with, along its inward normal (N/m, compression positive)."""
-    from hedgehog.stages import punch_normal
-
-    return float(-np.dot(sim.walls.force[sim.walls.index("bottom")], punch_normal(sim)))
+    return float(-np.dot(sim.walls.force[sim.walls.index("bottom")], measures.punch_normal(sim)))
 
 
 @attrs.define
@@ -113,15 +118,27 @@ class Monitor:
                 k = float(inc.max())
                 if k > self.max_increment:
                     self.max_increment, self.max_increment_step = k, sim.timestep
-                carried = data.active & (inc > 0)
                 self.contact_steps += int(np.count_nonzero(data.active))
-                self.jitter_steps += int(np.count_nonzero(carried & (inc > 0.1 * self._eps_y)))
-                self.over_yield_steps += int(np.count_nonzero(carried & (inc > self._eps_y)))
+                eps_y = self._eps_y
+                if not k <= 0.1 * eps_y:  # else no increment is above 0.1 eps_y: both counts are 0
+                    carried = data.active & (inc > 0)
+                    self.jitter_steps += int(np.count_nonzero(carried & (inc > 0.1 * eps_y)))
+                    if not k <= eps_y:
+                        self.over_yield_steps += int(np.count_nonzero(carried & (inc > eps_y)))
         kind = sim.metadata.get("stage_kind", "")
         if kind == "compact":
-            self.compact_top.append(measures.punch_force(sim))
-            self.compact_bottom.append(bottom_force(sim))
-            on_punch = (sim.state.wall == sim.walls.index("top")) & (sim.state.force > 0)
+            die = measures.die_walls(sim)
+            if die is None:
+                self.compact_top.append(measures.punch_force(sim))
+                self.compact_bottom.append(bottom_force(sim))
+                top = sim.walls.index("top")
+            else:
+                bottom, _, top, _ = die
+                normal = measures._punch_normal(sim, top, bottom)
+                force = sim.walls.force
+                self.compact_top.append(float(np.dot(force[top], normal)))
+                self.compact_bottom.append(float(-np.dot(force[bottom], normal)))
+            on_punch = (sim.state.wall == top) & (sim.state.force > 0)
             self.max_punch_spikes = max(self.max_punch_spikes, int(np.count_nonzero(on_punch)))
         out = outside_die(sim)
         if len(out):

@@ -121,13 +121,13 @@ class Guard:
         if die is None:
             return
         b, r, t, left = die
-        w = sim.walls
-        x0, x1 = float(w.p0[left, 0]), float(w.p0[r, 0])
-        y0, y1 = float(w.p0[b, 1]), float(w.p0[t, 1])
+        p0 = sim.walls.p0.tolist()
+        x0, x1, y0, y1 = p0[left][0], p0[r][0], p0[b][1], p0[t][1]
         c = sim.state.center
-        x, y = c[:, 0], c[:, 1]
-        if x.min() >= x0 and x.max() <= x1 and y.min() >= y0 and y.max() <= y1:
+        (x_min, y_min), (x_max, y_max) = c.min(axis=0).tolist(), c.max(axis=0).tolist()
+        if x_min >= x0 and x_max <= x1 and y_min >= y0 and y_max <= y1:
             return
+        x, y = c[:, 0], c[:, 1]
         out = np.flatnonzero((x < x0) | (x > x1) | (y < y0) | (y > y1))
         p = int(out[0])
         raise self._fail(sim, f"particle {p}: centre ({x[p]:.6g}, {y[p]:.6g}) m left the die "

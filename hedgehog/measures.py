@@ -7,6 +7,7 @@ a die are NaN when the walls do not form one. Forces are per unit depth (2D).
 
 from __future__ import annotations
 
+from functools import lru_cache
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -25,16 +26,51 @@ def wall_label(names: list[str], k: int) -> str:
     return name
 
 
+_die_cache: tuple[tuple[str, ...], tuple[int, int, int, int] | None] = ((), None)
+
+
+def die_walls(sim: Simulation) -> tuple[int, int, int, int] | None:
+    """Indices of the ``bottom``, ``right``, ``top`` and ``left`` walls, or None without a die.
+
+    Resolved once per set of wall names (a run's walls only translate), so per-step callers
+    pay one tuple comparison instead of four name lookups.
+    """
+    global _die_cache
+    names = tuple(sim.walls.names)
+    if names != _die_cache[0]:
+        found = (tuple(names.index(n) for n in DIE_WALLS)
+                 if all(names.count(n) == 1 for n in DIE_WALLS) else None)
+        _die_cache = (names, found)  # type: ignore[assignment]
+    return _die_cache[1]
+
+
 def has_die(sim: Simulation) -> bool:
     """True when the walls include ``bottom``, ``right``, ``top`` and ``left``, each exactly once."""
-    names = sim.walls.names
-    return all(names.count(n) == 1 for n in DIE_WALLS)
+    return die_walls(sim) is not None
 
 
-def _line_distance(point: np.ndarray, p0: np.ndarray, p1: np.ndarray) -> float:
+@lru_cache(maxsize=64)
+def _hypot(dx: float, dy: float) -> float:
+    """``np.hypot`` of a wall direction (m), cached: the die walls keep their direction during a run."""
+    return float(np.hypot(np.float64(dx), np.float64(dy)))
+
+
+def _sign_of_dot(ax: float, ay: float, bx: float, by: float) -> float:
+    """``a . b`` with the sign ``np.dot`` gives it; computed in Python floats when the sign cannot differ.
+
+    With products of one sign (or a zero one, as for an upright die) the rounded sum has that
+    sign however it is evaluated; otherwise ``np.dot`` decides.
+    """
+    p, q = ax * bx, ay * by
+    if p * q < 0.0:
+        return float(np.dot(np.array([ax, ay]), np.array([bx, by])))
+    return p + q
+
+
+def _line_distance(point: tuple[float, float], p0: tuple[float, float], p1: tuple[float, float]) -> float:
     """Distance (m) from ``point`` to the infinite line through ``p0`` and ``p1``."""
-    d = p1 - p0
-    return float(abs(d[0] * (point[1] - p0[1]) - d[1] * (point[0] - p0[0])) / np.hypot(d[0], d[1]))
+    dx, dy = p1[0] - p0[0], p1[1] - p0[1]
+    return abs(dx * (point[1] - p0[1]) - dy * (point[0] - p0[0])) / _hypot(dx, dy)
 
 
 def die_size(sim: Simulation) -> tuple[float, float]:
@@ -42,12 +78,13 @@ def die_size(sim: Simulation) -> tuple[float, float]:
 
     ``(nan, nan)`` without a die.
     """
-    if not has_die(sim):
+    die = die_walls(sim)
+    if die is None:
         return float("nan"), float("nan")
-    w = sim.walls
-    i = {n: w.index(n) for n in DIE_WALLS}
-    width = _line_distance(w.p0[i["right"]], w.p0[i["left"]], w.p1[i["left"]])
-    height = _line_distance(w.p0[i["top"]], w.p0[i["bottom"]], w.p1[i["bottom"]])
+    b, r, t, left = die
+    p0, p1 = sim.walls.p0.tolist(), sim.walls.p1.tolist()
+    width = _line_distance(p0[r], p0[left], p1[left])
+    height = _line_distance(p0[t], p0[b], p1[b])
     return width, height
 
 
@@ -62,9 +99,25 @@ def die_area(sim: Simulation) -> float:
     return width * height
 
 
+def _polygon_areas(sim: Simulation) -> np.ndarray:
+    """``sim.area`` (m^2, the same floating-point values) with ``sin`` of the spike gaps kept.
+
+    The gaps depend only on ``state.angle`` and ``state.next_spike``, fixed during a run; the
+    cache is kept while both are the same arrays (like ``Simulation._angle_trig``), and the
+    rest is :func:`~hedgehog.geometry.polygon.polygon_areas`' arithmetic in its order.
+    """
+    s = sim.state
+    cache = sim.__dict__.get("_gap_sin_cache")
+    if cache is None or cache[0] is not s.angle or cache[1] is not s.next_spike:
+        cache = (s.angle, s.next_spike, np.sin(np.mod(s.angle[s.next_spike] - s.angle, 2.0 * np.pi)))
+        sim.__dict__["_gap_sin_cache"] = cache
+    tri = 0.5 * s.length * s.length[s.next_spike] * cache[2]
+    return np.bincount(s.owner, weights=tri, minlength=s.n_particles)
+
+
 def total_area(sim: Simulation) -> float:
     """Sum of all particle polygon areas (m^2), MODEL.md section 1."""
-    return float(np.sum(sim.area))
+    return float(np.sum(_polygon_areas(sim)))
 
 
 def area_ratio(sim: Simulation) -> float:
@@ -82,21 +135,35 @@ def punch_position(sim: Simulation) -> float:
     return die_size(sim)[1]
 
 
+def punch_normal(sim: Simulation) -> np.ndarray:
+    """Unit vector (shape (2,)) normal to the punch (wall ``top``), from wall ``bottom`` towards it.
+
+    The punch moves along minus this to compact.
+    """
+    w = sim.walls
+    return _punch_normal(sim, w.index("top"), w.index("bottom"))
+
+
+def _punch_normal(sim: Simulation, t: int, b: int) -> np.ndarray:
+    p0, p1 = sim.walls.p0.tolist(), sim.walls.p1.tolist()
+    dx, dy = p1[t][0] - p0[t][0], p1[t][1] - p0[t][1]
+    h = _hypot(dx, dy)
+    nx, ny = -dy / h, dx / h
+    if _sign_of_dot(nx, ny, p0[t][0] - p0[b][0], p0[t][1] - p0[b][1]) < 0:
+        nx, ny = -nx, -ny
+    return np.array([nx, ny])
+
+
 def punch_force(sim: Simulation) -> float:
     """Force the particles push the punch with, along the punch's outward normal (N/m); NaN without a die.
 
     Positive in compression: for an upright die it is the ``y`` component of the
     force on the ``top`` wall.
     """
-    if not has_die(sim):
+    die = die_walls(sim)
+    if die is None:
         return float("nan")
-    w = sim.walls
-    top, bottom = w.index("top"), w.index("bottom")
-    d = w.p1[top] - w.p0[top]
-    normal = np.array([-d[1], d[0]]) / np.hypot(d[0], d[1])
-    if np.dot(normal, w.p0[top] - w.p0[bottom]) < 0:
-        normal = -normal
-    return float(np.dot(w.force[top], normal))
+    return float(np.dot(sim.walls.force[die[2]], _punch_normal(sim, die[2], die[0])))
 
 
 def axial_stress(sim: Simulation) -> float:

@@ -63,13 +63,7 @@ class StageRecord:
 
 def punch_normal(sim: Simulation) -> np.ndarray:
     """Unit vector from the bottom wall towards the punch (the punch moves along minus this to compact)."""
-    w = sim.walls
-    top, bottom = w.index("top"), w.index("bottom")
-    d = w.p1[top] - w.p0[top]
-    n = np.array([-d[1], d[0]]) / float(np.hypot(d[0], d[1]))
-    if np.dot(n, w.p0[top] - w.p0[bottom]) < 0:
-        n = -n
-    return n
+    return measures.punch_normal(sim)
 
 
 class StageController:
@@ -116,6 +110,14 @@ class StageController:
         w = sim.walls
         return float(np.dot(w.p0[w.index("top")] - w.p0[w.index("bottom")], self._normal))
 
+    def _punch_reached_bottom(self, sim: Simulation) -> bool:
+        """``gap(sim) <= 0``, decided in Python floats (the sign of the dot product is exact)."""
+        w = sim.walls
+        b, t = w.index("bottom"), w.index("top")
+        p0 = w.p0
+        nx, ny = self._normal.tolist()
+        return measures._sign_of_dot(float(p0[t, 0] - p0[b, 0]), float(p0[t, 1] - p0[b, 1]), nx, ny) <= 0.0
+
     def _velocity(self, sim: Simulation, st: StageConfig) -> np.ndarray:
         n = self._normal
         if st.kind == "compact":
@@ -151,11 +153,12 @@ class StageController:
                                         start_time=sim.time,
                                         start_punch_position=measures.punch_position(sim)))
 
-    def _end_reason(self, sim: Simulation, st: StageConfig) -> str:
+    def _end_reason(self, sim: Simulation, st: StageConfig, force: float) -> str:
+        """Why the stage ends after this step (``""``: it goes on); ``force`` is the punch force (N/m)."""
         if st.kind == "compact":
             if st.until_density is not None and measures.relative_density(sim) >= st.until_density:
                 return "target density"
-            if st.until_force is not None and measures.punch_force(sim) >= st.until_force:
+            if st.until_force is not None and force >= st.until_force:
                 return "target force"
         elif st.kind == "hold":
             if st.steps is not None and self._steps_in_stage >= st.steps:
@@ -164,7 +167,7 @@ class StageController:
             if st.duration is not None and sim.time - start >= st.duration * (1.0 - 1e-12):
                 return "duration"
         else:
-            if measures.punch_force(sim) <= st.force_fraction * self._unload_reference:
+            if force <= st.force_fraction * self._unload_reference:
                 self._settled += 1
             else:
                 self._settled = 0
@@ -192,11 +195,12 @@ class StageController:
         if st is None:
             raise SimulationError("StageController called before start()")
         self._steps_in_stage += 1
-        self._stage_peak = max(self._stage_peak, measures.punch_force(sim))
-        if self.gap(sim) <= 0.0:
+        force = measures.punch_force(sim)
+        self._stage_peak = max(self._stage_peak, force)
+        if self._punch_reached_bottom(sim):
             raise SimulationError(f"stage {st.name!r}: the punch reached the bottom wall at step "
                                   f"{sim.timestep}; lower until_density/until_force")
-        reason = self._end_reason(sim, st)
+        reason = self._end_reason(sim, st, force)
         if not reason:
             return False
         self._close(sim, reason)
