@@ -19,6 +19,7 @@ on the punch and the particles whose centre left the die (an error, not a result
 
 from __future__ import annotations
 
+import math
 from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
@@ -78,11 +79,10 @@ def outside_die(sim: Simulation) -> np.ndarray:
         b, r, t, left = die
     p0 = w.p0.tolist()
     x_left, x_right, y_bottom, y_top = p0[left][0], p0[r][0], p0[b][1], p0[t][1]
-    if len(c):
-        (x_min, y_min), (x_max, y_max) = c.min(axis=0).tolist(), c.max(axis=0).tolist()
-        if x_min >= x_left and x_max <= x_right and y_min >= y_bottom and y_max <= y_top:
-            return np.empty(0, dtype=np.intp)
-    out = (c[:, 0] < x_left) | (c[:, 0] > x_right) | (c[:, 1] < y_bottom) | (c[:, 1] > y_top)
+    x, y = c[:, 0], c[:, 1]
+    if len(c) and x.min() >= x_left and x.max() <= x_right and y.min() >= y_bottom and y.max() <= y_top:
+        return np.empty(0, dtype=np.intp)
+    out = (x < x_left) | (x > x_right) | (y < y_bottom) | (y > y_top)
     return np.flatnonzero(out)
 
 
@@ -109,7 +109,20 @@ class Monitor:
     _eps_y: float = np.nan
 
     def __call__(self, sim: Simulation) -> bool:
-        if not np.isfinite(self._eps_y):
+        self.record(sim)
+        out = outside_die(sim)
+        if len(out):
+            self.escaped, self.escaped_step = out, sim.timestep
+            return True
+        return False
+
+    def record(self, sim: Simulation) -> None:
+        """Record this step's increments and forces, without the escape check (a callback, ``period = 1``).
+
+        For a run whose :class:`~hedgehog.guards.Guard` checks the die every step before this:
+        the guard has then already stopped any step with a centre outside the die.
+        """
+        if not math.isfinite(self._eps_y):
             self._eps_y = _law_extremes(sim)[2]
         data = sim.last
         if data is not None:
@@ -140,11 +153,6 @@ class Monitor:
                 self.compact_bottom.append(float(-np.dot(force[bottom], normal)))
             on_punch = (sim.state.wall == top) & (sim.state.force > 0)
             self.max_punch_spikes = max(self.max_punch_spikes, int(np.count_nonzero(on_punch)))
-        out = outside_die(sim)
-        if len(out):
-            self.escaped, self.escaped_step = out, sim.timestep
-            return True
-        return False
 
     def force_ratio(self, window: float = 0.2) -> float:
         """Mean bottom force over mean punch force during the last ``window`` of the compaction steps."""

@@ -91,6 +91,10 @@ class Guard:
                          if all(names.count(n) == 1 for n in DIE_WALLS) else None)
         return self._die  # type: ignore[return-value]
 
+    def checks_die(self, sim: Simulation) -> bool:
+        """Whether :meth:`check_die` checks anything: the walls form a die (named as by Die)."""
+        return self._die_walls(sim) is not None
+
     def _fail(self, sim: Simulation, what: str, suggestion: str | None = None) -> GuardError:
         step = sim.timestep
         return GuardError(f"step {step}: {what}", dt_suggestion(sim) if suggestion is None else suggestion,
@@ -124,10 +128,9 @@ class Guard:
         p0 = sim.walls.p0.tolist()
         x0, x1, y0, y1 = p0[left][0], p0[r][0], p0[b][1], p0[t][1]
         c = sim.state.center
-        (x_min, y_min), (x_max, y_max) = c.min(axis=0).tolist(), c.max(axis=0).tolist()
-        if x_min >= x0 and x_max <= x1 and y_min >= y0 and y_max <= y1:
-            return
         x, y = c[:, 0], c[:, 1]
+        if x.min() >= x0 and x.max() <= x1 and y.min() >= y0 and y.max() <= y1:
+            return
         out = np.flatnonzero((x < x0) | (x > x1) | (y < y0) | (y > y1))
         p = int(out[0])
         raise self._fail(sim, f"particle {p}: centre ({x[p]:.6g}, {y[p]:.6g}) m left the die "

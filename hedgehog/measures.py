@@ -130,6 +130,35 @@ def relative_density(sim: Simulation) -> float:
     return total_area(sim) / die_area(sim)
 
 
+_BOUND_MARGIN = 1e-6  #: relative safety margin of the bound, far above its rounding errors (~ n_spikes 1e-16)
+
+
+def relative_density_below(sim: Simulation, target: float) -> bool:
+    """True only when ``relative_density(sim) < target`` is certain from a bound, without the areas.
+
+    With ``r = max |l_i| / L_i`` every triangle of MODEL.md section 1 obeys
+    ``|l_i l_j sin| <= r^2 L_i L_j |sin|``, so the particle area is at most ``r^2 A_L`` with
+    ``A_L = 1/2 sum L_i L_j |sin(gap)|`` (reference lengths, computed once). The bound,
+    widened by :data:`_BOUND_MARGIN` on each side to cover the rounding of both this test
+    and :func:`relative_density`, decides below the target; False means "compute it" (also
+    near the target, without a die and for non-finite lengths). One pass over the spikes
+    instead of the area's gather and per-particle sums.
+    """
+    s = sim.state
+    cache = sim.__dict__.get("_area_bound_cache")
+    if (cache is None or cache[0] is not s.angle or cache[1] is not s.next_spike
+            or cache[2] is not s.ref_length):
+        gap_sin = np.sin(np.mod(s.angle[s.next_spike] - s.angle, 2.0 * np.pi))
+        ref_area = float(np.sum(0.5 * s.ref_length * s.ref_length[s.next_spike] * np.abs(gap_sin)))
+        cache = (s.angle, s.next_spike, s.ref_length, 1.0 / s.ref_length, ref_area)
+        sim.__dict__["_area_bound_cache"] = cache
+    if not len(s.length):
+        return False
+    r = float(np.max(np.abs(s.length) * cache[3]))
+    bound = r * r * cache[4] * (1.0 + _BOUND_MARGIN)
+    return bool(bound / die_area(sim) < target * (1.0 - _BOUND_MARGIN))
+
+
 def punch_position(sim: Simulation) -> float:
     """Height of the punch (wall ``top``) above the bottom wall's line (m); NaN without a die."""
     return die_size(sim)[1]

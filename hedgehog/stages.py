@@ -156,7 +156,8 @@ class StageController:
     def _end_reason(self, sim: Simulation, st: StageConfig, force: float) -> str:
         """Why the stage ends after this step (``""``: it goes on); ``force`` is the punch force (N/m)."""
         if st.kind == "compact":
-            if st.until_density is not None and measures.relative_density(sim) >= st.until_density:
+            if (st.until_density is not None and not measures.relative_density_below(sim, st.until_density)
+                    and measures.relative_density(sim) >= st.until_density):
                 return "target density"
             if st.until_force is not None and force >= st.until_force:
                 return "target force"
