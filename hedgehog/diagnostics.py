@@ -109,19 +109,6 @@ class Monitor:
     _eps_y: float = np.nan
 
     def __call__(self, sim: Simulation) -> bool:
-        self.record(sim)
-        out = outside_die(sim)
-        if len(out):
-            self.escaped, self.escaped_step = out, sim.timestep
-            return True
-        return False
-
-    def record(self, sim: Simulation) -> None:
-        """Record this step's increments and forces, without the escape check (a callback, ``period = 1``).
-
-        For a run whose :class:`~hedgehog.guards.Guard` checks the die every step before this:
-        the guard has then already stopped any step with a centre outside the die.
-        """
         if not math.isfinite(self._eps_y):
             self._eps_y = _law_extremes(sim)[2]
         data = sim.last
@@ -153,6 +140,11 @@ class Monitor:
                 self.compact_bottom.append(float(-np.dot(force[bottom], normal)))
             on_punch = (sim.state.wall == top) & (sim.state.force > 0)
             self.max_punch_spikes = max(self.max_punch_spikes, int(np.count_nonzero(on_punch)))
+        out = outside_die(sim)
+        if len(out):
+            self.escaped, self.escaped_step = out, sim.timestep
+            return True
+        return False
 
     def force_ratio(self, window: float = 0.2) -> float:
         """Mean bottom force over mean punch force during the last ``window`` of the compaction steps."""

@@ -91,10 +91,6 @@ class Guard:
                          if all(names.count(n) == 1 for n in DIE_WALLS) else None)
         return self._die  # type: ignore[return-value]
 
-    def checks_die(self, sim: Simulation) -> bool:
-        """Whether :meth:`check_die` checks anything: the walls form a die (named as by Die)."""
-        return self._die_walls(sim) is not None
-
     def _fail(self, sim: Simulation, what: str, suggestion: str | None = None) -> GuardError:
         step = sim.timestep
         return GuardError(f"step {step}: {what}", dt_suggestion(sim) if suggestion is None else suggestion,

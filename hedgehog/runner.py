@@ -453,9 +453,6 @@ def _execute_steps(cfg: Config, sim: Simulation, controller: StageController, mo
     checkpointer = _Checkpointer(cfg.output.checkpoint_period, cfg.guards.snapshot_period, save, snap,
                                  controller)
     guard = [Guard(cfg.guards.max_indentation)] if cfg.guards.enabled else []
-    # A guard that checks the die every step stops a step with an escaped centre before the
-    # monitor sees it, so the monitor's own (identical) escape check is skipped then.
-    recorder = monitor.record if guard and guard[0].checks_die(sim) else monitor
     bar = _Progress(sim, cfg, controller, progress)
     error: str | None = None
     failure: HedgehogError | None = None
@@ -465,7 +462,7 @@ def _execute_steps(cfg: Config, sim: Simulation, controller: StageController, mo
         if stop_at is not None:
             remaining = max(0, min(remaining, stop_at - sim.timestep))
         if not controller.finished and remaining:
-            sim.run(remaining, [*guard, *writers, recorder, controller, checkpointer, bar, stopper])
+            sim.run(remaining, [*guard, *writers, monitor, controller, checkpointer, bar, stopper])
         if checkpointer.last_saved != sim.timestep:
             save()
         if flag.signum is not None:
