@@ -24,6 +24,7 @@ from collections.abc import Sequence
 from typing import TYPE_CHECKING, Any
 
 import attrs
+import numba as nb
 import numpy as np
 
 from hedgehog import measures
@@ -91,6 +92,33 @@ def bottom_force(sim: Simulation) -> float:
     return float(-np.dot(sim.walls.force[sim.walls.index("bottom")], measures.punch_normal(sim)))
 
 
+@nb.njit(cache=True)
+def _spike_counts(increment: np.ndarray, active: np.ndarray, wall: np.ndarray, force: np.ndarray, top: int,
+                  jitter: float, over_yield: float) -> tuple[float, int, int, int, int]:
+    """One pass over the spikes for :class:`Monitor`: the largest ``|increment|`` (NaN if any is),
+    the active spikes, those carried (``|increment| > 0``) above ``jitter`` and above ``over_yield``,
+    and the spikes with force > 0 bound to wall ``top``.
+    """
+    k, nan = 0.0, False
+    n_active = n_jitter = n_over = n_top = 0
+    for i in range(increment.shape[0]):
+        a = abs(increment[i])
+        if a != a:
+            nan = True
+        elif a > k:
+            k = a
+        if active[i]:
+            n_active += 1
+            if a > 0.0:
+                if a > jitter:
+                    n_jitter += 1
+                if a > over_yield:
+                    n_over += 1
+        if wall[i] == top and force[i] > 0.0:
+            n_top += 1
+    return (np.nan if nan else k), n_active, n_jitter, n_over, n_top
+
+
 @attrs.define
 class Monitor:
     """Per-step recorder of the diagnostics; returns True (stops the run) when a particle leaves the die."""
@@ -111,35 +139,33 @@ class Monitor:
     def __call__(self, sim: Simulation) -> bool:
         if not math.isfinite(self._eps_y):
             self._eps_y = _law_extremes(sim)[2]
+        compact = sim.metadata.get("stage_kind", "") == "compact"
+        top = sim.walls.index("top") if compact else -2
         data = sim.last
-        if data is not None:
-            inc = np.abs(data.strain_increment)
-            if len(inc):
-                k = float(inc.max())
-                if k > self.max_increment:
-                    self.max_increment, self.max_increment_step = k, sim.timestep
-                self.contact_steps += int(np.count_nonzero(data.active))
-                eps_y = self._eps_y
-                if not k <= 0.1 * eps_y:  # else no increment is above 0.1 eps_y: both counts are 0
-                    carried = data.active & (inc > 0)
-                    self.jitter_steps += int(np.count_nonzero(carried & (inc > 0.1 * eps_y)))
-                    if not k <= eps_y:
-                        self.over_yield_steps += int(np.count_nonzero(carried & (inc > eps_y)))
-        kind = sim.metadata.get("stage_kind", "")
-        if kind == "compact":
+        on_punch = -1
+        if data is not None and len(data.strain_increment):
+            k, n_active, n_jitter, n_over, on_punch = _spike_counts(
+                data.strain_increment, data.active, sim.state.wall, sim.state.force, top,
+                0.1 * self._eps_y, self._eps_y)
+            if k > self.max_increment:
+                self.max_increment, self.max_increment_step = k, sim.timestep
+            self.contact_steps += n_active
+            self.jitter_steps += n_jitter
+            self.over_yield_steps += n_over
+        if compact:
             die = measures.die_walls(sim)
             if die is None:
                 self.compact_top.append(measures.punch_force(sim))
                 self.compact_bottom.append(bottom_force(sim))
-                top = sim.walls.index("top")
             else:
                 bottom, _, top, _ = die
                 normal = measures._punch_normal(sim, top, bottom)
                 force = sim.walls.force
                 self.compact_top.append(float(np.dot(force[top], normal)))
                 self.compact_bottom.append(float(-np.dot(force[bottom], normal)))
-            on_punch = (sim.state.wall == top) & (sim.state.force > 0)
-            self.max_punch_spikes = max(self.max_punch_spikes, int(np.count_nonzero(on_punch)))
+            if on_punch < 0:
+                on_punch = int(np.count_nonzero((sim.state.wall == top) & (sim.state.force > 0)))
+            self.max_punch_spikes = max(self.max_punch_spikes, on_punch)
         out = outside_die(sim)
         if len(out):
             self.escaped, self.escaped_step = out, sim.timestep

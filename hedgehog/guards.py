@@ -11,11 +11,12 @@ that
   the step, ``sim.last.strain_increment``) exceeds ``max_indentation``: the sign of too
   large a time step.
 
-Each check is one vectorised reduction over arrays the step already made (a sum is finite
-only when every term is, so the common case costs one pass and no temporary array); only a
-failing check looks for the offending particle. A failure raises :class:`GuardError`,
-naming the step, the particle (and spike) and the quantity, with a suggested fix: the
-largest stable time step ``dt_max = r_t r / (n E A)`` (``kappa = 1``, MODEL.md section 5).
+Each check is one reduction over arrays the step already made (the finiteness check one
+compiled sum over all five: a sum is finite only when every term is, so the common case costs
+one pass and no temporary array); only a failing check looks for the offending particle. A
+failure raises :class:`GuardError`, naming the step, the particle (and spike) and the
+quantity, with a suggested fix: the largest stable time step ``dt_max = r_t r / (n E A)``
+(``kappa = 1``, MODEL.md section 5).
 """
 
 from __future__ import annotations
@@ -23,6 +24,7 @@ from __future__ import annotations
 import math
 from typing import TYPE_CHECKING
 
+import numba as nb
 import numpy as np
 
 from hedgehog.errors import SimulationError
@@ -62,6 +64,23 @@ def dt_suggestion(sim: Simulation) -> str:
     return (f"reduce the time step: dt = {sim.dt:.4g} s gives kappa = n (E A / r) dt / r_t = {kappa:.3g}; "
             f"kappa < 1 needs dt < r_t r / (n E A) = {dt_max:.4g} s (MODEL.md section 5): set "
             f"integrator.dt <= {0.5 * dt_max:.4g} or integrator.kappa <= 0.5")
+
+
+@nb.njit(cache=True)
+def _sum(a: np.ndarray) -> float:
+    total = 0.0
+    for i in range(a.shape[0]):
+        total += a[i]
+    return total
+
+
+@nb.njit(cache=True)
+def _all_finite(a: np.ndarray, b: np.ndarray, c: np.ndarray, d: np.ndarray, e: np.ndarray) -> bool:
+    """Whether every entry of the five 1D arrays is finite, in one compiled pass without temporaries.
+
+    A sum is finite only when every term is, or it overflowed: then False, and the caller looks closer.
+    """
+    return np.isfinite(_sum(a) + _sum(b) + _sum(c) + _sum(d) + _sum(e))
 
 
 def _first_bad_row(a: np.ndarray) -> int:
@@ -106,10 +125,11 @@ class Guard:
         checks = (("centre", s.center, "particle"), ("rotation", s.rotation, "particle"),
                   ("force", force, "particle"), ("spike length", s.length, "spike"),
                   ("spike force", s.force, "spike"))
-        with np.errstate(over="ignore", invalid="ignore"):
-            totals = [float(arr.sum()) if arr is not None else 0.0 for _, arr, _ in checks]
-        for (label, arr, per), total in zip(checks, totals, strict=True):
-            if math.isfinite(total) or np.all(np.isfinite(arr)):
+        if force is not None and _all_finite(s.center.reshape(-1), s.rotation, force.reshape(-1),
+                                             s.length, s.force):
+            return
+        for label, arr, per in checks:
+            if arr is None or np.all(np.isfinite(arr)):
                 continue
             k = _first_bad_row(np.asarray(arr))
             value = np.asarray(arr)[k]

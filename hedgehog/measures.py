@@ -152,11 +152,12 @@ def relative_density_below(sim: Simulation, target: float) -> bool:
         ref_area = float(np.sum(0.5 * s.ref_length * s.ref_length[s.next_spike] * np.abs(gap_sin)))
         cache = (s.angle, s.next_spike, s.ref_length, 1.0 / s.ref_length, ref_area)
         sim.__dict__["_area_bound_cache"] = cache
-    if not len(s.length):
+    area = die_area(sim)
+    if not (len(s.length) and area > 0.0):
         return False
     r = float(np.max(np.abs(s.length) * cache[3]))
     bound = r * r * cache[4] * (1.0 + _BOUND_MARGIN)
-    return bool(bound / die_area(sim) < target * (1.0 - _BOUND_MARGIN))
+    return bound / area < target * (1.0 - _BOUND_MARGIN)
 
 
 def punch_position(sim: Simulation) -> float:
