@@ -69,6 +69,16 @@ def dimensionless(sim: Simulation, v_punch: float) -> dict[str, float]:
             "dt": dt, "r_t": r_t, "v_punch": v_punch}
 
 
+@nb.njit(cache=True)
+def centres_inside(center: np.ndarray, x0: float, x1: float, y0: float, y1: float) -> bool:
+    """Whether every centre (rows of ``center``, m) lies in ``[x0, x1] x [y0, y1]`` (False for NaN)."""
+    for i in range(center.shape[0]):
+        x, y = center[i, 0], center[i, 1]
+        if not (x >= x0 and x <= x1 and y >= y0 and y <= y1):
+            return False
+    return True
+
+
 def outside_die(sim: Simulation) -> np.ndarray:
     """Indices of particles whose centre is outside the die rectangle (walls named as by Die)."""
     w = sim.walls
@@ -80,9 +90,9 @@ def outside_die(sim: Simulation) -> np.ndarray:
         b, r, t, left = die
     p0 = w.p0.tolist()
     x_left, x_right, y_bottom, y_top = p0[left][0], p0[r][0], p0[b][1], p0[t][1]
-    x, y = c[:, 0], c[:, 1]
-    if len(c) and x.min() >= x_left and x.max() <= x_right and y.min() >= y_bottom and y.max() <= y_top:
+    if centres_inside(c, x_left, x_right, y_bottom, y_top):
         return np.empty(0, dtype=np.intp)
+    x, y = c[:, 0], c[:, 1]
     out = (x < x_left) | (x > x_right) | (y < y_bottom) | (y > y_top)
     return np.flatnonzero(out)
 

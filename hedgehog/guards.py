@@ -27,6 +27,7 @@ from typing import TYPE_CHECKING
 import numba as nb
 import numpy as np
 
+from hedgehog.diagnostics import centres_inside
 from hedgehog.errors import SimulationError
 
 if TYPE_CHECKING:
@@ -144,9 +145,9 @@ class Guard:
         p0 = sim.walls.p0.tolist()
         x0, x1, y0, y1 = p0[left][0], p0[r][0], p0[b][1], p0[t][1]
         c = sim.state.center
-        x, y = c[:, 0], c[:, 1]
-        if x.min() >= x0 and x.max() <= x1 and y.min() >= y0 and y.max() <= y1:
+        if centres_inside(c, x0, x1, y0, y1):
             return
+        x, y = c[:, 0], c[:, 1]
         out = np.flatnonzero((x < x0) | (x > x1) | (y < y0) | (y > y1))
         p = int(out[0])
         raise self._fail(sim, f"particle {p}: centre ({x[p]:.6g}, {y[p]:.6g}) m left the die "

@@ -10,6 +10,7 @@ from __future__ import annotations
 from functools import lru_cache
 from typing import TYPE_CHECKING
 
+import numba as nb
 import numpy as np
 
 if TYPE_CHECKING:
@@ -130,6 +131,18 @@ def relative_density(sim: Simulation) -> float:
     return total_area(sim) / die_area(sim)
 
 
+@nb.njit(cache=True)
+def _max_ratio(length: np.ndarray, inv_ref: np.ndarray) -> float:
+    """``max |length| * inv_ref`` in one pass (NaN if any product is)."""
+    r = 0.0
+    for i in range(length.shape[0]):
+        v = abs(length[i]) * inv_ref[i]
+        if v != v:
+            return np.nan
+        r = max(r, v)
+    return r
+
+
 _BOUND_MARGIN = 1e-6  #: relative safety margin of the bound, far above its rounding errors (~ n_spikes 1e-16)
 
 
@@ -155,7 +168,7 @@ def relative_density_below(sim: Simulation, target: float) -> bool:
     area = die_area(sim)
     if not (len(s.length) and area > 0.0):
         return False
-    r = float(np.max(np.abs(s.length) * cache[3]))
+    r = _max_ratio(s.length, cache[3])
     bound = r * r * cache[4] * (1.0 + _BOUND_MARGIN)
     return bound / area < target * (1.0 - _BOUND_MARGIN)
 
