@@ -67,8 +67,9 @@ def dt_suggestion(sim: Simulation) -> str:
             f"integrator.dt <= {0.5 * dt_max:.4g} or integrator.kappa <= 0.5")
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, fastmath={"reassoc"})
 def _sum(a: np.ndarray) -> float:
+    """Sum in any order (vectorised): with an infinite or NaN term it is never finite, in any order."""
     total = 0.0
     for i in range(a.shape[0]):
         total += a[i]
