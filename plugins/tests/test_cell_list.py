@@ -254,7 +254,7 @@ def test_die_compaction_identical_to_nsquared() -> None:
         particle_contacts = max(particle_contacts, int(np.sum(a.contact_partner >= 0)))
     assert particle_contacts > 100
     assert float(a.plastic_strain.max()) > 0.1
-    assert 1 < a.broad_phase.n_builds < 400
+    assert a.broad_phase.n_builds in range(2, 400)
     for name in ("centers", "rotations", "spike_length", "plastic_strain", "spike_force",
                  "contact_partner", "contact_wall", "wall_force"):
         assert np.array_equal(getattr(a, name), getattr(b, name)), name
