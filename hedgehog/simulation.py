@@ -10,12 +10,13 @@ import numpy as np
 
 from hedgehog.broadphase import BroadPhase, NSquared
 from hedgehog.callbacks import Callback, as_callback
-from hedgehog.constraints import Constraint
+from hedgehog.constraints import Constraint, NoConstraint
 from hedgehog.errors import ValidationError
 from hedgehog.geometry import kernels
 from hedgehog.geometry.narrowphase import Crossings, binding_crossings
 from hedgehog.geometry.polygon import FrozenGeometry, frozen_geometry, polygon_areas
 from hedgehog.integrators import Integrator
+from hedgehog.integrators.euler import OverdampedEuler
 from hedgehog.laws import SpikeLaw
 from hedgehog.state import State, WallArrays
 from hedgehog.step import StepData
@@ -44,6 +45,13 @@ NARROW_PHASES = ("numba", "numpy")
 _SUBSET_MIN = 4096
 #: ... when those are at most this fraction of the group (else one whole-group call is cheaper).
 _SUBSET_FRACTION = 0.5
+
+
+def _spike_array(a: Any, n: int) -> np.ndarray:
+    """``a`` as a contiguous float64 array of ``n`` values (no copy when it already is one)."""
+    if type(a) is np.ndarray and a.dtype == np.float64 and a.shape == (n,) and a.flags.c_contiguous:
+        return a
+    return np.ascontiguousarray(np.broadcast_to(np.asarray(a, dtype=np.float64), (n,)))
 
 
 def _broad(g: FrozenGeometry, bp: BroadPhase, walls: WallArrays, compiled: bool = False
@@ -203,6 +211,15 @@ class Simulation:
             trig = (s.angle, np.cos(s.angle), np.sin(s.angle))
             self.__dict__["_angle_trig_cache"] = trig
         return trig[1], trig[2]
+
+    def _angle_trig_rows(self) -> np.ndarray:
+        """(2, S) ``cos`` and ``sin`` of the reference angles in one array (the compiled step's input)."""
+        hit = self.__dict__.get("_angle_trig_rows_cache")
+        ca, sa = self._angle_trig()
+        if hit is None or hit[0] is not ca:
+            hit = (ca, np.stack([ca, sa]))
+            self.__dict__["_angle_trig_rows_cache"] = hit
+        return hit[1]
 
     def geometry(self) -> FrozenGeometry:
         """The frozen geometry the next step will read."""
@@ -368,8 +385,132 @@ class Simulation:
         s.contact_point = np.where(loaded[:, None], cr.point, np.nan)
         return force, moment
 
+    def _fast_plan(self) -> tuple[LawGroup, np.ndarray] | None:
+        """The law group and per-spike ``E`` (Pa) when :meth:`_fast_step` applies, else None.
+
+        It applies to the compiled NSquared detection with one rate-independent law over every
+        spike (fewer than ``_SUBSET_MIN``, and (S, 2) arrays too small for the buffer pool), the
+        default stored energy and no constraint: the case where per-call overhead, not arithmetic,
+        dominates the step.
+        """
+        if self.narrow_phase != "numba" or len(self.groups) != 1:
+            return None
+        grp = self.groups[0]
+        bp = self.broad_phase
+        if (grp.relaxes or type(bp) is not NSquared or type(bp).wall_pairs is not BroadPhase.wall_pairs
+                or type(self.constraint) is not NoConstraint or len(grp.index) >= _SUBSET_MIN
+                or len(grp.index) * 16 >= kernels._POOL_MIN_BYTES):
+            return None
+        law = grp.law
+        if type(law).stored_energy_density is not SpikeLaw.stored_energy_density:
+            return None
+        hit = self.__dict__.get("_fast_modulus")
+        if hit is None or hit[0] is not law or hit[1] is not grp.index:
+            modulus = None
+            if type(self._group_slice(grp)) is slice:
+                e = law.E
+                if isinstance(e, float):
+                    modulus = np.full(len(grp.index), e)
+                elif (type(e) is np.ndarray and e.dtype == np.float64 and e.shape == (len(grp.index),)
+                      and e.flags.c_contiguous):
+                    modulus = e
+            hit = (law, grp.index, modulus)
+            self.__dict__["_fast_modulus"] = hit
+        return None if hit[2] is None else (grp, hit[2])
+
+    def _fast_step(self, grp: LawGroup, modulus: np.ndarray) -> StepData:
+        """:meth:`step` for the case of :meth:`_fast_plan`: one or two compiled calls and the law's call.
+
+        The same operations as the general step in the same order, so the same results bit for bit.
+        The law is not called in a step with no indented spike: all its results would be masked.
+        """
+        s = self.state
+        walls = self.walls
+        n, n_s = len(s.rotation), len(s.angle)
+        p0, p1 = kernels._point_rows(walls.p0), kernels._point_rows(walls.p1)
+        n_w = p0.shape[0]
+        integ = self.integrator
+        dt = integ.dt
+        integrate = (type(integ) is OverdampedEuler and integ.background == "none"
+                     and self.external_force is None)
+        r_t, r_r = (integ.translational_resistance, integ.rotational_resistance) if integrate else (1.0, 1.0)
+        velocity = walls.velocity
+        # The walls move after the integrator, which may read them (a background flow): in the
+        # kernel only if the kernel integrates too.
+        move_walls = (integrate and type(walls).move is WallArrays.move and p0 is walls.p0 and p1 is walls.p1
+                      and type(velocity) is np.ndarray and velocity.dtype == np.float64
+                      and velocity.shape == p0.shape and velocity.flags.c_contiguous)
+        if not move_walls:
+            velocity = p0
+        # Fresh arrays every step (the state and StepData keep them), as rows of a few blocks:
+        # one allocation per block instead of one per array.
+        spike_f = np.empty((6, n_s))
+        spike_v = np.empty((4, n_s, 2))
+        spike_i = np.empty((4, n_s), dtype=np.int64)
+        particle_f = np.empty((4, n))
+        particle_v = np.empty((3, n, 2))
+        trig = np.empty((2, n))
+        cr, sr = trig
+        np.cos(s.rotation, out=cr)
+        np.sin(s.rotation, out=sr)
+        off = n * (n - 1) // 2
+        pair_rows = np.empty((off + n * n_w, 2), dtype=np.int64)
+        active = np.empty(n_s, dtype=np.bool_)
+        wall_force = np.empty((n_w, 2))
+        center, rotation = s.center, s.rotation
+        n_pairs, n_wp, n_tests, n_active, work, energy = kernels.step_detect(
+            center, rotation, trig, s.first, s.owner, s.angle, self._angle_trig_rows(), s.ref_length,
+            s.cross_section, s.plastic_strain, s.length, s.next_spike, s.force, s.strain, modulus, p0, p1,
+            velocity, spike_f, spike_v, spike_i, particle_f, particle_v, pair_rows, active, wall_force,
+            bool(self.sector_pruning), integrate, r_t, r_r, dt, move_walls)
+        if n_active:
+            old_eps_p = s.plastic_strain.copy()
+            sig, new = grp.law.stress(spike_f[2], {**grp.extra, "plastic_strain": old_eps_p}, dt)
+            sig = _spike_array(sig, n_s)
+            new_eps_p = _spike_array(new["plastic_strain"], n_s)
+            grp.extra = {k: np.where(active, new[k], v) for k, v in grp.extra.items()}
+            work, energy = kernels.step_finish(
+                active, sig, new_eps_p, modulus, s.cross_section, s.ref_length, s.plastic_strain, old_eps_p,
+                s.force, s.strain, s.owner, s.first, center, rotation, spike_f, spike_v, spike_i,
+                particle_f, particle_v, wall_force, integrate, r_t, r_r, dt, move_walls, p0, p1, velocity)
+        probe, dist, law_strain, f, increment, length = spike_f
+        direction, tip, point, contact = spike_v
+        partner, wall, s_partner, s_wall = spike_i
+        radius, moment, new_rotation, extra_moment = particle_f
+        force, new_center, extra_force = particle_v
+        g = FrozenGeometry(center=center, rotation=rotation, first=s.first, owner=s.owner, angle=s.angle,
+                           sector_key=s.sector_key, direction=direction, probe_length=probe, tip=tip,
+                           next_spike=s.next_spike, radius=radius, cos_rotation=cr, sin_rotation=sr)
+        crossings = Crossings(distance=dist, partner=partner, wall=wall, point=point, n_tests=int(n_tests))
+        s.plastic_work += work
+        self.elastic_energy = 0.0 + energy
+        s.length = length
+        s.strain = law_strain
+        walls.force = wall_force
+        s.force = f
+        s.partner, s.wall, s.contact_point = s_partner, s_wall, contact
+        if integrate:
+            s.center, s.rotation = new_center, new_rotation
+        else:
+            if self.external_force is not None:
+                force += self.external_force
+            s.center, s.rotation = integ.advance(center, rotation, force, moment, walls)
+        if not move_walls:
+            walls.move(dt)
+        s.time += dt
+        s.timestep += 1
+        data = StepData(geometry=g, pairs=pair_rows[:n_pairs], wall_pairs=pair_rows[off:off + n_wp],
+                        crossings=crossings, active=active, strain=law_strain, strain_increment=increment,
+                        force=f, extra_force=extra_force, extra_moment=extra_moment)
+        self.last = data
+        self.last_force, self.last_moment = force, moment
+        return data
+
     def step(self) -> StepData:
         """Advance one step (MODEL.md section 2); returns what the step computed."""
+        plan = self._fast_plan()
+        if plan is not None:
+            return self._fast_step(*plan)
         g, pairs, wall_pairs, cr = self.detect()
         data = self._update_spikes(cr)
         data.geometry, data.pairs, data.wall_pairs = g, pairs, wall_pairs

@@ -104,9 +104,27 @@ def _narrow(center: np.ndarray, cos_rotation: np.ndarray, sin_rotation: np.ndarr
             wall_p0: np.ndarray, wall_p1: np.ndarray, sector: bool, point: np.ndarray
             ) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
     n_spikes = angle.shape[0]
-    dist = np.full(n_spikes, np.inf)
-    partner = np.full(n_spikes, -1, dtype=np.int64)
-    wall = np.full(n_spikes, -1, dtype=np.int64)
+    dist = np.empty(n_spikes)
+    partner = np.empty(n_spikes, dtype=np.int64)
+    wall = np.empty(n_spikes, dtype=np.int64)
+    n_tests = _narrow_into(center, cos_rotation, sin_rotation, first, owner, angle, direction, probe, tip,
+                           next_spike, radius, pairs, wall_pairs, wall_p0, wall_p1, sector, point,
+                           dist, partner, wall)
+    return dist, partner, wall, n_tests
+
+
+@nb.njit(cache=True)
+def _narrow_into(center: np.ndarray, cos_rotation: np.ndarray, sin_rotation: np.ndarray, first: np.ndarray,
+                 owner: np.ndarray,
+                 angle: np.ndarray, direction: np.ndarray, probe: np.ndarray, tip: np.ndarray,
+                 next_spike: np.ndarray, radius: np.ndarray, pairs: np.ndarray, wall_pairs: np.ndarray,
+                 wall_p0: np.ndarray, wall_p1: np.ndarray, sector: bool, point: np.ndarray,
+                 dist: np.ndarray, partner: np.ndarray, wall: np.ndarray) -> int:
+    """:func:`_narrow` writing distances, partners and walls into the given arrays; returns the test count."""
+    n_spikes = angle.shape[0]
+    dist[:] = np.inf
+    partner[:] = -1
+    wall[:] = -1
     is_wall = np.zeros(n_spikes, dtype=np.int64)
     n_tests = 0
     for k in range(pairs.shape[0] * 2):
@@ -245,7 +263,7 @@ def _narrow(center: np.ndarray, cos_rotation: np.ndarray, sin_rotation: np.ndarr
             o = owner[i]
             point[i, 0] = center[o, 0] + dist[i] * direction[i, 0]
             point[i, 1] = center[o, 1] + dist[i] * direction[i, 1]
-    return dist, partner, wall, n_tests
+    return n_tests
 
 
 def _index_rows(a: np.ndarray) -> np.ndarray:
@@ -286,10 +304,20 @@ def _geometry(center: np.ndarray, first: np.ndarray, cos_rotation: np.ndarray, s
               cos_angle: np.ndarray, sin_angle: np.ndarray, ref_length: np.ndarray,
               plastic_strain: np.ndarray, length: np.ndarray, direction: np.ndarray, tip: np.ndarray
               ) -> tuple[np.ndarray, np.ndarray]:
+    probe = np.empty(ref_length.shape[0])
+    radius = np.empty(first.shape[0] - 1)
+    _geometry_into(center, first, cos_rotation, sin_rotation, cos_angle, sin_angle, ref_length,
+                   plastic_strain, length, direction, tip, probe, radius)
+    return probe, radius
+
+
+@nb.njit(cache=True)
+def _geometry_into(center: np.ndarray, first: np.ndarray, cos_rotation: np.ndarray, sin_rotation: np.ndarray,
+                   cos_angle: np.ndarray, sin_angle: np.ndarray, ref_length: np.ndarray,
+                   plastic_strain: np.ndarray, length: np.ndarray, direction: np.ndarray, tip: np.ndarray,
+                   probe: np.ndarray, radius: np.ndarray) -> None:
+    """:func:`_geometry` writing the probe lengths and radii into the given arrays."""
     n = first.shape[0] - 1
-    s = ref_length.shape[0]
-    probe = np.empty(s)
-    radius = np.empty(n)
     for p in range(n):
         cx = center[p, 0]
         cy = center[p, 1]
@@ -310,7 +338,6 @@ def _geometry(center: np.ndarray, first: np.ndarray, cos_rotation: np.ndarray, s
             tip[i, 0] = cx + length[i] * ux
             tip[i, 1] = cy + length[i] * uy
         radius[p] = r
-    return probe, radius
 
 
 def compiled_geometry(center: np.ndarray, rotation: np.ndarray, first: np.ndarray, owner: np.ndarray,
@@ -402,7 +429,15 @@ def spike_strains(distance: np.ndarray, ref_length: np.ndarray, plastic_strain: 
     law_strain = np.empty(s)
     active = np.empty(s, dtype=np.bool_)
     free = np.empty(s, dtype=np.bool_)
-    for i in range(s):
+    _strains_into(distance, ref_length, plastic_strain, law_strain, active, free)
+    return law_strain, active, free
+
+
+@nb.njit(cache=True)
+def _strains_into(distance: np.ndarray, ref_length: np.ndarray, plastic_strain: np.ndarray,
+                  law_strain: np.ndarray, active: np.ndarray, free: np.ndarray) -> None:
+    """:func:`spike_strains` writing into the given arrays."""
+    for i in range(distance.shape[0]):
         d = distance[i]
         ep = plastic_strain[i]
         if np.isfinite(d):
@@ -417,7 +452,6 @@ def spike_strains(distance: np.ndarray, ref_length: np.ndarray, plastic_strain: 
             free[i] = True
         active[i] = False
         law_strain[i] = ep
-    return law_strain, active, free
 
 
 @nb.njit(cache=True)
@@ -453,8 +487,19 @@ def finish_spikes(active: np.ndarray, distance: np.ndarray, law_strain: np.ndarr
     force = np.empty(s)
     increment = np.empty(s)
     length = np.empty(s)
+    work = _finish_into(active, distance, law_strain, stress, cross_section, ref_length, plastic_strain,
+                        old_plastic_strain, old_force, old_strain, force, increment, length)
+    return force, increment, length, work
+
+
+@nb.njit(cache=True)
+def _finish_into(active: np.ndarray, distance: np.ndarray, law_strain: np.ndarray, stress: np.ndarray,
+                 cross_section: np.ndarray, ref_length: np.ndarray, plastic_strain: np.ndarray,
+                 old_plastic_strain: np.ndarray, old_force: np.ndarray, old_strain: np.ndarray,
+                 force: np.ndarray, increment: np.ndarray, length: np.ndarray) -> float:
+    """:func:`finish_spikes` writing forces, increments and lengths into the given arrays; returns work."""
     work = 0.0
-    for i in range(s):
+    for i in range(active.shape[0]):
         sig = stress[i]
         if active[i] and sig != 0.0:
             if sig < 0.0:
@@ -471,7 +516,7 @@ def finish_spikes(active: np.ndarray, distance: np.ndarray, law_strain: np.ndarr
         else:
             increment[i] = 0.0
             length[i] = ref_length[i] * (1.0 - plastic_strain[i])
-    return force, increment, length, work
+    return work
 
 
 @nb.njit(cache=True)
@@ -485,13 +530,31 @@ def assemble(owner: np.ndarray, first: np.ndarray, direction: np.ndarray, f: np.
     """
     n = first.shape[0] - 1
     s = f.shape[0]
+    force = np.empty((n, 2))
+    moment = np.empty(n)
+    wall_force = np.empty((n_walls, 2))
+    s_partner = np.empty(s, dtype=np.int64)
+    s_wall = np.empty(s, dtype=np.int64)
+    _assemble_into(owner, first, direction, f, partner, wall, point, center, extra_force, extra_moment,
+                   contact, force, moment, wall_force, s_partner, s_wall)
+    return force, moment, wall_force, s_partner, s_wall
+
+
+@nb.njit(cache=True)
+def _assemble_into(owner: np.ndarray, first: np.ndarray, direction: np.ndarray, f: np.ndarray,
+                   partner: np.ndarray, wall: np.ndarray, point: np.ndarray, center: np.ndarray,
+                   extra_force: np.ndarray, extra_moment: np.ndarray, contact: np.ndarray,
+                   force: np.ndarray, moment: np.ndarray, wall_force: np.ndarray, s_partner: np.ndarray,
+                   s_wall: np.ndarray) -> None:
+    """:func:`assemble` writing every result into the given arrays."""
+    n = first.shape[0] - 1
     own = np.zeros((n, 2))
     recv = np.zeros((n, 2))
-    moment = np.zeros(n)
-    wall_force = np.zeros((n_walls, 2))
-    s_partner = np.full(s, -1, dtype=np.int64)
-    s_wall = np.full(s, -1, dtype=np.int64)
-    for i in range(s):
+    moment[:] = 0.0
+    wall_force[:] = 0.0
+    s_partner[:] = -1
+    s_wall[:] = -1
+    for i in range(f.shape[0]):
         contact[i, 0] = np.nan
         contact[i, 1] = np.nan
         if f[i] == 0.0:
@@ -517,12 +580,10 @@ def assemble(owner: np.ndarray, first: np.ndarray, direction: np.ndarray, f: np.
                 s_wall[i] = w
                 wall_force[w, 0] += fx
                 wall_force[w, 1] += fy
-    force = np.empty((n, 2))
     for p in range(n):
         force[p, 0] = -own[p, 0] + recv[p, 0] + extra_force[p, 0]
         force[p, 1] = -own[p, 1] + recv[p, 1] + extra_force[p, 1]
         moment[p] = moment[p] + extra_moment[p]
-    return force, moment, wall_force, s_partner, s_wall
 
 
 # -- small N: the whole detection (geometry, NSquared, default wall test, narrow phase) in one call --
@@ -563,3 +624,175 @@ def detect_all_pairs(center: np.ndarray, rotation: np.ndarray, first: np.ndarray
                        next_spike=next_spike, radius=radius, cos_rotation=cr, sin_rotation=sr)
     return g, pairs, walls, Crossings(distance=dist, partner=partner, wall=wall, point=point,
                                       n_tests=int(n_tests))
+
+
+# -- small N: a whole step in two compiled calls (detection + strains; merge, forces, motion) -------
+@nb.njit(cache=True)
+def _all_pairs_into(center: np.ndarray, radius: np.ndarray, out: np.ndarray) -> int:
+    """:func:`all_pairs` written into ``out`` (at least ``n (n - 1) / 2`` rows); returns the row count."""
+    n = center.shape[0]
+    k = 0
+    for i in range(n):
+        for j in range(i + 1, n):
+            dx = center[i, 0] - center[j, 0]
+            dy = center[i, 1] - center[j, 1]
+            r = radius[i] + radius[j]
+            if dx * dx + dy * dy <= r * r:
+                out[k, 0] = i
+                out[k, 1] = j
+                k += 1
+    return k
+
+
+@nb.njit(cache=True)
+def _wall_pairs_into(center: np.ndarray, radius: np.ndarray, p0: np.ndarray, p1: np.ndarray,
+                     out: np.ndarray) -> int:
+    """:func:`wall_pairs` written into ``out`` (at least ``n W`` rows); returns the row count."""
+    k = 0
+    for p in range(center.shape[0]):
+        for w in range(p0.shape[0]):
+            sx = p1[w, 0] - p0[w, 0]
+            sy = p1[w, 1] - p0[w, 1]
+            rx = center[p, 0] - p0[w, 0]
+            ry = center[p, 1] - p0[w, 1]
+            l2 = sx * sx + sy * sy
+            t = (rx * sx + ry * sy) / l2 if l2 > 0 else 0.0
+            t = min(max(t, 0.0), 1.0)
+            qx = center[p, 0] - (p0[w, 0] + t * sx)
+            qy = center[p, 1] - (p0[w, 1] + t * sy)
+            if np.sqrt(qx * qx + qy * qy) <= radius[p]:
+                out[k, 0] = p
+                out[k, 1] = w
+                k += 1
+    return k
+
+
+@nb.njit(cache=True)
+def _step_detect(center: np.ndarray, trig: np.ndarray, first: np.ndarray, owner: np.ndarray,
+                 angle: np.ndarray, angle_trig: np.ndarray, ref_length: np.ndarray,
+                 plastic_strain: np.ndarray, length: np.ndarray, next_spike: np.ndarray,
+                 wall_p0: np.ndarray, wall_p1: np.ndarray, sector: bool, spike_f: np.ndarray,
+                 spike_v: np.ndarray, spike_i: np.ndarray, particle_f: np.ndarray, pairs: np.ndarray,
+                 active: np.ndarray) -> tuple[int, int, int, int]:
+    n = center.shape[0]
+    _geometry_into(center, first, trig[0], trig[1], angle_trig[0], angle_trig[1], ref_length,
+                   plastic_strain, length, spike_v[0], spike_v[1], spike_f[0], particle_f[0])
+    n_pairs = _all_pairs_into(center, particle_f[0], pairs)
+    off = n * (n - 1) // 2
+    n_walls = _wall_pairs_into(center, particle_f[0], wall_p0, wall_p1, pairs[off:])
+    n_tests = _narrow_into(center, trig[0], trig[1], first, owner, angle, spike_v[0], spike_f[0], spike_v[1],
+                           next_spike, particle_f[0], pairs[:n_pairs], pairs[off:off + n_walls], wall_p0,
+                           wall_p1, sector, spike_v[2], spike_f[1], spike_i[0], spike_i[1])
+    free = np.empty(angle.shape[0], dtype=np.bool_)
+    _strains_into(spike_f[1], ref_length, plastic_strain, spike_f[2], active, free)
+    return n_pairs, n_walls, n_tests, np.count_nonzero(active)
+
+
+@nb.njit(cache=True)
+def _step_finish(active: np.ndarray, sig: np.ndarray, new_plastic_strain: np.ndarray, modulus: np.ndarray,
+                 cross_section: np.ndarray, ref_length: np.ndarray, plastic_strain: np.ndarray,
+                 old_plastic_strain: np.ndarray, old_force: np.ndarray, old_strain: np.ndarray,
+                 owner: np.ndarray, first: np.ndarray, center: np.ndarray, rotation: np.ndarray,
+                 spike_f: np.ndarray, spike_v: np.ndarray, spike_i: np.ndarray, particle_f: np.ndarray,
+                 particle_v: np.ndarray, wall_force: np.ndarray, integrate: bool,
+                 translational_resistance: float, rotational_resistance: float, dt: float,
+                 move_walls: bool, wall_p0: np.ndarray, wall_p1: np.ndarray, wall_velocity: np.ndarray
+                 ) -> tuple[float, float]:
+    s = active.shape[0]
+    law_strain = spike_f[2]
+    stress = np.empty(s)
+    energy = 0.0
+    for i in range(s):
+        if active[i]:
+            stress[i] = sig[i]
+            plastic_strain[i] = new_plastic_strain[i]
+            elastic = law_strain[i] - plastic_strain[i]
+            energy += 0.5 * modulus[i] * elastic * elastic * cross_section[i] * ref_length[i]
+        else:
+            stress[i] = 0.0
+    work = _finish_into(active, spike_f[1], law_strain, stress, cross_section, ref_length, plastic_strain,
+                        old_plastic_strain, old_force, old_strain, spike_f[3], spike_f[4], spike_f[5])
+    force = particle_v[0]
+    moment = particle_f[1]
+    extra_force = particle_v[2]
+    extra_moment = particle_f[3]
+    extra_force[:] = 0.0
+    extra_moment[:] = 0.0
+    _assemble_into(owner, first, spike_v[0], spike_f[3], spike_i[0], spike_i[1], spike_v[2], center,
+                   extra_force, extra_moment, spike_v[3], force, moment, wall_force, spike_i[2], spike_i[3])
+    if integrate:
+        new_center = particle_v[1]
+        new_rotation = particle_f[2]
+        turn = dt / rotational_resistance
+        for p in range(center.shape[0]):
+            new_center[p, 0] = center[p, 0] + force[p, 0] / translational_resistance * dt
+            new_center[p, 1] = center[p, 1] + force[p, 1] / translational_resistance * dt
+            new_rotation[p] = rotation[p] + moment[p] * turn
+    if move_walls:
+        for w in range(wall_p0.shape[0]):
+            for k in range(2):
+                wall_p0[w, k] += wall_velocity[w, k] * dt
+            for k in range(2):
+                wall_p1[w, k] += wall_velocity[w, k] * dt
+    return work, energy
+
+
+@nb.njit(cache=True)
+def step_detect(center: np.ndarray, rotation: np.ndarray, trig: np.ndarray, first: np.ndarray,
+                owner: np.ndarray, angle: np.ndarray, angle_trig: np.ndarray, ref_length: np.ndarray,
+                cross_section: np.ndarray, plastic_strain: np.ndarray, length: np.ndarray,
+                next_spike: np.ndarray, old_force: np.ndarray, old_strain: np.ndarray, modulus: np.ndarray,
+                wall_p0: np.ndarray, wall_p1: np.ndarray, wall_velocity: np.ndarray, spike_f: np.ndarray,
+                spike_v: np.ndarray, spike_i: np.ndarray, particle_f: np.ndarray, particle_v: np.ndarray,
+                pairs: np.ndarray, active: np.ndarray, wall_force: np.ndarray, sector: bool,
+                integrate: bool, translational_resistance: float, rotational_resistance: float, dt: float,
+                move_walls: bool) -> tuple[int, int, int, int, float, float]:
+    """Steps 1-2 as :func:`detect_all_pairs`, then :func:`spike_strains`; if no spike is indented, also
+    :func:`step_finish` (the law's results would all be masked: zero stress, state kept).
+
+    Results go into rows of the given blocks: ``spike_f`` (S,) probe length, distance, law strain,
+    force, strain increment, length; ``spike_v`` (S, 2) direction, tip, crossing point, contact;
+    ``spike_i`` partner, wall, recorded partner, recorded wall; ``particle_f`` (N,) radius, moment,
+    new rotation, extra moment; ``particle_v`` (N, 2) force, new centre, extra force; ``pairs`` the
+    particle pairs then, from row ``N (N - 1) / 2``, the wall pairs. Returns the pair and wall-pair
+    counts, the spike-edge test count, the number of indented spikes and, when finished, the
+    plastic work and stored energy (else zeros).
+    """
+    n_pairs, n_walls, n_tests, n_active = _step_detect(
+        center, trig, first, owner, angle, angle_trig, ref_length, plastic_strain, length, next_spike,
+        wall_p0, wall_p1, sector, spike_f, spike_v, spike_i, particle_f, pairs, active)
+    work = 0.0
+    energy = 0.0
+    if n_active == 0:
+        work, energy = _step_finish(active, plastic_strain, plastic_strain, modulus, cross_section,
+                                    ref_length, plastic_strain, plastic_strain, old_force, old_strain,
+                                    owner, first, center, rotation, spike_f, spike_v, spike_i, particle_f,
+                                    particle_v, wall_force, integrate, translational_resistance,
+                                    rotational_resistance, dt, move_walls, wall_p0, wall_p1, wall_velocity)
+    return n_pairs, n_walls, n_tests, n_active, work, energy
+
+
+@nb.njit(cache=True)
+def step_finish(active: np.ndarray, sig: np.ndarray, new_plastic_strain: np.ndarray, modulus: np.ndarray,
+                cross_section: np.ndarray, ref_length: np.ndarray, plastic_strain: np.ndarray,
+                old_plastic_strain: np.ndarray, old_force: np.ndarray, old_strain: np.ndarray,
+                owner: np.ndarray, first: np.ndarray, center: np.ndarray, rotation: np.ndarray,
+                spike_f: np.ndarray, spike_v: np.ndarray, spike_i: np.ndarray, particle_f: np.ndarray,
+                particle_v: np.ndarray, wall_force: np.ndarray, integrate: bool,
+                translational_resistance: float, rotational_resistance: float, dt: float,
+                move_walls: bool, wall_p0: np.ndarray, wall_p1: np.ndarray, wall_velocity: np.ndarray
+                ) -> tuple[float, float]:
+    """Steps 3-6 for one law over every spike with the default stored energy and no constraint.
+
+    In turn, with the arithmetic of each: :func:`merge_law_result`, the default
+    ``SpikeLaw.stored_energy_density`` (``1/2 E (eps - eps_p)^2``) summed by :func:`masked_energy`,
+    :func:`finish_spikes`, :func:`assemble` (zero extra forces), then (``integrate``)
+    ``OverdampedEuler.advance`` without background flow and (``move_walls``) ``WallArrays.move``.
+    Reads and writes the blocks of :func:`step_detect`. Returns the plastic work and the stored
+    energy (J per unit depth).
+    """
+    return _step_finish(active, sig, new_plastic_strain, modulus, cross_section, ref_length, plastic_strain,
+                        old_plastic_strain, old_force, old_strain, owner, first, center, rotation, spike_f,
+                        spike_v, spike_i, particle_f, particle_v, wall_force, integrate,
+                        translational_resistance, rotational_resistance, dt, move_walls, wall_p0, wall_p1,
+                        wall_velocity)
