@@ -96,6 +96,28 @@ def _better(d: float, is_wall: int, other: int, best_d: float, best_wall: int, b
     return other < best_other
 
 
+@nb.njit(cache=True, inline="always")
+def _cross_eq3(s1x: float, s1y: float, rx: float, ry: float, e1x: float, e1y: float, sx: float,
+               sy: float) -> float:
+    """``theta_a`` of the paper's eq. (3) for spike ``s1 + theta_a r`` and edge ``e1 + theta_b s``.
+
+    Returns -1 where they do not cross (parallel, ``theta_b`` outside ``[0, 1)`` or ``theta_a``
+    outside ``(0, 1]``): the arithmetic of :func:`hedgehog.geometry.narrowphase._solve`.
+    """
+    denom = rx * sy - ry * sx
+    if denom == 0.0:
+        return -1.0
+    qx = e1x - s1x
+    qy = e1y - s1y
+    theta_b = (qx * ry - qy * rx) / denom
+    if not (theta_b >= 0.0 and theta_b < 1.0):
+        return -1.0
+    theta_a = (qx * sy - qy * sx) / denom
+    if not (theta_a > 0.0 and theta_a <= 1.0):
+        return -1.0
+    return theta_a
+
+
 @nb.njit(cache=True)
 def _narrow(center: np.ndarray, cos_rotation: np.ndarray, sin_rotation: np.ndarray, first: np.ndarray,
             owner: np.ndarray,
@@ -204,18 +226,8 @@ def _narrow_into(center: np.ndarray, cos_rotation: np.ndarray, sin_rotation: np.
                 e1x = tip[e, 0]
                 e1y = tip[e, 1]
                 en = next_spike[e]
-                sx = tip[en, 0] - e1x
-                sy = tip[en, 1] - e1y
-                denom = rx * sy - ry * sx
-                if denom == 0.0:
-                    continue
-                qx = e1x - s1x
-                qy = e1y - s1y
-                theta_b = (qx * ry - qy * rx) / denom
-                if not (theta_b >= 0.0 and theta_b < 1.0):
-                    continue
-                theta_a = (qx * sy - qy * sx) / denom
-                if not (theta_a > 0.0 and theta_a <= 1.0):
+                theta_a = _cross_eq3(s1x, s1y, rx, ry, e1x, e1y, tip[en, 0] - e1x, tip[en, 1] - e1y)
+                if theta_a < 0.0:
                     continue
                 d = (1.0 - theta_a) * pl
                 if _better(d, 0, b, dist[i], is_wall[i], partner[i] if is_wall[i] == 0 else wall[i]):
@@ -237,18 +249,8 @@ def _narrow_into(center: np.ndarray, cos_rotation: np.ndarray, sin_rotation: np.
             pl = probe[i]
             s1x = cax + pl * direction[i, 0]
             s1y = cay + pl * direction[i, 1]
-            rx = cax - s1x
-            ry = cay - s1y
-            denom = rx * sy - ry * sx
-            if denom == 0.0:
-                continue
-            qx = e1x - s1x
-            qy = e1y - s1y
-            theta_b = (qx * ry - qy * rx) / denom
-            if not (theta_b >= 0.0 and theta_b < 1.0):
-                continue
-            theta_a = (qx * sy - qy * sx) / denom
-            if not (theta_a > 0.0 and theta_a <= 1.0):
+            theta_a = _cross_eq3(s1x, s1y, cax - s1x, cay - s1y, e1x, e1y, sx, sy)
+            if theta_a < 0.0:
                 continue
             d = (1.0 - theta_a) * pl
             if _better(d, 1, w, dist[i], is_wall[i], partner[i] if is_wall[i] == 0 else wall[i]):
