@@ -364,6 +364,15 @@ def compiled_geometry(center: np.ndarray, rotation: np.ndarray, first: np.ndarra
 
 
 # -- broad phase for small N: the NSquared pair set and the default wall test ---------------------
+@nb.njit(cache=True, inline="always")
+def _circles_touch(center: np.ndarray, radius: np.ndarray, i: int, j: int) -> bool:
+    """``|c_i - c_j| <= R_i + R_j`` in NSquared's arithmetic (squared distances)."""
+    dx = center[i, 0] - center[j, 0]
+    dy = center[i, 1] - center[j, 1]
+    r = radius[i] + radius[j]
+    return dx * dx + dy * dy <= r * r
+
+
 @nb.njit(cache=True)
 def all_pairs(center: np.ndarray, radius: np.ndarray) -> np.ndarray:
     """Every pair ``p < q`` with ``|c_p - c_q|^2 <= (R_p + R_q)^2``, rows sorted: NSquared's array."""
@@ -371,19 +380,13 @@ def all_pairs(center: np.ndarray, radius: np.ndarray) -> np.ndarray:
     count = 0
     for i in range(n):
         for j in range(i + 1, n):
-            dx = center[i, 0] - center[j, 0]
-            dy = center[i, 1] - center[j, 1]
-            r = radius[i] + radius[j]
-            if dx * dx + dy * dy <= r * r:
+            if _circles_touch(center, radius, i, j):
                 count += 1
     out = np.empty((count, 2), dtype=np.int64)
     k = 0
     for i in range(n):
         for j in range(i + 1, n):
-            dx = center[i, 0] - center[j, 0]
-            dy = center[i, 1] - center[j, 1]
-            r = radius[i] + radius[j]
-            if dx * dx + dy * dy <= r * r:
+            if _circles_touch(center, radius, i, j):
                 out[k, 0] = i
                 out[k, 1] = j
                 k += 1
@@ -393,33 +396,9 @@ def all_pairs(center: np.ndarray, radius: np.ndarray) -> np.ndarray:
 @nb.njit(cache=True)
 def wall_pairs(center: np.ndarray, radius: np.ndarray, p0: np.ndarray, p1: np.ndarray) -> np.ndarray:
     """``(particle, wall)`` rows whose enveloping circle touches the wall: ``BroadPhase.wall_pairs``."""
-    n = center.shape[0]
-    nw = p0.shape[0]
-    hit = np.zeros((n, nw), dtype=np.bool_)
-    count = 0
-    for p in range(n):
-        for w in range(nw):
-            sx = p1[w, 0] - p0[w, 0]
-            sy = p1[w, 1] - p0[w, 1]
-            rx = center[p, 0] - p0[w, 0]
-            ry = center[p, 1] - p0[w, 1]
-            l2 = sx * sx + sy * sy
-            t = (rx * sx + ry * sy) / l2 if l2 > 0 else 0.0
-            t = min(max(t, 0.0), 1.0)
-            qx = center[p, 0] - (p0[w, 0] + t * sx)
-            qy = center[p, 1] - (p0[w, 1] + t * sy)
-            if np.sqrt(qx * qx + qy * qy) <= radius[p]:
-                hit[p, w] = True
-                count += 1
-    out = np.empty((count, 2), dtype=np.int64)
-    k = 0
-    for p in range(n):
-        for w in range(nw):
-            if hit[p, w]:
-                out[k, 0] = p
-                out[k, 1] = w
-                k += 1
-    return out
+    out = np.empty((center.shape[0] * p0.shape[0], 2), dtype=np.int64)
+    k = _wall_pairs_into(center, radius, p0, p1, out)
+    return out[:k].copy()
 
 
 # -- spike update and force assembly (MODEL.md section 2, steps 3-4) ------------------------------
@@ -636,10 +615,7 @@ def _all_pairs_into(center: np.ndarray, radius: np.ndarray, out: np.ndarray) -> 
     k = 0
     for i in range(n):
         for j in range(i + 1, n):
-            dx = center[i, 0] - center[j, 0]
-            dy = center[i, 1] - center[j, 1]
-            r = radius[i] + radius[j]
-            if dx * dx + dy * dy <= r * r:
+            if _circles_touch(center, radius, i, j):
                 out[k, 0] = i
                 out[k, 1] = j
                 k += 1
