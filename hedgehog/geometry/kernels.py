@@ -383,13 +383,7 @@ def all_pairs(center: np.ndarray, radius: np.ndarray) -> np.ndarray:
             if _circles_touch(center, radius, i, j):
                 count += 1
     out = np.empty((count, 2), dtype=np.int64)
-    k = 0
-    for i in range(n):
-        for j in range(i + 1, n):
-            if _circles_touch(center, radius, i, j):
-                out[k, 0] = i
-                out[k, 1] = j
-                k += 1
+    _all_pairs_into(center, radius, out)
     return out
 
 
