@@ -42,31 +42,46 @@ TIMED_STRAIN = 0.005  #: die height strain applied by the punch during one confi
 
 
 def timed_step(sim: Simulation, clock: dict[str, float]) -> None:
-    """One step exactly as ``Simulation.step`` does it, adding each phase's seconds to ``clock``."""
-    from hedgehog import simulation as simmod
+    """One explicit step through the same operations as ``Simulation.step``, each phase timed into ``clock``.
+
+    Geometry, broad and narrow phase are called one by one (the fused small-N detection is not
+    split), so the phase shares are those of the general path.
+    """
+    from hedgehog.constraints import ConstraintInput
+    from hedgehog.geometry import kernels
+    from hedgehog.geometry.narrowphase import binding_crossings
+    from hedgehog.step import Evaluation, Increment
 
     t = time.perf_counter
+    s, topo, det, b = sim.state, sim.topology, sim.detection, sim.boundary
+    cfg = sim.configuration
     t0 = t()
-    g = sim.geometry()
+    g = det.geometry(topo, cfg, s.plastic_strain)
     t1 = t()
-    pairs, wall_pairs = simmod._broad(g, sim.broad_phase, sim.walls, sim.compiled)
+    pairs = sim.broad_phase.particle_pairs(g.center, g.radius)
+    wall_pairs = sim.broad_phase.wall_pairs(g.center, g.radius, cfg.wall_p0, cfg.wall_p1)
     t2 = t()
-    cr = simmod._narrow(g, pairs, wall_pairs, sim.walls, sim.sector_pruning, sim.compiled)
+    find = kernels.compiled_crossings if sim.compiled else binding_crossings
+    cr = find(g, pairs, wall_pairs, cfg.wall_p0, cfg.wall_p1, sector=det.sector)
     t3 = t()
-    data = sim._update_spikes(cr)
-    data.geometry, data.pairs, data.wall_pairs = g, pairs, wall_pairs
+    spikes = sim.laws.evaluate(cr.distance, s.plastic_strain, s.law_state, s.force, s.strain, sim.dt)
     t4 = t()
-    sim.constraint.apply(sim, data)
+    adj = sim.constraint.adjust(ConstraintInput(topology=topo, geometry=g, crossings=cr, spikes=spikes))
     t5 = t()
-    force, moment = sim._assemble(g, data)
+    f = spikes.force if adj.spike_force is None else spikes.force + adj.spike_force
+    forces = sim.assembly.assemble(topo, g.center, g.direction, f, cr, len(b),
+                                   sim._no_force if adj.force is None else adj.force,
+                                   sim._no_moment if adj.moment is None else adj.moment, sim.external_force)
     t6 = t()
-    s = sim.state
-    s.center, s.rotation = sim.integrator.advance(s.center, s.rotation, force, moment, sim.walls)
-    sim.walls.move(sim.dt)
-    s.time += sim.dt
-    s.timestep += 1
-    sim.last = data
-    sim.last_force, sim.last_moment = force, moment
+    ev = Evaluation(configuration=cfg, geometry=g, pairs=pairs, wall_pairs=wall_pairs, crossings=cr,
+                    spikes=spikes, adjustment=adj, force=f,
+                    length=spikes.length if adj.length is None else adj.length,
+                    plastic_strain=spikes.plastic_strain if adj.plastic_strain is None
+                    else adj.plastic_strain,
+                    forces=forces)
+    center, rotation = sim.integrator.advance(cfg.center, cfg.rotation, forces.force, forces.moment, b)
+    p0, p1 = b.moved(cfg.wall_p0, cfg.wall_p1, sim.dt)
+    sim.commit(Increment(evaluation=ev, center=center, rotation=rotation, wall_p0=p0, wall_p1=p1, dt=sim.dt))
     t7 = t()
     for name, dt in zip(PHASES, (t1 - t0, t2 - t1, t3 - t2, t4 - t3, t5 - t4, t6 - t5, t7 - t6),
                         strict=False):

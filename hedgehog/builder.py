@@ -8,15 +8,17 @@ from typing import Any
 import numpy as np
 
 from hedgehog import registry
+from hedgehog.boundary import Boundary, DieRoles, die_roles_from_names
 from hedgehog.broadphase import BroadPhase
 from hedgehog.constraints import Constraint
 from hedgehog.errors import ValidationError
-from hedgehog.geometry.polygon import next_spike_index
 from hedgehog.integrators import Integrator
 from hedgehog.laws import SpikeLaw
+from hedgehog.laws.update import make_groups
 from hedgehog.particles import Particle
-from hedgehog.simulation import LawGroup, Simulation
-from hedgehog.state import State, WallArrays
+from hedgehog.simulation import Simulation
+from hedgehog.state import State
+from hedgehog.topology import Topology
 from hedgehog.walls import Die, Wall
 
 TWO_PI = 2.0 * np.pi
@@ -82,6 +84,7 @@ class SimulationBuilder:
     def __init__(self) -> None:
         self._particles: list[Particle] = []
         self._walls: list[Wall] = []
+        self._die: DieRoles | None = None
         self._law: SpikeLaw | None = None
         self._broad_phase: Any = ("nsquared", {})
         self._integrator: Any = None
@@ -106,8 +109,10 @@ class SimulationBuilder:
         return self
 
     def add_die(self, die: Die) -> SimulationBuilder:
-        """The four walls of a rectangular die (bottom, right, top = punch, left)."""
+        """The four walls of a rectangular die (bottom, right, top = punch, left), with these roles."""
+        k = len(self._walls)
         self._walls.extend(die.walls())
+        self._die = DieRoles(bottom=k, right=k + 1, top=k + 2, left=k + 3)
         return self
 
     # -- operations --------------------------------------------------------------------
@@ -173,22 +178,22 @@ class SimulationBuilder:
         laws = [p.law if p.law is not None else self._law for p in self._particles]
         for i, (p, law) in enumerate(zip(self._particles, laws, strict=True)):
             _check_particle(i, p, law)
-        walls = self._wall_arrays()
-        state = self._pack(laws)
-        groups = self._groups(laws, state)
+        boundary = self._boundary()
+        topology = self._topology()
+        groups, law_state = make_groups(laws, topology.first)  # type: ignore[arg-type]
+        state = self._state(topology, law_state)
         ext = None
         if self._external is not None:
             ext = np.broadcast_to(self._external, (state.n_particles, 2)).copy()
             if not np.all(np.isfinite(ext)):
                 raise ValidationError("external_force", "must be finite")
-        sim = Simulation(state, walls, groups, broad, integrator, constraint, external_force=ext,
-                         sector_pruning=self._sector, metadata=self._metadata,
-                         narrow_phase=self._narrow)
+        sim = Simulation(topology, state, boundary, groups, broad, integrator, constraint, external_force=ext,
+                         sector_pruning=self._sector, metadata=self._metadata, narrow_phase=self._narrow)
         if not self._allow_overlaps:
             self._check_overlaps(sim)
         return sim
 
-    def _wall_arrays(self) -> WallArrays:
+    def _boundary(self) -> Boundary:
         ws = self._walls
         for k, w in enumerate(ws):
             for name in ("p0", "p1", "velocity"):
@@ -196,52 +201,34 @@ class SimulationBuilder:
                     raise ValidationError(f"wall[{k}].{name}", "must be finite")
             if np.allclose(w.p0, w.p1):
                 raise ValidationError(f"wall[{k}]", "has zero length (p0 == p1)")
-        return WallArrays(p0=np.array([w.p0 for w in ws]).reshape(-1, 2),
-                          p1=np.array([w.p1 for w in ws]).reshape(-1, 2),
-                          velocity=np.array([w.velocity for w in ws]).reshape(-1, 2),
-                          names=[w.name for w in ws], force=np.zeros((len(ws), 2)))
+        names = [w.name for w in ws]
+        return Boundary(p0=np.array([w.p0 for w in ws]).reshape(-1, 2),
+                        p1=np.array([w.p1 for w in ws]).reshape(-1, 2),
+                        velocity=np.array([w.velocity for w in ws]).reshape(-1, 2),
+                        names=names, force=np.zeros((len(ws), 2)),
+                        die=self._die if self._die is not None else die_roles_from_names(names))
 
-    def _pack(self, laws: list[SpikeLaw | None]) -> State:
+    def _topology(self) -> Topology:
         ps = self._particles
         counts = np.array([p.n_spikes for p in ps], dtype=np.int64)
         first = np.concatenate([[0], np.cumsum(counts)]).astype(np.int64)
-        owner = np.repeat(np.arange(len(ps), dtype=np.int64), counts)
-        angle = np.concatenate([p.angles for p in ps])
-        ref = np.concatenate([p.ref_lengths for p in ps])
+        return Topology.of(first, np.concatenate([p.angles for p in ps]),
+                           np.concatenate([p.ref_lengths for p in ps]),
+                           np.concatenate([p.cross_sections for p in ps]))
+
+    def _state(self, topology: Topology, law_state: list[dict[str, np.ndarray]]) -> State:
+        ps = self._particles
         eps_p = np.concatenate([p.plastic_strain if p.plastic_strain is not None
                                 else np.zeros(p.n_spikes) for p in ps])
         length = np.concatenate([p.lengths if p.lengths is not None
                                  else p.ref_lengths * (1.0 - (p.plastic_strain if p.plastic_strain
                                                               is not None else 0.0)) for p in ps])
-        s = int(first[-1])
-        return State(center=np.array([p.center for p in ps]), rotation=np.array([p.rotation for p in ps]),
-                     first=first, owner=owner, angle=angle, ref_length=ref,
-                     cross_section=np.concatenate([p.cross_sections for p in ps]), length=length,
-                     plastic_strain=eps_p, force=np.zeros(s), partner=np.full(s, -1, dtype=np.int64),
+        s = topology.n_spikes
+        return State(topology=topology, center=np.array([p.center for p in ps]),
+                     rotation=np.array([p.rotation for p in ps]), length=length, plastic_strain=eps_p,
+                     law_state=tuple(law_state), force=np.zeros(s), partner=np.full(s, -1, dtype=np.int64),
                      wall=np.full(s, -1, dtype=np.int64), contact_point=np.full((s, 2), np.nan),
-                     strain=eps_p.copy(), next_spike=next_spike_index(first),
-                     sector_key=owner * (4.0 * np.pi) + angle)
-
-    def _groups(self, laws: list[SpikeLaw | None], state: State) -> list[LawGroup]:
-        buckets: dict[Any, list[int]] = {}
-        for i, law in enumerate(laws):
-            assert law is not None
-            buckets.setdefault(law.group_key(), []).append(i)
-        groups = []
-        for members in buckets.values():
-            members_laws = [laws[i] for i in members]
-            sizes = [self._particles[i].n_spikes for i in members]
-            cls = type(members_laws[0])
-            law = cls.concatenate(members_laws, sizes)  # type: ignore[arg-type]
-            index = np.concatenate([np.arange(state.first[i], state.first[i + 1]) for i in members])
-            init = law.initial_state(len(index))
-            if "plastic_strain" not in init:
-                raise ValidationError(f"{cls.__name__}.initial_state",
-                                      "must contain 'plastic_strain'")
-            extra = {k: np.asarray(v, dtype=float) for k, v in init.items() if k != "plastic_strain"}
-            relaxes = type(law).relax is not SpikeLaw.relax
-            groups.append(LawGroup(law=law, index=index, extra=extra, relaxes=relaxes))
-        return groups
+                     strain=eps_p.copy())
 
     def _check_overlaps(self, sim: Simulation) -> None:
         s = sim.state

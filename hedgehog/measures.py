@@ -1,8 +1,9 @@
 """Measured quantities of a running simulation (MODEL.md section 4), as written to ``history.csv``.
 
-A die is recognised by its wall names ``bottom``, ``right``, ``top`` (the
-punch) and ``left``, as :class:`hedgehog.Die` makes them. Quantities that need
-a die are NaN when the walls do not form one. Forces are per unit depth (2D).
+A die is the boundary's :attr:`~hedgehog.boundary.Boundary.die` (the walls
+``bottom``, ``right``, ``top`` (the punch) and ``left`` that :class:`hedgehog.Die`
+makes). Quantities that need a die are NaN when the walls do not form one. Forces are per
+unit depth (2D).
 """
 
 from __future__ import annotations
@@ -13,10 +14,13 @@ from typing import TYPE_CHECKING
 import numba as nb
 import numpy as np
 
+from hedgehog.boundary import DIE_ROLES
+
 if TYPE_CHECKING:
     from hedgehog.simulation import Simulation
 
-DIE_WALLS: tuple[str, ...] = ("bottom", "right", "top", "left")
+#: Names of the die walls in role order (bottom, right, top = punch, left).
+DIE_WALLS: tuple[str, ...] = DIE_ROLES
 
 
 def wall_label(names: list[str], k: int) -> str:
@@ -27,27 +31,15 @@ def wall_label(names: list[str], k: int) -> str:
     return name
 
 
-_die_cache: tuple[tuple[str, ...], tuple[int, int, int, int] | None] = ((), None)
-
-
 def die_walls(sim: Simulation) -> tuple[int, int, int, int] | None:
-    """Indices of the ``bottom``, ``right``, ``top`` and ``left`` walls, or None without a die.
-
-    Resolved once per set of wall names (a run's walls only translate), so per-step callers
-    pay one tuple comparison instead of four name lookups.
-    """
-    global _die_cache
-    names = tuple(sim.walls.names)
-    if names != _die_cache[0]:
-        found = (tuple(names.index(n) for n in DIE_WALLS)
-                 if all(names.count(n) == 1 for n in DIE_WALLS) else None)
-        _die_cache = (names, found)  # type: ignore[assignment]
-    return _die_cache[1]
+    """Indices of the die's ``bottom``, ``right``, ``top`` and ``left`` walls, or None without a die."""
+    die = sim.boundary.die
+    return None if die is None else die.as_tuple()
 
 
 def has_die(sim: Simulation) -> bool:
-    """True when the walls include ``bottom``, ``right``, ``top`` and ``left``, each exactly once."""
-    return die_walls(sim) is not None
+    """True when the walls form a die (:attr:`Boundary.die <hedgehog.boundary.Boundary.die>`)."""
+    return sim.boundary.die is not None
 
 
 @lru_cache(maxsize=64)
@@ -101,19 +93,8 @@ def die_area(sim: Simulation) -> float:
 
 
 def _polygon_areas(sim: Simulation) -> np.ndarray:
-    """``sim.area`` (m^2, the same floating-point values) with ``sin`` of the spike gaps kept.
-
-    The gaps depend only on ``state.angle`` and ``state.next_spike``, fixed during a run; the
-    cache is kept while both are the same arrays (like ``Simulation._angle_trig``), and the
-    rest is :func:`~hedgehog.geometry.polygon.polygon_areas`' arithmetic in its order.
-    """
-    s = sim.state
-    cache = sim.__dict__.get("_gap_sin_cache")
-    if cache is None or cache[0] is not s.angle or cache[1] is not s.next_spike:
-        cache = (s.angle, s.next_spike, np.sin(np.mod(s.angle[s.next_spike] - s.angle, 2.0 * np.pi)))
-        sim.__dict__["_gap_sin_cache"] = cache
-    tri = 0.5 * s.length * s.length[s.next_spike] * cache[2]
-    return np.bincount(s.owner, weights=tri, minlength=s.n_particles)
+    """``sim.area`` (m^2)."""
+    return sim.topology.polygon_areas(sim.state.length)
 
 
 def total_area(sim: Simulation) -> float:
@@ -158,18 +139,12 @@ def relative_density_below(sim: Simulation, target: float) -> bool:
     instead of the area's gather and per-particle sums.
     """
     s = sim.state
-    cache = sim.__dict__.get("_area_bound_cache")
-    if (cache is None or cache[0] is not s.angle or cache[1] is not s.next_spike
-            or cache[2] is not s.ref_length):
-        gap_sin = np.sin(np.mod(s.angle[s.next_spike] - s.angle, 2.0 * np.pi))
-        ref_area = float(np.sum(0.5 * s.ref_length * s.ref_length[s.next_spike] * np.abs(gap_sin)))
-        cache = (s.angle, s.next_spike, s.ref_length, 1.0 / s.ref_length, ref_area)
-        sim.__dict__["_area_bound_cache"] = cache
+    t = sim.topology
     area = die_area(sim)
     if not (len(s.length) and area > 0.0):
         return False
-    r = _max_ratio(s.length, cache[3])
-    bound = r * r * cache[4] * (1.0 + _BOUND_MARGIN)
+    r = _max_ratio(s.length, t.inv_ref_length)
+    bound = r * r * t.ref_area * (1.0 + _BOUND_MARGIN)
     return bound / area < target * (1.0 - _BOUND_MARGIN)
 
 
@@ -183,8 +158,8 @@ def punch_normal(sim: Simulation) -> np.ndarray:
 
     The punch moves along minus this to compact.
     """
-    w = sim.walls
-    return _punch_normal(sim, w.index("top"), w.index("bottom"))
+    die = sim.boundary.require_die("the punch normal")
+    return _punch_normal(sim, die.top, die.bottom)
 
 
 def _punch_normal(sim: Simulation, t: int, b: int) -> np.ndarray:

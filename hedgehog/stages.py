@@ -1,7 +1,8 @@
 """Punch motion in stages: compact, hold, unload (a callback run after every step).
 
-The controller sets the velocity of the punch (the wall named ``top``) in
-``sim.walls.velocity`` for the next step and keeps the current stage's name in
+The controller sets the velocity of the punch (the die's ``top`` wall) through
+:meth:`Boundary.set_velocity <hedgehog.boundary.Boundary.set_velocity>` for the next step and
+keeps the current stage's name in
 ``sim.metadata["stage"]`` (its index in ``sim.metadata["stage_index"]``), which the
 history writer records. Stage kinds (keys in ``docs/config.md``):
 
@@ -107,14 +108,15 @@ class StageController:
 
     def gap(self, sim: Simulation) -> float:
         """Signed distance (m) of the punch above the bottom wall along the initial normal."""
-        w = sim.walls
-        return float(np.dot(w.p0[w.index("top")] - w.p0[w.index("bottom")], self._normal))
+        die = sim.boundary.require_die("a punch stage")
+        p0 = sim.boundary.p0
+        return float(np.dot(p0[die.top] - p0[die.bottom], self._normal))
 
     def _punch_reached_bottom(self, sim: Simulation) -> bool:
         """``gap(sim) <= 0``, decided in Python floats (the sign of the dot product is exact)."""
-        w = sim.walls
-        b, t = w.index("bottom"), w.index("top")
-        p0 = w.p0
+        die = sim.boundary.require_die("a punch stage")
+        b, t = die.bottom, die.top
+        p0 = sim.boundary.p0
         nx, ny = self._normal.tolist()
         return measures._sign_of_dot(float(p0[t, 0] - p0[b, 0]), float(p0[t, 1] - p0[b, 1]), nx, ny) <= 0.0
 
@@ -127,20 +129,17 @@ class StageController:
         return np.zeros(2)
 
     def _set_background(self, sim: Simulation, st: StageConfig) -> None:
-        integ = sim.integrator
         if self._background is None:
-            self._background = getattr(integ, "background", None)
-        if self._background is None or not attrs.has(type(integ)):
+            self._background = getattr(sim.integrator, "background", None)
+        if self._background is None:
             return
-        wanted = st.background if st.kind == "unload" and st.background else self._background
-        if getattr(integ, "background", None) != wanted:
-            sim.integrator = attrs.evolve(integ, background=wanted)
+        sim.boundary.override_background(st.background if st.kind == "unload" and st.background else None)
 
     def _enter(self, sim: Simulation, k: int) -> None:
         self.index = k
         st = self.stages[k]
         self._set_background(sim, st)
-        sim.walls.velocity[sim.walls.index("top")] = self._velocity(sim, st)
+        sim.boundary.set_velocity(sim.boundary.require_die("a punch stage").top, self._velocity(sim, st))
         sim.metadata["stage"] = st.name
         sim.metadata["stage_index"] = k
         sim.metadata["stage_kind"] = st.kind
@@ -208,7 +207,7 @@ class StageController:
         if self.index + 1 < len(self.stages):
             self._enter(sim, self.index + 1)
             return False
-        sim.walls.velocity[sim.walls.index("top")] = 0.0
+        sim.boundary.set_velocity(sim.boundary.require_die("a punch stage").top, (0.0, 0.0))
         self.finished = True
         return True
 

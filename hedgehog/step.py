@@ -1,25 +1,136 @@
-"""Scratch data of one step, passed to constraints and kept for diagnostics."""
+"""What one evaluation computes and what one increment proposes: immutable results of the step's operations.
+
+:class:`Evaluation` is the trial of docs/model.md §2 steps 1-4 at a
+:class:`~hedgehog.state.Configuration`: crossings, the laws' new states, spike forces,
+particle forces and moments, wall forces. Nothing in it is committed; the explicit step
+commits the evaluation at the committed configuration, the quasi-static integrator
+(docs/model.md §6) iterates evaluations and commits the converged one.
+:class:`Increment` is an integrator's proposal: an evaluation plus the new placement of
+particles and walls. :meth:`Simulation.commit <hedgehog.simulation.Simulation.commit>` writes it.
+"""
 
 from __future__ import annotations
+
+from typing import Any
 
 import attrs
 import numpy as np
 
 from hedgehog.geometry.narrowphase import Crossings
 from hedgehog.geometry.polygon import FrozenGeometry
+from hedgehog.state import Configuration
 
 
-@attrs.define(eq=False)
-class StepData:
-    """What one step computed before moving the particles (MODEL.md section 2, steps 1-4)."""
+@attrs.frozen(eq=False)
+class Adjustment:
+    """A constraint's correction of one evaluation (docs/model.md §2, between steps 3 and 4).
 
+    Every field is optional: None leaves the laws' result as it is. ``state`` is the
+    constraint's new run-time state, handed to :meth:`Constraint.commit` when (and only
+    when) the evaluation is committed.
+    """
+
+    length: np.ndarray | None = None          #: (S,) new spike lengths (m)
+    plastic_strain: np.ndarray | None = None  #: (S,) new plastic strains
+    spike_force: np.ndarray | None = None     #: (S,) force added to each spike's axial force (N/m)
+    force: np.ndarray | None = None           #: (N, 2) force added to each particle (N/m)
+    moment: np.ndarray | None = None          #: (N,) moment added to each particle (N)
+    state: dict[str, Any] = attrs.field(factory=dict)  #: the constraint's new run-time state
+
+
+#: The adjustment that changes nothing.
+NO_ADJUSTMENT = Adjustment()
+
+
+@attrs.frozen(eq=False)
+class SpikeUpdate:
+    """The spike laws' trial result (docs/model.md §2, step 3), before any constraint."""
+
+    active: np.ndarray            #: (S,) bool: indented (eps > eps_p) and evaluated by its law
+    strain: np.ndarray            #: (S,) total strain eps where indented, else eps_p
+    strain_increment: np.ndarray  #: (S,) eps minus the committed strain where loaded before, else 0
+    force: np.ndarray             #: (S,) spike force A s (N/m), >= 0
+    length: np.ndarray            #: (S,) new lengths: d where indented, l_free elsewhere (m)
+    plastic_strain: np.ndarray    #: (S,) new plastic strains
+    law_state: tuple[dict[str, np.ndarray], ...]  #: per law group, the new state other than eps_p
+    plastic_work: float           #: sum A L s d(eps_p) of this trial (J per unit depth), §3
+    elastic_energy: float         #: sum of the laws' stored energy over indented spikes (J per unit depth)
+
+
+@attrs.frozen(eq=False)
+class Forces:
+    """Force assembly (docs/model.md §2, step 4): particle and wall forces, moments, recorded contacts."""
+
+    force: np.ndarray          #: (N, 2) net force on each particle (N/m), constraint and external included
+    moment: np.ndarray         #: (N,) net moment on each particle (N)
+    wall_force: np.ndarray     #: (W, 2) force the particles exert on each wall (N/m)
+    partner: np.ndarray        #: (S,) particle bound by each loaded spike, or -1
+    wall: np.ndarray           #: (S,) wall bound by each loaded spike, or -1
+    contact_point: np.ndarray  #: (S, 2) crossing point X of each loaded spike (m), NaN elsewhere
+
+
+@attrs.frozen(eq=False)
+class Evaluation:
+    """One trial of docs/model.md §2 steps 1-4 at ``configuration``, committing nothing."""
+
+    configuration: Configuration
     geometry: FrozenGeometry   #: the frozen geometry of steps 1-2
     pairs: np.ndarray          #: (P, 2) candidate particle pairs of the broad phase
     wall_pairs: np.ndarray     #: (Q, 2) candidate (particle, wall) pairs
     crossings: Crossings       #: binding crossing of every spike
-    active: np.ndarray         #: (S,) spike indented and loaded this step
-    strain: np.ndarray         #: (S,) total strain eps where crossing (else eps_p)
-    strain_increment: np.ndarray  #: (S,) eps - eps of the previous step, for active spikes (else 0)
-    force: np.ndarray          #: (S,) spike forces (N/m), may be changed by a constraint
-    extra_force: np.ndarray    #: (N, 2) per-particle forces added by a constraint (N/m)
-    extra_moment: np.ndarray   #: (N,) per-particle moments added by a constraint (N)
+    spikes: SpikeUpdate        #: the laws' trial result
+    adjustment: Adjustment     #: the constraint's correction
+    force: np.ndarray          #: (S,) final spike forces (N/m): the laws' plus the constraint's
+    length: np.ndarray         #: (S,) final spike lengths (m)
+    plastic_strain: np.ndarray  #: (S,) final plastic strains
+    forces: Forces             #: particle and wall forces
+
+    # -- the names diagnostics read ----------------------------------------------------
+    @property
+    def active(self) -> np.ndarray:
+        """(S,) spike indented and evaluated by its law."""
+        return self.spikes.active
+
+    @property
+    def strain(self) -> np.ndarray:
+        """(S,) total strain where indented, else eps_p."""
+        return self.spikes.strain
+
+    @property
+    def strain_increment(self) -> np.ndarray:
+        """(S,) per-step strain increment of loaded contacts (docs/model.md §5)."""
+        return self.spikes.strain_increment
+
+    @property
+    def particle_force(self) -> np.ndarray:
+        """(N, 2) net force on each particle (N/m)."""
+        return self.forces.force
+
+    @property
+    def moment(self) -> np.ndarray:
+        """(N,) net moment on each particle (N)."""
+        return self.forces.moment
+
+    @property
+    def wall_force(self) -> np.ndarray:
+        """(W, 2) force the particles exert on each wall (N/m)."""
+        return self.forces.wall_force
+
+
+@attrs.frozen(eq=False)
+class Increment:
+    """An integrator's proposal for one step: what to commit (docs/model.md §2.5-2.6, §6)."""
+
+    evaluation: Evaluation  #: the evaluation whose spike state and forces are committed
+    center: np.ndarray      #: (N, 2) new centres (m)
+    rotation: np.ndarray    #: (N,) new rotations (rad)
+    wall_p0: np.ndarray     #: (W, 2) new wall start points (m)
+    wall_p1: np.ndarray     #: (W, 2) new wall end points (m)
+    dt: float               #: time the increment advances (s)
+    iterations: int = 0     #: equilibrium iterations used (0 for an explicit step)
+    residual: float = float("nan")  #: final relative residual of the equilibrium iteration (NaN: explicit)
+    cuts: int = 0           #: how often the increment was halved before it converged
+
+
+#: The former name of :class:`Evaluation` (what ``Simulation.last`` holds).
+StepData = Evaluation

@@ -227,11 +227,11 @@ def test_sector_lookup_is_cyclic_searchsorted(seed: int, n: int) -> None:
 
 def test_law_on_indented_spikes_only_equals_whole_group(monkeypatch: pytest.MonkeyPatch) -> None:
     """Evaluating the law on the indented spikes only (large groups) changes nothing beyond rounding."""
-    import hedgehog.simulation as simmod
+    import hedgehog.laws.update as update
 
     def run(subset: bool) -> hh.Simulation:
-        monkeypatch.setattr(simmod, "_SUBSET_MIN", 1 if subset else 10**12)
-        monkeypatch.setattr(simmod, "_SUBSET_FRACTION", 1.0)
+        monkeypatch.setattr(update, "SUBSET_MIN", 1 if subset else 10**12)
+        monkeypatch.setattr(update, "SUBSET_FRACTION", 1.0)
         rng = np.random.default_rng(5)
         b = (_builder().add_die(hh.Die(9.0, 7.0, punch_velocity=0.1))
              .integrator("overdamped_euler", dt=0.05, translational_resistance=1.0,

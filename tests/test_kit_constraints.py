@@ -7,6 +7,7 @@ import numpy as np
 import pytest
 
 from hedgehog.constraints import Constraint, NoConstraint
+from hedgehog.step import Adjustment
 from hedgehog.testing.constraints import (
     check_constraint,
     check_constraint_order_independence,
@@ -26,25 +27,27 @@ def test_instance_is_copied_for_each_simulation() -> None:
 class AlwaysShrink(Constraint):
     """Broken: shortens every spike by 0.1 %, satisfied or not."""
 
-    def apply(self, sim, data):
-        sim.state.length *= 0.999
+    def adjust(self, trial):
+        return Adjustment(length=trial.spikes.length * 0.999)
 
 
 @attrs.define
 class PushesFirstBound(Constraint):
     """Broken: pushes whichever particle was first at bind, in contact or not."""
 
-    def apply(self, sim, data):
-        data.extra_force[0] += (1e-3, 0.0)
+    def adjust(self, trial):
+        force = np.zeros((trial.topology.n_particles, 2))
+        force[0] = (1e-3, 0.0)
+        return Adjustment(force=force)
 
 
 @attrs.frozen
 class FavoursParticleZero(Constraint):
     """Broken: doubles the loaded spike forces of particle 0 only (touches only particles in contact)."""
 
-    def apply(self, sim, data):
-        loaded = data.force > 0
-        data.force[:] = np.where(loaded & (sim.state.owner == 0), 2.0 * data.force, data.force)
+    def adjust(self, trial):
+        f = trial.spikes.force
+        return Adjustment(spike_force=np.where((f > 0) & (trial.topology.owner == 0), f, 0.0))
 
 
 def test_kit_catches_changing_a_satisfied_particle() -> None:

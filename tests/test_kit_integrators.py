@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 
 from hedgehog import OverdampedEuler
-from hedgehog.integrators import Integrator
+from hedgehog.integrators import ExplicitIntegrator
 from hedgehog.testing.integrators import (
     affine_die_flow,
     check_integrator,
@@ -36,7 +36,7 @@ def test_affine_flow_closed_form() -> None:
 
 
 @attrs.frozen
-class Drifting(Integrator):
+class Drifting(ExplicitIntegrator):
     """Broken: moves every particle by a constant velocity, force or not."""
 
     dt: float = 1e-2
@@ -54,7 +54,7 @@ class UniformPunchFlow(OverdampedEuler):
 
 
 @attrs.frozen
-class FirstParticleFavoured(Integrator):
+class FirstParticleFavoured(ExplicitIntegrator):
     """Broken: particle 0 (whichever it is) gets half the resistance."""
 
     dt: float = 1e-2
@@ -66,7 +66,7 @@ class FirstParticleFavoured(Integrator):
 
 
 @attrs.frozen
-class InPlace(Integrator):
+class InPlace(ExplicitIntegrator):
     """Broken: updates the input arrays in place."""
 
     dt: float = 1e-2
@@ -78,7 +78,7 @@ class InPlace(Integrator):
 
 
 @attrs.frozen
-class TouchesRotations(Integrator):
+class TouchesRotations(ExplicitIntegrator):
     """Broken: rotates particles without a moment."""
 
     dt: float = 1e-2

@@ -410,15 +410,14 @@ def test_kinematic_spike_released_in_one_step_relaxes_to_an_admissible_free_stat
     new stress-free length ``L (1 - eps_p)``."""
     law = LinearHardening(E=100.0, yield_stress=1.0, kinematic_modulus=2000.0)
     sim, _, _ = squeeze(law, steps=600)
-    grp = sim.groups[0]
     sim.walls.velocity[1] = (0.0, 10.0 / sim.dt)   # the punch leaves at the end of the next step
     sim.step()
     assert sim.spike_force[1] > 0.0
-    before = grp.state(sim.plastic_strain)
+    before = sim.law_state(0)
     assert before["back_stress"][1] > 1.0          # zero stress would be inadmissible for the top spike
     assert not law.admissible(np.zeros(1), {k: v[1:2] for k, v in before.items()})[0]
     sim.step()
-    after = grp.state(sim.plastic_strain)
+    after = sim.law_state(0)
     assert sim.spike_force[1] == 0.0 and sim.contact_wall[1] == -1
     expected = law.relax({k: v[1:2] for k, v in before.items()}, sim.dt)
     for key in after:

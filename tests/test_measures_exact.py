@@ -3,7 +3,7 @@
 :mod:`hedgehog.measures`, the stage controller and the monitor cache wall indices, the wall
 lengths and the spike-gap sines, and skip the particle areas while a bound proves the density
 below an ``until_density`` target. These tests compare them with the straightforward formulas
-(``np.hypot``, ``np.dot`` on arrays, :func:`~hedgehog.geometry.polygon.polygon_areas`) along a
+(``np.hypot``, ``np.dot`` on arrays, the shoelace sum of docs/model.md §1) along a
 real compaction, and check the bound never claims "below" for a density at or above the target.
 """
 
@@ -19,10 +19,16 @@ from hypothesis import strategies as st
 from hedgehog import measures
 from hedgehog.config import load_config
 from hedgehog.diagnostics import Monitor
-from hedgehog.geometry.polygon import polygon_areas
 from hedgehog.runner import build_simulation
 from hedgehog.stages import StageController
 from tests.configs import die_config
+
+
+def polygon_areas(length: np.ndarray, angle: np.ndarray, owner: np.ndarray, next_spike: np.ndarray,
+                  n: int) -> np.ndarray:
+    """The plain formula of docs/model.md §1: ``1/2 sum l_j l_{j+1} sin(alpha_{j+1} - alpha_j)`` (m^2)."""
+    gap = np.mod(angle[next_spike] - angle, 2.0 * np.pi)
+    return np.bincount(owner, weights=0.5 * length * length[next_spike] * np.sin(gap), minlength=n)
 
 
 def _small_sim(tmp_path: Path, **kw: Any) -> tuple[Any, Any]:

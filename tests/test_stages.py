@@ -143,7 +143,7 @@ def test_unload_background_is_the_integrators_unless_the_stage_sets_it() -> None
     seen: list[tuple[str, str]] = []
 
     def record(sim: Any) -> None:
-        seen.append((sim.metadata["stage"], sim.integrator.background))
+        seen.append((sim.metadata["stage"], sim.integrator.flow(sim.boundary)))
 
     for unload_bg, expected in ((None, "die"), ("none", "none"), ("die", "die")):
         seen.clear()

@@ -11,6 +11,7 @@ implementation may keep state between steps (a cell list with a skin).
 from __future__ import annotations
 
 import abc
+from collections.abc import Callable
 
 import numpy as np
 
@@ -38,6 +39,22 @@ class BroadPhase(abc.ABC):
 
     def reset(self) -> None:  # noqa: B027 - optional hook
         """Forget cached state (called when particles are moved by hand)."""
+
+    # -- compiled twins (chosen once, when the simulation is built) ---------------------
+    def compiled_pairs(self) -> Callable[[np.ndarray, np.ndarray], np.ndarray] | None:
+        """A compiled function equal to :meth:`particle_pairs` (same array), or None (the default).
+
+        A subclass that overrides :meth:`particle_pairs` of a class with a twin overrides this too.
+        """
+        return None
+
+    def compiled_wall_pairs(self) -> Callable[..., np.ndarray] | None:
+        """The compiled twin of :meth:`wall_pairs`: the kernel of the default test, None if overridden."""
+        if type(self).wall_pairs is not BroadPhase.wall_pairs:
+            return None
+        from hedgehog.geometry import kernels
+
+        return kernels.wall_pairs
 
 
 def brute_force_pairs(centers: np.ndarray, radii: np.ndarray) -> np.ndarray:

@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from collections.abc import Callable
+
 import attrs
 import numpy as np
 
@@ -33,3 +35,11 @@ class NSquared(BroadPhase):
         if not out:
             return np.empty((0, 2), dtype=np.int64)
         return np.concatenate(out).astype(np.int64)
+
+    def compiled_pairs(self) -> Callable[[np.ndarray, np.ndarray], np.ndarray] | None:
+        """:func:`hedgehog.geometry.kernels.all_pairs`: the same pairs in the same order, compiled."""
+        if type(self).particle_pairs is not NSquared.particle_pairs:
+            return None
+        from hedgehog.geometry import kernels
+
+        return kernels.all_pairs

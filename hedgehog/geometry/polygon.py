@@ -33,14 +33,6 @@ class FrozenGeometry:
         return np.diff(self.first)
 
 
-def next_spike_index(first: np.ndarray) -> np.ndarray:
-    """For each spike, the index of the following spike of the same polygon (cyclic)."""
-    s = int(first[-1])
-    nxt = np.arange(1, s + 1, dtype=np.int64)
-    nxt[first[1:] - 1] = first[:-1]
-    return nxt
-
-
 def spike_directions(cos_rotation: np.ndarray, sin_rotation: np.ndarray, owner: np.ndarray,
                      cos_angle: np.ndarray, sin_angle: np.ndarray) -> np.ndarray:
     """(S, 2) unit directions ``u_i = R(phi_p) (cos alpha_i, sin alpha_i)``.
@@ -77,14 +69,3 @@ def frozen_geometry(center: np.ndarray, rotation: np.ndarray, first: np.ndarray,
     return FrozenGeometry(center=center, rotation=rotation, first=first, owner=owner, angle=angle,
                           sector_key=sector_key, direction=direction, probe_length=probe, tip=tip,
                           next_spike=next_spike, radius=radius, cos_rotation=cr, sin_rotation=sr)
-
-
-def polygon_areas(length: np.ndarray, angle: np.ndarray, owner: np.ndarray, next_spike: np.ndarray,
-                  n_particles: int) -> np.ndarray:
-    """Area of every particle's polygon (m^2), ``1/2 sum_j l_j l_{j+1} sin(alpha_{j+1} - alpha_j)``.
-
-    MODEL.md section 1; the gap of the last spike is taken cyclically.
-    """
-    gap = np.mod(angle[next_spike] - angle, 2.0 * np.pi)
-    tri = 0.5 * length * length[next_spike] * np.sin(gap)
-    return np.bincount(owner, weights=tri, minlength=n_particles)

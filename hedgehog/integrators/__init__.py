@@ -1,35 +1,91 @@
-"""Integrators: move particles from the summed forces (MODEL.md section 2, step 5).
+"""Integrators: how one step turns evaluations into motion (docs/model.md §2.5-2.6 and §6).
 
 The interface
 -------------
-An :class:`Integrator` owns the time step ``dt`` (s) and maps centres (m),
-rotations (rad), forces (N/m) and moments (N) to new centres and rotations. It
-is pure: it returns new arrays. ``walls`` gives it the die geometry for a
-background flow.
+An :class:`Integrator` owns the time step ``dt`` (s). Given a :class:`Problem` (the
+committed configuration, the boundary, and ``evaluate``, the trial of docs/model.md §2
+steps 1-4 that commits nothing) it returns an :class:`~hedgehog.step.Increment`: the
+evaluation to commit and the new positions of particles and walls. It writes nothing;
+the simulation commits the increment.
+
+- An :class:`ExplicitIntegrator` evaluates once, at the committed configuration (the
+  frozen step), moves the particles by :meth:`ExplicitIntegrator.advance` and the walls by
+  their prescribed motion: "evaluate, move, commit".
+- A quasi-static integrator (docs/model.md §6) moves the walls first, iterates evaluations
+  to equilibrium and returns the converged one.
 """
 
 from __future__ import annotations
 
 import abc
+from collections.abc import Callable
 from typing import TYPE_CHECKING
 
+import attrs
 import numpy as np
 
+from hedgehog.step import Evaluation, Increment
+
 if TYPE_CHECKING:
-    from hedgehog.state import WallArrays
+    from hedgehog.boundary import Boundary
+    from hedgehog.state import Configuration, State
+    from hedgehog.topology import Topology
+
+
+@attrs.frozen(eq=False)
+class Problem:
+    """What an integrator may use of a simulation: read the committed state, evaluate trials.
+
+    ``state`` and ``boundary`` are the simulation's own objects: read them, never write them.
+    """
+
+    topology: Topology
+    state: State
+    boundary: Boundary
+    evaluate: Callable[[Configuration, float], Evaluation]  #: §2 steps 1-4 at a configuration over dt (s)
+    external_force: np.ndarray | None               #: (N, 2) constant body force (N/m), or None
+    reference_force: np.ndarray                      #: (N,) f_ref = sigma_y A of each particle's spikes (N/m)
+
+    @property
+    def configuration(self) -> Configuration:
+        """The committed configuration: centres, rotations, spike lengths, wall positions."""
+        from hedgehog.state import Configuration
+
+        s, b = self.state, self.boundary
+        return Configuration(center=s.center, rotation=s.rotation, length=s.length, wall_p0=b.p0,
+                             wall_p1=b.p1)
 
 
 class Integrator(abc.ABC):
-    """Interface of a time integrator."""
+    """Interface of a time (or load-increment) integrator."""
 
     dt: float
 
     @abc.abstractmethod
+    def increment(self, problem: Problem) -> Increment:
+        """One step of ``dt``: the evaluation to commit and the new particle and wall positions."""
+
+
+class ExplicitIntegrator(Integrator):
+    """An integrator of the frozen step: one evaluation at the committed configuration per step."""
+
+    def increment(self, problem: Problem) -> Increment:
+        cfg = problem.configuration
+        ev = problem.evaluate(cfg, self.dt)
+        center, rotation = self.advance(cfg.center, cfg.rotation, ev.particle_force, ev.moment,
+                                        problem.boundary)
+        p0, p1 = problem.boundary.moved(cfg.wall_p0, cfg.wall_p1, self.dt)
+        return Increment(evaluation=ev, center=center, rotation=rotation, wall_p0=p0, wall_p1=p1, dt=self.dt)
+
+    @abc.abstractmethod
     def advance(self, center: np.ndarray, rotation: np.ndarray, force: np.ndarray,
-                moment: np.ndarray, walls: WallArrays) -> tuple[np.ndarray, np.ndarray]:
-        """New centres (N, 2) and rotations (N,) after one step of ``dt``."""
+                moment: np.ndarray, walls: Boundary) -> tuple[np.ndarray, np.ndarray]:
+        """New centres (N, 2) and rotations (N,) after one step of ``dt``; pure (new arrays).
+
+        ``walls`` is the boundary at the start of the step (for a background flow).
+        """
 
 
 from hedgehog.integrators.euler import OverdampedEuler  # noqa: E402
 
-__all__ = ["Integrator", "OverdampedEuler"]
+__all__ = ["ExplicitIntegrator", "Integrator", "OverdampedEuler", "Problem"]

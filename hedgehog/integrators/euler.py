@@ -9,10 +9,10 @@ import numpy as np
 
 from hedgehog._validate import positive_finite
 from hedgehog.errors import ValidationError
-from hedgehog.integrators import Integrator
+from hedgehog.integrators import ExplicitIntegrator
 
 if TYPE_CHECKING:
-    from hedgehog.state import WallArrays
+    from hedgehog.boundary import Boundary
 
 
 def _check_positive(instance: object, attribute: attrs.Attribute, value: float) -> None:
@@ -25,7 +25,7 @@ def _check_background(instance: object, attribute: attrs.Attribute, value: str) 
 
 
 @attrs.frozen
-class OverdampedEuler(Integrator):
+class OverdampedEuler(ExplicitIntegrator):
     """``c += (v_bg(c) + F / r_t) dt`` and ``phi += m / r_r dt`` (eq. (7), MODEL.md section 2.5).
 
     Attributes:
@@ -34,8 +34,8 @@ class OverdampedEuler(Integrator):
         rotational_resistance: ``r_r`` (N s: moment per angular velocity, per unit depth).
         background: ``"none"`` (the paper: drag against a fixed background) or ``"die"``
             (the die's affine flow ``v_bg(c) = v_punch (y - y_bottom) / (y_punch - y_bottom)``
-            in the pressing direction, Ball and Melrose). ``"die"`` needs walls named
-            ``bottom`` and ``top`` (the punch), as :class:`~hedgehog.walls.Die` makes.
+            in the pressing direction, Ball and Melrose). ``"die"`` needs a die
+            (:attr:`Boundary.die <hedgehog.boundary.Boundary.die>`), as :class:`~hedgehog.walls.Die` makes.
     """
 
     dt: float = attrs.field(converter=float, validator=_check_positive)
@@ -46,24 +46,19 @@ class OverdampedEuler(Integrator):
     units: ClassVar[dict[str, str]] = {"dt": "s", "translational_resistance": "N s/m^2",
                                        "rotational_resistance": "N s", "background": ""}
 
-    def background_velocity(self, center: np.ndarray, walls: WallArrays) -> np.ndarray:
-        """Background flow ``v_bg`` (m/s) at ``center``; zeros for ``background="none"``."""
-        if self.background == "none":
+    def flow(self, walls: Boundary) -> str:
+        """This step's background flow: the boundary's override where a stage set one, else ``background``."""
+        return walls.background if walls.background is not None else self.background
+
+    def background_velocity(self, center: np.ndarray, walls: Boundary) -> np.ndarray:
+        """Background flow ``v_bg`` (m/s): zero for ``"none"``, the die's affine flow for ``"die"``."""
+        if self.flow(walls) == "none":
             return np.zeros_like(center)
-        bottom, top = walls.index("bottom"), walls.index("top")
-        v = walls.velocity[top]
-        speed = float(np.hypot(v[0], v[1]))
-        if speed == 0.0:
-            return np.zeros_like(center)
-        n = v / speed
-        p_bottom = walls.p0[bottom]
-        gap = float(np.dot(walls.p0[top] - p_bottom, n))
-        frac = ((center - p_bottom) @ n) / gap
-        return frac[:, None] * v[None, :]
+        return walls.flow_velocity(center, walls.p0)
 
     def advance(self, center: np.ndarray, rotation: np.ndarray, force: np.ndarray,
-                moment: np.ndarray, walls: WallArrays) -> tuple[np.ndarray, np.ndarray]:
+                moment: np.ndarray, walls: Boundary) -> tuple[np.ndarray, np.ndarray]:
         velocity = force / self.translational_resistance
-        if self.background != "none":
+        if self.flow(walls) != "none":
             velocity = velocity + self.background_velocity(center, walls)
         return center + velocity * self.dt, rotation + moment * (self.dt / self.rotational_resistance)

@@ -1,9 +1,9 @@
 """Checkpoints: the complete mutable state of a run in one file, for an exact restart.
 
 What is stored (``docs/reliability.md``): every :class:`~hedgehog.state.State` array and
-scalar (time, step, plastic work), the walls (positions, velocities, forces), each law
-group's extra state, ``sim.elastic_energy``, ``sim.initial_area``, ``sim.metadata``, the
-integrator's parameters (a stage may change its background flow), the constraint's
+scalar (time, step, plastic work, elastic energy), each law group's state, the boundary
+(positions, velocities, forces, the background override a stage may set),
+``sim.initial_area``, ``sim.metadata``, the integrator's parameters (for the record), the constraint's
 :meth:`~hedgehog.constraints.Constraint.get_state`, the stage controller's and the
 diagnostics monitor's state, the writers' periods and the validated config document. No
 random numbers are drawn after the placement (which the config's seed reproduces), so
@@ -42,7 +42,7 @@ if TYPE_CHECKING:
     from hedgehog.simulation import Simulation
     from hedgehog.stages import StageController
 
-FORMAT_VERSION = 1
+FORMAT_VERSION = 2
 CHECKPOINT = "checkpoint.npz"
 PREVIOUS = "checkpoint.prev.npz"
 MAGIC = "hedgehog-checkpoint"
@@ -50,13 +50,14 @@ MAGIC = "hedgehog-checkpoint"
 #: State fields fixed at build time: compared with the rebuilt simulation, not overwritten.
 STATIC_FIELDS = ("first", "owner", "angle", "ref_length", "cross_section", "next_spike", "sector_key")
 #: State scalars.
-SCALARS = ("time", "timestep", "plastic_work")
+SCALARS = ("time", "timestep", "plastic_work", "elastic_energy")
 
 
 def _array_fields() -> list[str]:
+    """The per-particle and per-spike arrays of :class:`~hedgehog.state.State`."""
     from hedgehog.state import State
 
-    return [f.name for f in attrs.fields(State) if f.name not in SCALARS]
+    return [f.name for f in attrs.fields(State) if f.name not in (*SCALARS, "topology", "law_state")]
 
 
 def _digest(arrays: Mapping[str, np.ndarray]) -> str:
@@ -149,23 +150,23 @@ def capture(sim: Simulation, controller: StageController | None = None, monitor:
 
     s = sim.state
     arrays: dict[str, np.ndarray] = {}
-    for name in _array_fields():
+    for name in (*STATIC_FIELDS, *_array_fields()):
         arrays[f"state.{name}"] = np.array(getattr(s, name), copy=True)
     for name in SCALARS:
         arrays[f"state.{name}"] = np.array(getattr(s, name))
-    w = sim.walls
+    w = sim.boundary
     for name in ("p0", "p1", "velocity", "force"):
         arrays[f"walls.{name}"] = np.array(getattr(w, name), dtype=float, copy=True)
-    arrays["sim.elastic_energy"] = np.array(float(sim.elastic_energy))
     arrays["sim.initial_area"] = np.array(sim.initial_area, copy=True)
     groups = []
-    for i, g in enumerate(sim.groups):
+    for i, (g, extra) in enumerate(zip(sim.groups, s.law_state, strict=True)):
         arrays[f"group{i}.index"] = np.array(g.index, copy=True)
-        for k, v in g.extra.items():
+        for k, v in extra.items():
             arrays[f"group{i}.extra.{k}"] = np.array(v, copy=True)
-        groups.append({"law": type(g.law).__name__, "extra": sorted(g.extra)})
+        groups.append({"law": type(g.law).__name__, "extra": sorted(extra)})
     meta: dict[str, Any] = {
-        "groups": groups, "wall_names": list(w.names), "metadata": to_jsonable(dict(sim.metadata)),
+        "groups": groups, "wall_names": list(w.names), "background": w.background,
+        "metadata": to_jsonable(dict(sim.metadata)),
         "integrator": {"class": type(sim.integrator).__name__, "params": _integrator_params(sim)},
         "constraint": {"class": type(sim.constraint).__name__,
                        "keys": _scalar_or_array("constraint", sim.constraint.get_state(), arrays)},
@@ -340,37 +341,38 @@ def restore_into(ck: Checkpoint, sim: Simulation, controller: StageController | 
         raise CheckpointError(where, f"walls {m['wall_names']} differ from the rebuilt {sim.walls.names}")
     if len(m["groups"]) != len(sim.groups):
         raise CheckpointError(where, f"{len(m['groups'])} law groups stored, {len(sim.groups)} rebuilt")
-    for i, (g, gm) in enumerate(zip(sim.groups, m["groups"], strict=True)):
-        if gm["law"] != type(g.law).__name__ or sorted(g.extra) != gm["extra"] \
+    for i, (g, extra, gm) in enumerate(zip(sim.groups, s.law_state, m["groups"], strict=True)):
+        if gm["law"] != type(g.law).__name__ or sorted(extra) != gm["extra"] \
                 or not np.array_equal(a[f"group{i}.index"], g.index):
             raise CheckpointError(where, f"law group {i} ({gm['law']}) differs from the rebuilt one")
     if m["constraint"]["class"] != type(sim.constraint).__name__:
         raise CheckpointError(where, f"constraint {m['constraint']['class']} stored, "
                                      f"{type(sim.constraint).__name__} rebuilt")
     for name in _array_fields():
-        if name not in STATIC_FIELDS:
-            setattr(s, name, a[f"state.{name}"].copy())
+        setattr(s, name, a[f"state.{name}"].copy())
     s.time = float(a["state.time"])
     s.timestep = int(a["state.timestep"])
     s.plastic_work = float(a["state.plastic_work"])
-    w = sim.walls
+    s.elastic_energy = float(a["state.elastic_energy"])
+    s.law_state = tuple({k: a[f"group{i}.extra.{k}"].copy() for k in extra}
+                        for i, extra in enumerate(s.law_state))
+    w = sim.boundary
     for name in ("p0", "p1", "velocity", "force"):
         setattr(w, name, a[f"walls.{name}"].copy())
-    sim.elastic_energy = float(a["sim.elastic_energy"])
+    w.override_background(m.get("background"))
     sim.initial_area = a["sim.initial_area"].copy()
-    for i, g in enumerate(sim.groups):
-        g.extra = {k: a[f"group{i}.extra.{k}"].copy() for k in g.extra}
     sim.metadata.clear()
     sim.metadata.update(m["metadata"])
-    params = m["integrator"]["params"]
-    if params and attrs.has(type(sim.integrator)) and _integrator_params(sim) != params:
-        sim.integrator = attrs.evolve(sim.integrator, **params)
+    if m["integrator"]["params"] != _integrator_params(sim):
+        raise CheckpointError(where, f"integrator parameters {m['integrator']['params']} stored, "
+                                     f"{_integrator_params(sim)} rebuilt")
     sim.constraint.set_state(_unpack("constraint", m["constraint"]["keys"], a))
     if controller is not None and "controller" in m:
         controller.set_state(_unpack("controller", m["controller"], a))
     if monitor is not None and "monitor" in m:
         _set_monitor_state(monitor, _unpack("monitor", m["monitor"], a))
     sim.last = None
+    sim.last_increment = None
     sim.broad_phase.reset()
 
 

@@ -31,8 +31,8 @@ import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
 
+from hedgehog.boundary import Boundary, DieRoles
 from hedgehog.integrators import Integrator
-from hedgehog.state import WallArrays
 from hedgehog.walls import Die
 
 IntegratorFactory = Callable[[], Integrator]
@@ -43,21 +43,22 @@ def _as_integrator(integrator: Integrator | IntegratorFactory) -> Integrator:
 
 
 def die_walls(width: float = 10.0, height: float = 8.0, punch_velocity: float = 0.0,
-              origin: tuple[float, float] = (0.0, 0.0)) -> WallArrays:
-    """The :class:`~hedgehog.walls.WallArrays` of a die (m, m/s): bottom, right, top (punch), left."""
+              origin: tuple[float, float] = (0.0, 0.0)) -> Boundary:
+    """The :class:`~hedgehog.boundary.Boundary` of a die (m, m/s): bottom, right, top (punch), left."""
     ws = Die(width=width, height=height, punch_velocity=punch_velocity, origin=origin).walls()
-    return WallArrays(p0=np.array([w.p0 for w in ws]), p1=np.array([w.p1 for w in ws]),
-                      velocity=np.array([w.velocity for w in ws]), names=[w.name for w in ws],
-                      force=np.zeros((len(ws), 2)))
+    return Boundary(p0=np.array([w.p0 for w in ws]), p1=np.array([w.p1 for w in ws]),
+                    velocity=np.array([w.velocity for w in ws]), names=[w.name for w in ws],
+                    force=np.zeros((len(ws), 2)), die=DieRoles(bottom=0, right=1, top=2, left=3))
 
 
-def affine_die_flow(center: np.ndarray, walls: WallArrays) -> np.ndarray:
+def affine_die_flow(center: np.ndarray, walls: Boundary) -> np.ndarray:
     """The die's affine background velocity (m/s) at ``center`` (MODEL.md section 2, step 5).
 
     ``v_bg(c) = v_punch * s / gap`` with ``s`` the distance of ``c`` from the bottom wall
     along the pressing direction and ``gap`` the punch-bottom distance; zero for a still punch.
     """
-    bottom, top = walls.index("bottom"), walls.index("top")
+    die = walls.require_die("the affine die flow")
+    bottom, top = die.bottom, die.top
     v = walls.velocity[top]
     speed = float(np.hypot(*v))
     if speed == 0.0:
@@ -87,7 +88,7 @@ def integrator_inputs(draw: st.DrawFn, min_particles: int = 1, max_particles: in
 
 
 def _run(integ: Integrator, center: np.ndarray, rotation: np.ndarray, force: np.ndarray,
-         moment: np.ndarray, walls: WallArrays) -> tuple[np.ndarray, np.ndarray]:
+         moment: np.ndarray, walls: Boundary) -> tuple[np.ndarray, np.ndarray]:
     out = integ.advance(center.copy(), rotation.copy(), force.copy(), moment.copy(), walls)
     if not (isinstance(out, tuple) and len(out) == 2):
         raise AssertionError(f"advance must return (center, rotation), got {type(out).__name__}")

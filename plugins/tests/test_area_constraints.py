@@ -5,31 +5,26 @@ from __future__ import annotations
 import numpy as np
 import pytest
 from hedgehog_plugins.constraints import PlasticAreaConstraint, PressureAreaConstraint
-from hedgehog_plugins.constraints.area import AreaTopology, restore_area
+from hedgehog_plugins.constraints.area import restore_area
 from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import hedgehog as hh
 from hedgehog import registry
 from hedgehog.errors import ValidationError
-from hedgehog.geometry.polygon import next_spike_index
 from hedgehog.testing.constraints import check_constraint
 
 E, SIGMA_Y = 1e9, 1e7
 
 
-def topology(particles: list[hh.Particle]) -> tuple[AreaTopology, np.ndarray]:
-    """The area topology and the stress-free lengths (m) of ``particles``, without a simulation."""
+def topology(particles: list[hh.Particle]) -> tuple[hh.Topology, np.ndarray]:
+    """The topology and the stress-free lengths (m) of ``particles``, without a simulation."""
     counts = np.array([p.n_spikes for p in particles])
     first = np.concatenate([[0], np.cumsum(counts)])
-    nxt = next_spike_index(first)
-    prev = np.empty_like(nxt)
-    prev[nxt] = np.arange(len(nxt))
-    angle = np.concatenate([p.angles for p in particles])
-    sin_gap = np.sin(np.mod(angle[nxt] - angle, 2.0 * np.pi))
-    owner = np.repeat(np.arange(len(particles)), counts)
-    topo = AreaTopology(owner=owner, nxt=nxt, prev=prev, sin_gap=sin_gap, n=len(particles))
-    return topo, np.concatenate([p.ref_lengths for p in particles])
+    ref = np.concatenate([p.ref_lengths for p in particles])
+    topo = hh.Topology.of(first, np.concatenate([p.angles for p in particles]), ref,
+                          np.concatenate([p.cross_sections for p in particles]))
+    return topo, ref
 
 
 def law() -> hh.Prandtl:
@@ -49,14 +44,14 @@ def test_projection_restores_exactly_and_minimally(seed: int, n_particles: int, 
                                   angle_jitter=angle_jitter, length_jitter=length_jitter)
           for _ in range(n_particles)]
     topo, l0 = topology(ps)
-    target = topo.area(l0)
+    target = topo.polygon_areas(l0)
     movable = rng.random(len(l0)) < free_fraction
     # indent the fixed spikes, and shorten some movable ones as well: a deficit to restore
     length = l0 * np.where(rng.random(len(l0)) < 0.5, 1.0 - squeeze * rng.random(len(l0)), 1.0)
-    deficit = target - topo.area(length)
+    deficit = target - topo.polygon_areas(length)
     new, left = restore_area(topo, length, movable, deficit)
-    has_free = np.bincount(topo.owner, weights=movable, minlength=topo.n) > 0
-    got = topo.area(new)
+    has_free = np.bincount(topo.owner, weights=movable, minlength=topo.n_particles) > 0
+    got = topo.polygon_areas(new)
     fixed = has_free & (deficit > 0)
     assert np.allclose(got[fixed], target[fixed], rtol=1e-12, atol=0.0)
     # never more than needed: restored to rounding, not beyond
@@ -64,7 +59,7 @@ def test_projection_restores_exactly_and_minimally(seed: int, n_particles: int, 
     assert np.array_equal(new[~movable], length[~movable])
     assert np.all((new >= length)[(deficit > 0)[topo.owner]])
     # along the gradient: the change of every particle is one multiple of dA/dl
-    grad = topo.gradient(length)
+    grad = topo.area_gradient(length)
     step = (new - length) / np.where(movable, grad, 1.0)
     for p in np.flatnonzero(fixed):
         sel = movable & (topo.owner == p)
@@ -84,13 +79,13 @@ def test_projection_removes_a_surplus_exactly(seed: int, angle_jitter: float, ex
     ps = [hh.Particle.random_star(int(rng.integers(3, 25)), 1.0, (0.0, 0.0), law(), seed=rng,
                                   angle_jitter=angle_jitter, length_jitter=0.4) for _ in range(3)]
     topo, l0 = topology(ps)
-    target = topo.area(l0)
+    target = topo.polygon_areas(l0)
     movable = rng.random(len(l0)) < free_fraction
     length = l0 * (1.0 + excess * rng.random(len(l0)))
-    deficit = target - topo.area(length)
+    deficit = target - topo.polygon_areas(length)
     new, left = restore_area(topo, length, movable, deficit)
-    has_free = np.bincount(topo.owner, weights=movable, minlength=topo.n) > 0
-    assert np.allclose(topo.area(new)[has_free], target[has_free], rtol=1e-12, atol=0.0)
+    has_free = np.bincount(topo.owner, weights=movable, minlength=topo.n_particles) > 0
+    assert np.allclose(topo.polygon_areas(new)[has_free], target[has_free], rtol=1e-12, atol=0.0)
     assert np.all(new <= length) and np.all(new > 0)
     assert np.array_equal(new[~movable], length[~movable])
     assert np.array_equal(left[~has_free], deficit[~has_free])
@@ -104,16 +99,16 @@ def test_bounded_projection_respects_bounds_and_carries_the_rest(seed: int, room
     ps = [hh.Particle.random_star(int(rng.integers(3, 20)), 1.0, (0.0, 0.0), law(), seed=rng,
                                   angle_jitter=0.8, length_jitter=0.5) for _ in range(3)]
     topo, l0 = topology(ps)
-    target = topo.area(l0)
+    target = topo.polygon_areas(l0)
     movable = rng.random(len(l0)) < 0.4
     length = np.where(movable, l0, l0 * (1.0 - squeeze))
     upper = length * (1.0 + room * rng.random(len(l0)))
-    deficit = target - topo.area(length)
+    deficit = target - topo.polygon_areas(length)
     new, left = restore_area(topo, length, movable, deficit, upper)
     assert np.all(new[movable] <= upper[movable])
     assert np.all(new >= length)
-    got = topo.area(new)
-    assert np.allclose(got + left, np.maximum(target, topo.area(length)), rtol=1e-12)
+    got = topo.polygon_areas(new)
+    assert np.allclose(got + left, np.maximum(target, topo.polygon_areas(length)), rtol=1e-12)
     short = left > 0
     at_bound = np.isclose(new, upper, rtol=1e-14, atol=0.0) | ~movable
     for p in np.flatnonzero(short):

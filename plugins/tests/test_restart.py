@@ -88,11 +88,11 @@ def test_law_and_constraint_state_round_trip(tmp_path: Path) -> None:
     """The hardening variables and the pressure constraint's arrays are in the checkpoint and come back."""
     cfg = config(*CASES["linear_hardening+area_pressure"])
     res = run(cfg, tmp_path, progress=False, max_steps=2 * N)
-    extra = res.sim.groups[0].extra
+    extra = res.sim.state.law_state[0]
     assert set(extra) == {"alpha", "back_stress"} and np.max(extra["alpha"]) > 0.0
     _, sim, _, _ = ckpt.restore(ckpt.load(tmp_path / ckpt.CHECKPOINT))
     for k, v in extra.items():
-        assert np.array_equal(sim.groups[0].extra[k], v)
+        assert np.array_equal(sim.state.law_state[0][k], v)
     for k in ("target", "pressure", "deficit"):
         assert np.array_equal(getattr(sim.constraint, k), getattr(res.sim.constraint, k))
     assert sim.constraint.energy == res.sim.constraint.energy

@@ -17,62 +17,36 @@ import numpy as np
 from hedgehog._validate import nonnegative_finite, positive_finite
 from hedgehog.constraints import Constraint
 from hedgehog.errors import ValidationError
+from hedgehog.step import Adjustment
 
 if TYPE_CHECKING:
+    from hedgehog.constraints import ConstraintInput
     from hedgehog.simulation import Simulation
-    from hedgehog.step import StepData
+    from hedgehog.topology import Topology
 
 
-@attrs.define(eq=False)
-class AreaTopology:
-    """Per-spike constants of the area formula, computed once at bind."""
-
-    owner: np.ndarray     #: (S,) particle of each spike
-    nxt: np.ndarray       #: (S,) spike after i on its polygon
-    prev: np.ndarray      #: (S,) spike before i on its polygon
-    sin_gap: np.ndarray   #: (S,) sin(alpha_{i+1} - alpha_i), > 0 (every gap < pi)
-    n: int                #: number of particles
-
-    @classmethod
-    def of(cls, sim: Simulation) -> AreaTopology:
-        s = sim.state
-        nxt = s.next_spike
-        prev = np.empty_like(nxt)
-        prev[nxt] = np.arange(len(nxt))
-        gap = np.mod(s.angle[nxt] - s.angle, 2.0 * np.pi)
-        return cls(owner=s.owner, nxt=nxt, prev=prev, sin_gap=np.sin(gap), n=s.n_particles)
-
-    def area(self, length: np.ndarray) -> np.ndarray:
-        """(N,) polygon areas (m^2) for spike lengths ``length`` (m)."""
-        return np.bincount(self.owner, weights=0.5 * length * length[self.nxt] * self.sin_gap,
-                           minlength=self.n)
-
-    def gradient(self, length: np.ndarray) -> np.ndarray:
-        """(S,) ``dA/dl_i`` (m) of each spike's own polygon."""
-        return 0.5 * (length[self.nxt] * self.sin_gap + length[self.prev] * self.sin_gap[self.prev])
-
-
-def _grow(topo: AreaTopology, length: np.ndarray, movable: np.ndarray, deficit: np.ndarray,
+def _grow(topo: Topology, length: np.ndarray, movable: np.ndarray, deficit: np.ndarray,
           upper: np.ndarray | None) -> tuple[np.ndarray, np.ndarray]:
     """The lengthening half of :func:`restore_area` (``deficit >= 0``)."""
     new = length.copy()
     mov = movable.copy()
-    target = topo.area(length) + deficit
+    target = topo.polygon_areas(length) + deficit
     left = deficit.copy()
     while True:
-        v = np.where(mov, topo.gradient(new), 0.0)
-        vv = np.bincount(topo.owner, weights=v * v, minlength=topo.n)
-        q = np.bincount(topo.owner, weights=0.5 * v * v[topo.nxt] * topo.sin_gap, minlength=topo.n)
+        v = np.where(mov, topo.area_gradient(new), 0.0)
+        vv = np.bincount(topo.owner, weights=v * v, minlength=topo.n_particles)
+        q = np.bincount(topo.owner, weights=0.5 * v * v[topo.next_spike] * topo.sin_gap,
+                        minlength=topo.n_particles)
         fix = (left > 0.0) & (vv > 0.0)
         if not fix.any():
             break
-        t = np.zeros(topo.n)
+        t = np.zeros(topo.n_particles)
         t[fix] = 2.0 * left[fix] / (vv[fix] + np.sqrt(vv[fix] * vv[fix] + 4.0 * q[fix] * left[fix]))
         moved = fix[topo.owner] & mov
         trial = new.copy()
         trial[moved] = new[moved] + t[topo.owner[moved]] * v[moved]
         over = moved & (trial > upper) if upper is not None else np.zeros_like(moved)
-        hit = np.zeros(topo.n, dtype=bool)
+        hit = np.zeros(topo.n_particles, dtype=bool)
         hit[topo.owner[over]] = True
         accept = moved & ~hit[topo.owner]
         new[accept] = trial[accept]
@@ -82,22 +56,23 @@ def _grow(topo: AreaTopology, length: np.ndarray, movable: np.ndarray, deficit: 
         left = np.where(fix & ~hit, 0.0, left)
         if not hit.any():
             break
-        left = np.where(hit, np.maximum(target - topo.area(new), 0.0), left)
+        left = np.where(hit, np.maximum(target - topo.polygon_areas(new), 0.0), left)
     return new, left
 
 
-def _shrink(topo: AreaTopology, length: np.ndarray, movable: np.ndarray, surplus: np.ndarray
+def _shrink(topo: Topology, length: np.ndarray, movable: np.ndarray, surplus: np.ndarray
             ) -> tuple[np.ndarray, np.ndarray]:
     """The shortening half of :func:`restore_area` (``surplus >= 0`` to remove, m^2)."""
-    v = np.where(movable, topo.gradient(length), 0.0)
-    vv = np.bincount(topo.owner, weights=v * v, minlength=topo.n)
-    q = np.bincount(topo.owner, weights=0.5 * v * v[topo.nxt] * topo.sin_gap, minlength=topo.n)
+    v = np.where(movable, topo.area_gradient(length), 0.0)
+    vv = np.bincount(topo.owner, weights=v * v, minlength=topo.n_particles)
+    q = np.bincount(topo.owner, weights=0.5 * v * v[topo.next_spike] * topo.sin_gap,
+                    minlength=topo.n_particles)
     disc = vv * vv - 4.0 * q * surplus
     fix = (surplus > 0.0) & (vv > 0.0) & (disc >= 0.0)
-    t = np.zeros(topo.n)
+    t = np.zeros(topo.n_particles)
     t[fix] = 2.0 * surplus[fix] / (vv[fix] + np.sqrt(disc[fix]))
     trial = length - t[topo.owner] * v
-    positive = np.bincount(topo.owner, weights=(trial <= 0.0).astype(float), minlength=topo.n) == 0
+    positive = np.bincount(topo.owner, weights=(trial <= 0.0).astype(float), minlength=topo.n_particles) == 0
     fix &= positive
     moved = fix[topo.owner] & movable
     new = length.copy()
@@ -105,7 +80,7 @@ def _shrink(topo: AreaTopology, length: np.ndarray, movable: np.ndarray, surplus
     return new, np.where(fix, 0.0, surplus)
 
 
-def restore_area(topo: AreaTopology, length: np.ndarray, movable: np.ndarray, deficit: np.ndarray,
+def restore_area(topo: Topology, length: np.ndarray, movable: np.ndarray, deficit: np.ndarray,
                  upper: np.ndarray | None = None) -> tuple[np.ndarray, np.ndarray]:
     """Move the ``movable`` spikes along ``dA/dl`` so each particle's area changes by ``deficit`` (m^2).
 
@@ -128,26 +103,30 @@ def restore_area(topo: AreaTopology, length: np.ndarray, movable: np.ndarray, de
     return new, left
 
 
-def growth_bound(sim: Simulation, data: StepData, max_growth: float) -> np.ndarray:
-    """(S,) largest length (m) a free spike may take this step.
+def growth_bound(trial: ConstraintInput, max_growth: float) -> np.ndarray:
+    """(S,) largest length (m) a free spike may take in this trial.
 
     The crossing distance ``d`` where the spike has one (a detached spike may reach its
     edge, not pass it), else its probe length ``max(L, l_free)`` (nothing lies within it)
     plus ``max_growth L``: beyond the probe the step has not looked, so the growth into
     the unknown is capped (the next step's indentation strain is at most ``max_growth``).
     """
-    s = sim.state
-    probe = data.geometry.probe_length if data.geometry is not None else np.maximum(s.ref_length,
-                                                                                   s.free_length)
-    d = data.crossings.distance
-    return np.where(np.isfinite(d), d, probe + max_growth * s.ref_length)
+    d = trial.crossings.distance
+    return np.where(np.isfinite(d), d, trial.geometry.probe_length + max_growth * trial.topology.ref_length)
 
 
-def _set_free_length(sim: Simulation, spikes: np.ndarray, new_length: np.ndarray) -> None:
-    """Make ``new_length`` (m) the free and current length of ``spikes``: ``eps_p = 1 - l / L``."""
-    s = sim.state
-    s.plastic_strain[spikes] = 1.0 - new_length[spikes] / s.ref_length[spikes]
-    s.length[spikes] = new_length[spikes]
+def _free_lengths(trial: ConstraintInput, spikes: np.ndarray, new_length: np.ndarray
+                  ) -> tuple[np.ndarray, np.ndarray]:
+    """Trial lengths and plastic strains, ``new_length`` (m) the free and current length of ``spikes``.
+
+    ``eps_p = 1 - l / L``; the laws' arrays are copied, not changed.
+    """
+    sp = trial.spikes
+    eps_p = sp.plastic_strain.copy()
+    length = sp.length.copy()
+    eps_p[spikes] = 1.0 - new_length[spikes] / trial.topology.ref_length[spikes]
+    length[spikes] = new_length[spikes]
+    return length, eps_p
 
 
 def _check_tolerance(instance: object, attribute: attrs.Attribute, value: float) -> None:
@@ -168,7 +147,7 @@ class PlasticAreaConstraint(Constraint):
     After each step's spike update, a particle whose area has fallen below its initial
     value ``A0`` by ``D`` gets ``D`` back through the exact quadratic projection of
     :func:`restore_area` applied to its free spikes (those not indented and loaded this
-    step, ``~data.active``). The new length of a free spike becomes its free length,
+    step, ``~trial.spikes.active``). The new length of a free spike becomes its free length,
     ``eps_p = 1 - l / L`` (negative where ``l > L``, MODEL.md section 1). A particle with no
     free spike keeps its deficit, reported in :attr:`deficit`, and gets it back as soon
     as a spike frees up (the target stays ``A0``).
@@ -202,7 +181,7 @@ class PlasticAreaConstraint(Constraint):
     target: np.ndarray = attrs.field(init=False, factory=lambda: np.empty(0))
     deficit: np.ndarray = attrs.field(init=False, factory=lambda: np.empty(0))
     confined: np.ndarray = attrs.field(init=False, factory=lambda: np.empty(0, dtype=bool))
-    _topo: AreaTopology | None = attrs.field(init=False, default=None)
+    _topo: Topology | None = attrs.field(init=False, default=None)
 
     @measure.validator
     def _check_measure(self, attribute: attrs.Attribute, value: str) -> None:
@@ -210,28 +189,29 @@ class PlasticAreaConstraint(Constraint):
             raise ValidationError("constraint.measure", f"must be 'free' or 'current', got {value!r}")
 
     def bind(self, sim: Simulation) -> None:
-        self._topo = AreaTopology.of(sim)
+        self._topo = sim.topology
         self.target = (sim.free_area if self.measure == "free" else sim.area).copy()
         self.deficit = np.zeros(sim.n_particles)
         self.confined = np.zeros(sim.n_particles, dtype=bool)
 
-    def _lengths(self, sim: Simulation) -> np.ndarray:
-        s = sim.state
-        return s.free_length if self.measure == "free" else s.length.copy()
-
-    def apply(self, sim: Simulation, data: StepData) -> None:
+    def adjust(self, trial: ConstraintInput) -> Adjustment:
         topo = self._topo
         if topo is None:
             raise ValidationError("constraint", "PlasticAreaConstraint used before bind(sim)")
-        length = self._lengths(sim)
-        deficit = self.target - topo.area(length)
+        sp = trial.spikes
+        length = topo.ref_length * (1.0 - sp.plastic_strain) if self.measure == "free" else sp.length.copy()
+        deficit = self.target - topo.polygon_areas(length)
         deficit = np.where(np.abs(deficit) > self.tolerance * self.target, deficit, 0.0)
-        free = ~data.active
-        new, left = restore_area(topo, length, free, deficit, growth_bound(sim, data, self.max_growth))
+        free = ~sp.active
+        new, left = restore_area(topo, length, free, deficit, growth_bound(trial, self.max_growth))
         changed = np.flatnonzero(free & (new != length))
-        _set_free_length(sim, changed, new)
-        self.deficit = left
-        self.confined = left > 0.0
+        lengths, eps_p = _free_lengths(trial, changed, new)
+        return Adjustment(length=lengths, plastic_strain=eps_p,
+                          state={"deficit": left, "confined": left > 0.0})
+
+    def commit(self, state: dict[str, np.ndarray]) -> None:
+        self.deficit = state["deficit"]
+        self.confined = state["confined"]
 
     def get_state(self) -> dict[str, np.ndarray | float]:
         """Target areas (m^2), deficits (m^2) and the confined flags, for a checkpoint."""
@@ -260,14 +240,14 @@ class PressureAreaConstraint(Constraint):
     With the current polygon area ``A`` (indented spikes at ``l = d``) and the initial
     area ``A0``, the particle carries the pressure ``p = K max(A0 - A, 0) / A0`` (Pa).
 
-    1. Free spikes (``~data.active``) are pushed out first: they lengthen plastically by
+    1. Free spikes (``~trial.spikes.active``) are pushed out first: they lengthen plastically by
        the exact projection of :func:`restore_area`, removing the fraction ``relaxation``
        of the deficit (1: all of it; a free boundary carries no pressure in a quasi-static
        model). Their new length becomes their free length, ``eps_p = 1 - l / L``.
     2. The remaining deficit sets ``p``, which adds ``p dA/dl_i`` (N/m) to the force of
        each indented spike, i.e. the pressure on the spike's projected share of the
        boundary; it is the force of the potential ``U = K (A0 - A)^2 / (2 A0)``. It goes
-       through ``data.force``, so its reaction acts on the partner at the crossing point
+       through the adjustment's ``spike_force``, so its reaction acts on the partner at the crossing point
        like any spike force (Newton's third law and the moment balance hold exactly).
 
     A fully confined particle thus resists further compression with ``K`` instead of
@@ -297,35 +277,42 @@ class PressureAreaConstraint(Constraint):
     pressure: np.ndarray = attrs.field(init=False, factory=lambda: np.empty(0))
     deficit: np.ndarray = attrs.field(init=False, factory=lambda: np.empty(0))
     energy: float = attrs.field(init=False, default=0.0)
-    _topo: AreaTopology | None = attrs.field(init=False, default=None)
+    _topo: Topology | None = attrs.field(init=False, default=None)
 
     def bind(self, sim: Simulation) -> None:
-        self._topo = AreaTopology.of(sim)
+        self._topo = sim.topology
         self.target = sim.area.copy()
         self.pressure = np.zeros(sim.n_particles)
         self.deficit = np.zeros(sim.n_particles)
 
-    def apply(self, sim: Simulation, data: StepData) -> None:
+    def adjust(self, trial: ConstraintInput) -> Adjustment:
         topo = self._topo
         if topo is None:
             raise ValidationError("constraint", "PressureAreaConstraint used before bind(sim)")
-        s = sim.state
-        length = s.length.copy()
-        deficit = self.target - topo.area(length)
-        free = ~data.active
+        sp = trial.spikes
+        length = sp.length
+        lengths, eps_p = None, None
+        deficit = self.target - topo.polygon_areas(length)
+        free = ~sp.active
         if self.relaxation > 0.0:
             new, _ = restore_area(topo, length, free, self.relaxation * deficit,
-                                  growth_bound(sim, data, self.max_growth))
+                                  growth_bound(trial, self.max_growth))
             changed = np.flatnonzero(free & (new != length))
-            _set_free_length(sim, changed, new)
+            lengths, eps_p = _free_lengths(trial, changed, new)
             length = new
-            deficit = self.target - topo.area(length)
+            deficit = self.target - topo.polygon_areas(length)
         p = self.bulk_modulus * np.maximum(deficit, 0.0) / self.target
-        loaded = data.active & (data.force > 0.0) & (p[topo.owner] > 0.0)
-        data.force[loaded] += p[topo.owner[loaded]] * topo.gradient(length)[loaded]
-        self.pressure = p
-        self.deficit = deficit
-        self.energy = float(np.sum(0.5 * p * np.maximum(deficit, 0.0)))
+        loaded = sp.active & (sp.force > 0.0) & (p[topo.owner] > 0.0)
+        extra = np.zeros(topo.n_spikes)
+        extra[loaded] = p[topo.owner[loaded]] * topo.area_gradient(length)[loaded]
+        return Adjustment(length=lengths, plastic_strain=eps_p, spike_force=extra,
+                          state={"pressure": p, "deficit": deficit,
+                                 "energy": float(np.sum(0.5 * p * np.maximum(deficit, 0.0)))})
+
+    def commit(self, state: dict[str, np.ndarray | float]) -> None:
+        self.pressure = np.asarray(state["pressure"])
+        self.deficit = np.asarray(state["deficit"])
+        self.energy = float(state["energy"])
 
     def get_state(self) -> dict[str, np.ndarray | float]:
         """Target areas (m^2), pressures (Pa), deficits (m^2) and the energy (J/m), for a checkpoint."""
@@ -339,4 +326,4 @@ class PressureAreaConstraint(Constraint):
         self.energy = float(state["energy"])
 
 
-__all__ = ["AreaTopology", "PlasticAreaConstraint", "PressureAreaConstraint", "growth_bound", "restore_area"]
+__all__ = ["PlasticAreaConstraint", "PressureAreaConstraint", "growth_bound", "restore_area"]

@@ -1,0 +1,109 @@
+"""Contact detection, docs/model.md §2 steps 1-2: frozen geometry, broad phase, binding crossings.
+
+The interface
+-------------
+A :class:`Detection` maps a :class:`~hedgehog.state.Configuration` and the committed
+plastic strains (which set the probe lengths) to the frozen geometry, the candidate pairs
+and the binding crossing of every spike. It is pure: it writes no state (a broad phase
+may update its own neighbour cache).
+
+Two implementations of one contract, chosen once when the simulation is built
+(:func:`make_detection`, as HOOMD-blue pairs a CPU class with its GPU class):
+:class:`NumpyDetection`, the vectorised reference, and :class:`CompiledDetection`, the
+numba twin, equal to it bit for bit. For a broad phase whose compiled twin is the exact
+all-pairs test, the compiled detection runs geometry, pairs, wall pairs and crossings in
+one kernel call (what dominates small systems is per-call overhead, not arithmetic).
+"""
+
+from __future__ import annotations
+
+import abc
+from collections.abc import Callable
+
+import numpy as np
+
+from hedgehog.broadphase import BroadPhase
+from hedgehog.geometry import kernels
+from hedgehog.geometry.narrowphase import Crossings, binding_crossings
+from hedgehog.geometry.polygon import FrozenGeometry, frozen_geometry
+from hedgehog.state import Configuration
+from hedgehog.topology import Topology
+
+Detected = tuple[FrozenGeometry, np.ndarray, np.ndarray, Crossings]
+
+
+class Detection(abc.ABC):
+    """Interface of contact detection (docs/model.md §2, steps 1-2)."""
+
+    def __init__(self, broad_phase: BroadPhase, sector: bool) -> None:
+        self.broad_phase = broad_phase
+        #: test only the edges in each spike's angular sector (never changes the result)
+        self.sector = bool(sector)
+
+    @abc.abstractmethod
+    def geometry(self, topology: Topology, cfg: Configuration, plastic_strain: np.ndarray) -> FrozenGeometry:
+        """Directions, probe lengths, tips and enveloping radii at ``cfg`` (docs/model.md §1)."""
+
+    @abc.abstractmethod
+    def detect(self, topology: Topology, cfg: Configuration, plastic_strain: np.ndarray) -> Detected:
+        """Frozen geometry, particle pairs, (particle, wall) pairs and the binding crossings at ``cfg``."""
+
+
+class NumpyDetection(Detection):
+    """The numpy reference (:mod:`~hedgehog.geometry.polygon`, :mod:`~hedgehog.geometry.narrowphase`)."""
+
+    def geometry(self, topology: Topology, cfg: Configuration, plastic_strain: np.ndarray) -> FrozenGeometry:
+        t = topology
+        return frozen_geometry(cfg.center, cfg.rotation, t.first, t.owner, t.angle, t.sector_key,
+                               t.next_spike, t.ref_length, plastic_strain, cfg.length,
+                               angle_trig=t.angle_trig)
+
+    def detect(self, topology: Topology, cfg: Configuration, plastic_strain: np.ndarray) -> Detected:
+        g = self.geometry(topology, cfg, plastic_strain)
+        bp = self.broad_phase
+        pairs = bp.particle_pairs(g.center, g.radius)
+        wall_pairs = bp.wall_pairs(g.center, g.radius, cfg.wall_p0, cfg.wall_p1)
+        cr = binding_crossings(g, pairs, wall_pairs, cfg.wall_p0, cfg.wall_p1, sector=self.sector)
+        return g, pairs, wall_pairs, cr
+
+
+class CompiledDetection(Detection):
+    """The compiled twin (:mod:`hedgehog.geometry.kernels`): the reference's arithmetic, op for op."""
+
+    def __init__(self, broad_phase: BroadPhase, sector: bool) -> None:
+        super().__init__(broad_phase, sector)
+        compiled_pairs = broad_phase.compiled_pairs()
+        compiled_walls = broad_phase.compiled_wall_pairs()
+        self._pairs: Callable[[np.ndarray, np.ndarray], np.ndarray] = (
+            compiled_pairs if compiled_pairs is not None else broad_phase.particle_pairs)
+        self._wall_pairs: Callable[..., np.ndarray] = (
+            compiled_walls if compiled_walls is not None else broad_phase.wall_pairs)
+        #: geometry, all pairs, wall pairs and crossings in one kernel call
+        self.fused = compiled_pairs is kernels.all_pairs and compiled_walls is kernels.wall_pairs
+
+    def geometry(self, topology: Topology, cfg: Configuration, plastic_strain: np.ndarray) -> FrozenGeometry:
+        t = topology
+        return kernels.compiled_geometry(cfg.center, cfg.rotation, t.first, t.owner, t.angle, t.sector_key,
+                                         t.next_spike, t.ref_length, plastic_strain, cfg.length,
+                                         angle_trig=t.angle_trig)
+
+    def detect(self, topology: Topology, cfg: Configuration, plastic_strain: np.ndarray) -> Detected:
+        if self.fused:
+            t = topology
+            return kernels.detect_all_pairs(cfg.center, cfg.rotation, t.first, t.owner, t.angle, t.sector_key,
+                                            t.next_spike, t.ref_length, plastic_strain, cfg.length,
+                                            t.angle_trig, cfg.wall_p0, cfg.wall_p1, self.sector)
+        g = self.geometry(topology, cfg, plastic_strain)
+        pairs = self._pairs(g.center, g.radius)
+        wall_pairs = self._wall_pairs(g.center, g.radius, cfg.wall_p0, cfg.wall_p1)
+        cr = kernels.compiled_crossings(g, pairs, wall_pairs, cfg.wall_p0, cfg.wall_p1, sector=self.sector)
+        return g, pairs, wall_pairs, cr
+
+
+#: Implementations of the hot path: the compiled kernels (default) or the numpy reference.
+BACKENDS = ("numba", "numpy")
+
+
+def make_detection(broad_phase: BroadPhase, backend: str, sector: bool) -> Detection:
+    """The detection of ``backend`` (``"numba"`` or ``"numpy"``) around ``broad_phase``."""
+    return (CompiledDetection if backend == "numba" else NumpyDetection)(broad_phase, sector)
