@@ -17,7 +17,7 @@ is evaluated for all its spikes of a simulation in one vectorised call.
 from __future__ import annotations
 
 import abc
-from collections.abc import Mapping, Sequence
+from collections.abc import Callable, Mapping, Sequence
 from typing import Any, ClassVar
 
 import attrs
@@ -81,6 +81,16 @@ class SpikeLaw(abc.ABC):
         """Stored elastic energy per unit volume (J/m^3): ``1/2 E (eps - eps_p)^2`` (MODEL.md section 3)."""
         elastic = strain - state["plastic_strain"]
         return 0.5 * np.asarray(self.E) * elastic * elastic
+
+    def compiled_update(self, n: int) -> Callable[..., Any] | None:
+        """The compiled twin of the whole spike update of a group of ``n`` spikes that all use this law.
+
+        None (the default) means the engine evaluates :meth:`stress` in numpy. A twin is called
+        ``twin(distance, plastic_strain, old_force, old_strain, ref_length, cross_section, dt)``
+        and returns the :class:`~hedgehog.step.SpikeUpdate` that
+        :class:`~hedgehog.laws.update.LawUpdate` would, bit for bit (see :class:`Prandtl`).
+        """
+        return None
 
     # -- grouping and validation ------------------------------------------------------
     def validate(self, field_prefix: str = "law") -> None:

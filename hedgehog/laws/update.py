@@ -57,6 +57,10 @@ class LawUpdate:
     def __init__(self, groups: Sequence[LawGroup], topology: Topology) -> None:
         self.groups = tuple(groups)
         self.topology = topology
+        #: the law's compiled twin of the whole update, for one law over fewer than SUBSET_MIN spikes
+        #: (where per-call overhead, not arithmetic, dominates); None: the numpy path below
+        self.compiled = (groups[0].law.compiled_update(topology.n_spikes)
+                         if len(groups) == 1 and groups[0].whole and topology.n_spikes < SUBSET_MIN else None)
 
     def evaluate(self, distance: np.ndarray, plastic_strain: np.ndarray,
                  law_state: Sequence[dict[str, np.ndarray]], old_force: np.ndarray, old_strain: np.ndarray,
@@ -67,6 +71,9 @@ class LawUpdate:
         values; ``dt`` (s) is what rate-dependent laws see.
         """
         t = self.topology
+        if self.compiled is not None:
+            return self.compiled(distance, plastic_strain, old_force, old_strain, t.ref_length,
+                                 t.cross_section, dt)
         law_strain, active, free = kernels.spike_strains(distance, t.ref_length, plastic_strain)
         stress = np.zeros(t.n_spikes)
         new_eps_p = plastic_strain.copy()
