@@ -40,15 +40,30 @@ from hedgehog.topology import Topology
 NARROW_PHASES = BACKENDS
 
 
+def _per_spike(groups: Sequence[LawGroup], topology: Topology, name: str) -> np.ndarray:
+    """(S,) the law parameter ``name`` of every spike."""
+    out = np.empty(topology.n_spikes)
+    for g in groups:
+        out[g.index] = np.broadcast_to(np.asarray(getattr(g.law, name), dtype=float), (len(g.index),))
+    return out
+
+
 def reference_forces(groups: Sequence[LawGroup], topology: Topology) -> np.ndarray:
     """(N,) ``f_ref = sigma_y A`` (N/m) of each particle: the smallest over its spikes (docs/model.md §6)."""
-    per_spike = np.empty(topology.n_spikes)
-    for g in groups:
-        per_spike[g.index] = np.broadcast_to(np.asarray(g.law.yield_stress, dtype=float), (len(g.index),))
-    per_spike *= topology.cross_section
     if topology.n_particles == 0:
         return np.empty(0)
+    per_spike = _per_spike(groups, topology, "yield_stress") * topology.cross_section
     return np.minimum.reduceat(per_spike, topology.first[:-1])
+
+
+def length_scale(groups: Sequence[LawGroup], topology: Topology) -> np.ndarray:
+    """(S,) ``(sigma_y / E) L`` (m): the length change that moves a spike's force by ``sigma_y A``."""
+    return _per_spike(groups, topology, "yield_stress") / _per_spike(groups, topology, "E") * topology.ref_length
+
+
+def spike_stiffness(groups: Sequence[LawGroup], topology: Topology) -> np.ndarray:
+    """(S,) initial axial stiffness ``E A / L`` of every spike (N/m per m of indentation)."""
+    return _per_spike(groups, topology, "E") * topology.cross_section / topology.ref_length
 
 
 class Simulation:
@@ -86,7 +101,9 @@ class Simulation:
         #: what an integrator may use: the committed state, the boundary, and :meth:`evaluate`
         self.problem = Problem(topology=topology, state=state, boundary=boundary, evaluate=self.evaluate,
                                external_force=external_force,
-                               reference_force=reference_forces(self.groups, topology))
+                               reference_force=reference_forces(self.groups, topology),
+                               spike_stiffness=spike_stiffness(self.groups, topology),
+                               length_tolerance=length_scale(self.groups, topology))
         #: the last committed evaluation (None before the first step)
         self.last: Evaluation | None = None
         #: the last committed increment (None before the first step)

@@ -45,6 +45,8 @@ class Problem:
     evaluate: Callable[[Configuration, float], Evaluation]  #: §2 steps 1-4 at a configuration over dt (s)
     external_force: np.ndarray | None               #: (N, 2) constant body force (N/m), or None
     reference_force: np.ndarray                      #: (N,) f_ref = sigma_y A of each particle's spikes (N/m)
+    spike_stiffness: np.ndarray                      #: (S,) E A / L of every spike (N/m per m)
+    length_tolerance: np.ndarray                     #: (S,) (sigma_y / E) L (m): sigma_y A of force in length
 
     @property
     def configuration(self) -> Configuration:
