@@ -54,12 +54,12 @@ def _steps(text: str) -> int:
 def _cmd_check(args: argparse.Namespace) -> int:
     from hedgehog import measures
     from hedgehog.config import load_config
-    from hedgehog.diagnostics import dimensionless
+    from hedgehog.regime import numbers
     from hedgehog.runner import build_simulation
 
     cfg = load_config(args.config)
     sim = build_simulation(cfg)
-    d = dimensionless(sim, cfg.compact_velocity or 0.0)
+    d = numbers(sim, cfg.compact_velocity or 0.0)
     ip = cfg.integrator_params()
     print(f"{args.config}: valid")
     print(f"  {sim.n_particles} particles ({sim.state.n_spikes} spikes) in a die {cfg.die.width:g} x "
@@ -67,7 +67,7 @@ def _cmd_check(args: argparse.Namespace) -> int:
     print(f"  integrator {cfg.integrator.name}: " + ", ".join(f"{k} = {v:.4g}" if isinstance(v, float)
                                                               else f"{k} = {v}" for k, v in ip.items()))
     print(f"  broad phase {cfg.broad_phase.name}, constraint {cfg.constraint.name}")
-    print(f"  kappa = {d['kappa']:.3g}, Lambda = {d['Lambda']:.3g} (MODEL.md section 5)")
+    print(f"  kappa = {d['kappa']:.3g}, Lambda = {d['Lambda']:.3g} (docs/model.md §5)")
     print("  stages: " + ", ".join(f"{s.name} ({s.kind})" for s in cfg.die.stages))
     return 0
 
@@ -139,7 +139,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.set_defaults(func=_cmd_plot)
 
     p = sub.add_parser("plugins", help="list the installed spike laws, integrators, broad phases, "
-                                       "constraints",
+                                       "constraints, writers",
                        description="List every installed implementation with its distribution, version "
                                    "and parameters.")
     p.set_defaults(func=_cmd_plugins)

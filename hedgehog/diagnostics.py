@@ -1,15 +1,11 @@
-"""Quasi-static diagnostics of a die compaction (MODEL.md section 5).
+"""Quasi-static diagnostics of a die compaction (docs/model.md §5).
 
-Two dimensionless numbers decide whether a run means anything, with ``r`` the mean
-reference spike length, ``n`` the mean number of spikes per particle, ``A`` the mean
-cross-section, ``E`` the largest Young's modulus, ``sigma_y`` the smallest yield stress,
-``r_t`` the translational resistance, ``dt`` the time step and ``v_punch`` the punch speed:
-
-- ``kappa = n (E A / r) dt / r_t``: the fraction of an elastic overlap one Euler step
-  relaxes (stable below 2, monotone below 1);
-- ``Lambda = r_t v_punch / (sigma_y A)``: drag at punch speed over one spike's yield force.
-  Against a fixed background a column of ``M`` layers compacts uniformly only if roughly
-  ``Lambda M / 2`` is below the number of spikes pressing on the punch.
+Two dimensionless numbers decide whether a run means anything: ``kappa`` (the fraction of
+an elastic overlap one Euler step relaxes: stable below 2, monotone below 1) and
+``Lambda`` (drag at punch speed over one spike's yield force), computed by
+:func:`hedgehog.regime.numbers`. Against a fixed background a column of ``M`` layers
+compacts uniformly only if roughly ``Lambda M / 2`` is below the number of spikes pressing
+on the punch.
 
 :class:`Monitor` (a callback run every step) records the bottom-over-punch force ratio
 during compaction (1 for a quasi-static compact between frictionless walls), the largest
@@ -27,7 +23,7 @@ import attrs
 import numba as nb
 import numpy as np
 
-from hedgehog import measures
+from hedgehog import measures, regime
 
 if TYPE_CHECKING:
     from hedgehog.simulation import Simulation
@@ -36,37 +32,6 @@ if TYPE_CHECKING:
 RATIO_TOLERANCE = 0.2  #: |F_bottom / F_top - 1| above this is "far from 1"
 JITTER_LIMIT = 0.2     #: share of contact-steps with an increment above 0.1 eps_y that is "jitter"
 OVER_YIELD_LIMIT = 1e-3  #: share of contact-steps allowed to jump more than eps_y in one step
-
-
-def _law_extremes(sim: Simulation) -> tuple[float, float, float]:
-    """Largest E (Pa), smallest yield stress (Pa) and smallest yield strain over all spikes."""
-    e_max, s_min, eps_min = 0.0, np.inf, np.inf
-    for g in sim.groups:
-        e = np.broadcast_to(np.asarray(g.law.E, dtype=float), (len(g.index),))
-        s = np.broadcast_to(np.asarray(g.law.yield_stress, dtype=float), (len(g.index),))
-        if len(g.index):
-            e_max = max(e_max, float(e.max()))
-            s_min = min(s_min, float(s.min()))
-            eps_min = min(eps_min, float(np.min(s / e)))
-    return e_max, s_min, eps_min
-
-
-def dimensionless(sim: Simulation, v_punch: float) -> dict[str, float]:
-    """``kappa``, ``Lambda`` and the quantities they are made of (MODEL.md section 5).
-
-    ``r_t`` is the integrator's ``translational_resistance`` (NaN, and so are kappa and Lambda,
-    for an integrator without one).
-    """
-    s = sim.state
-    n = s.n_spikes / s.n_particles
-    r = float(np.mean(s.ref_length))
-    area = float(np.mean(s.cross_section))
-    e_max, s_min, eps_y = _law_extremes(sim)
-    r_t = float(getattr(sim.integrator, "translational_resistance", np.nan))
-    dt = sim.dt
-    return {"kappa": n * (e_max * area / r) * dt / r_t, "Lambda": r_t * v_punch / (s_min * area),
-            "n_spikes": n, "r": r, "A": area, "E": e_max, "yield_stress": s_min, "yield_strain": eps_y,
-            "dt": dt, "r_t": r_t, "v_punch": v_punch}
 
 
 @nb.njit(cache=True)
@@ -148,7 +113,7 @@ class Monitor:
 
     def __call__(self, sim: Simulation) -> bool:
         if not math.isfinite(self._eps_y):
-            self._eps_y = _law_extremes(sim)[2]
+            self._eps_y = regime.law_bounds(g.law for g in sim.groups if len(g.index))[2]
         compact = sim.metadata.get("stage_kind", "") == "compact"
         top = sim.walls.index("top") if compact else -2
         data = sim.last
@@ -218,7 +183,7 @@ class Summary:
         inc = self.max_strain_increment
         rel = inc / self.yield_strain if self.yield_strain > 0 else float("nan")
         lines = [
-            "quasi-static diagnostics (MODEL.md section 5):",
+            "quasi-static diagnostics (docs/model.md §5):",
             f"  kappa = n (E A / r) dt / r_t      = {self.kappa:.3g}   (monotone below 1, unstable from 2)",
             f"  Lambda = r_t v_punch / (sigma_y A) = {self.Lambda:.3g}   (background = {self.background!r})",
             f"  Lambda M / 2 = {self.Lambda * self.layers / 2:.3g} with M = {self.layers:.3g} layers; "
@@ -243,7 +208,7 @@ def summarize(sim: Simulation, monitor: Monitor, stages: Sequence[StageRecord], 
 
     ``background`` is the integrator's background flow during compaction (default: its current one).
     """
-    d = dimensionless(sim, v_punch)
+    d = regime.numbers(sim, v_punch)
     if background is None:
         background = str(getattr(sim.integrator, "background", "none"))
     layers = initial_height / (2.0 * d["r"])
@@ -266,7 +231,7 @@ def summarize(sim: Simulation, monitor: Monitor, stages: Sequence[StageRecord], 
     jitter, over = monitor.jitter_steps / steps, monitor.over_yield_steps / steps
     if jitter > JITTER_LIMIT:
         warn.append(f"{100 * jitter:.3g} % of contact-steps got a strain increment above 0.1 eps_y: the "
-                    "contact forces jitter (MODEL.md section 5); lower integrator.kappa")
+                    "contact forces jitter (docs/model.md §5); lower integrator.kappa")
     if over > OVER_YIELD_LIMIT:
         warn.append(f"{100 * over:.3g} % of contact-steps jumped by more than the yield strain "
                     f"{d['yield_strain']:.3g} in one step (largest {inc:.3g} at step "

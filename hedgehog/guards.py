@@ -6,7 +6,7 @@ that
 - particle centres and rotations, particle forces (N/m), spike forces (N/m) and spike
   lengths (m) are finite;
 - no particle centre has left the die (walls named as :class:`~hedgehog.walls.Die` makes
-  them; MODEL.md section 5: an error, not a result);
+  them; docs/model.md §5: an error, not a result);
 - no loaded spike's strain increment (its indentation change over its length ``L`` in
   the step, ``sim.last.strain_increment``) exceeds ``max_indentation``: the sign of too
   large a time step.
@@ -16,7 +16,7 @@ compiled sum over all five: a sum is finite only when every term is, so the comm
 one pass and no temporary array); only a failing check looks for the offending particle. A
 failure raises :class:`GuardError`, naming the step, the particle (and spike) and the
 quantity, with a suggested fix: the largest stable time step ``dt_max = r_t r / (n E A)``
-(``kappa = 1``, MODEL.md section 5).
+(``kappa = 1``, docs/model.md §5).
 """
 
 from __future__ import annotations
@@ -29,12 +29,11 @@ import numpy as np
 
 from hedgehog.diagnostics import centres_inside
 from hedgehog.errors import SimulationError
+from hedgehog.measures import DIE_WALLS
+from hedgehog.regime import stable_dt
 
 if TYPE_CHECKING:
     from hedgehog.simulation import Simulation
-
-DIE_WALLS = ("bottom", "right", "top", "left")
-
 
 class GuardError(SimulationError):
     """A run-time check failed at ``step``; ``suggestion`` says what to change."""
@@ -45,25 +44,13 @@ class GuardError(SimulationError):
         super().__init__(message)
 
 
-def stable_dt(sim: Simulation) -> tuple[float, float]:
-    """``(dt_max, kappa)``: the time step (s) at which ``kappa = n (E A / r) dt / r_t`` is 1, and kappa now.
-
-    NaN for an integrator without a translational resistance.
-    """
-    from hedgehog.diagnostics import dimensionless
-
-    d = dimensionless(sim, 0.0)
-    kappa = float(d["kappa"])
-    return (sim.dt / kappa if kappa > 0 else float("nan")), kappa
-
-
 def dt_suggestion(sim: Simulation) -> str:
-    """A suggested fix for a blow-up: the largest stable dt (MODEL.md section 5)."""
+    """A suggested fix for a blow-up: the largest stable dt (docs/model.md §5)."""
     dt_max, kappa = stable_dt(sim)
     if not math.isfinite(dt_max):
         return "reduce integrator.dt"
     return (f"reduce the time step: dt = {sim.dt:.4g} s gives kappa = n (E A / r) dt / r_t = {kappa:.3g}; "
-            f"kappa < 1 needs dt < r_t r / (n E A) = {dt_max:.4g} s (MODEL.md section 5): set "
+            f"kappa < 1 needs dt < r_t r / (n E A) = {dt_max:.4g} s (docs/model.md §5): set "
             f"integrator.dt <= {0.5 * dt_max:.4g} or integrator.kappa <= 0.5")
 
 
@@ -153,7 +140,7 @@ class Guard:
         p = int(out[0])
         raise self._fail(sim, f"particle {p}: centre ({x[p]:.6g}, {y[p]:.6g}) m left the die "
                               f"[{x0:.6g}, {x1:.6g}] x [{y0:.6g}, {y1:.6g}] m ({len(out)} particle(s) "
-                              "outside; MODEL.md section 5: an error, not a result)",
+                              "outside; docs/model.md §5: an error, not a result)",
                          dt_suggestion(sim) + "; or slow the punch (lower integrator.lambda or the stage "
                                               "velocity)")
 
@@ -178,4 +165,4 @@ class Guard:
         return False
 
 
-__all__ = ["Guard", "GuardError", "dt_suggestion", "stable_dt"]
+__all__ = ["Guard", "GuardError", "dt_suggestion"]

@@ -1,8 +1,9 @@
 """What is installed: every registered implementation with its parameters, and run provenance.
 
 ``hedgehog plugins`` prints :func:`format_plugin_table`; a run records
-:func:`provenance` of each of its operations so that the metadata says which
-plugin, from which distribution and version, built it.
+:func:`provenance` of each of its operations and writers, and the distributions of the
+hedgehog packages (:func:`installed_packages`), so that the metadata says which plugin,
+from which distribution and version, built it.
 """
 
 from __future__ import annotations
@@ -129,7 +130,7 @@ def _summary(cls: type) -> str:
 
 
 def list_plugins(kind: str | None = None) -> list[PluginInfo]:
-    """Every registered implementation (of ``kind``, or of all four groups), by group then name.
+    """Every registered implementation (of ``kind``, or of every group), by group then name.
 
     Never raises for a broken or duplicated plugin: it is listed with its status and error.
     """
@@ -187,18 +188,43 @@ def format_plugin_table(kind: str | None = None) -> str:
     return "\n".join(lines).rstrip()
 
 
-def _distribution_of_module(module: str) -> tuple[str | None, str | None]:
-    top = module.split(".")[0]
+#: Import names of the hedgehog packages whose distributions a run records.
+PACKAGES = ("hedgehog", "hedgehog_plugins")
+
+
+def _distributions(top: str) -> list[str]:
+    """The installed distributions that provide the top-level import name ``top``."""
     try:
-        dists = importlib.metadata.packages_distributions().get(top, [])
+        return list(dict.fromkeys(importlib.metadata.packages_distributions().get(top, [])))
     except Exception:
-        dists = []
-    for d in dists:
+        return []
+
+
+def _distribution_of_module(module: str) -> tuple[str | None, str | None]:
+    for d in _distributions(module.split(".")[0]):
         try:
             return d, importlib.metadata.version(d)
         except importlib.metadata.PackageNotFoundError:
             continue
     return None, None
+
+
+def installed_packages(import_names: tuple[str, ...] = PACKAGES) -> dict[str, list[dict[str, str]]]:
+    """For each import name, the distributions installing it with their versions (empty if none).
+
+    Looked up with :func:`importlib.metadata.packages_distributions`, so a renamed
+    distribution (``hedgehog-dem`` for ``hedgehog``) is found by what it installs.
+    """
+    out: dict[str, list[dict[str, str]]] = {}
+    for top in import_names:
+        found = []
+        for d in _distributions(top):
+            try:
+                found.append({"distribution": d, "version": importlib.metadata.version(d)})
+            except importlib.metadata.PackageNotFoundError:
+                continue
+        out[top] = found
+    return out
 
 
 def _targets(reg: registry.Registration, cls: type, path: str) -> bool:
@@ -237,5 +263,5 @@ def provenance(obj: Any) -> dict[str, Any]:
     return {"kind": kind, "name": None, "distribution": dist, "version": version, "class": path}
 
 
-__all__ = ["ParameterInfo", "PluginInfo", "format_plugin_table", "list_plugins", "parameters_of",
-           "provenance", "short_doc"]
+__all__ = ["PACKAGES", "ParameterInfo", "PluginInfo", "format_plugin_table", "installed_packages",
+           "list_plugins", "parameters_of", "provenance", "short_doc"]

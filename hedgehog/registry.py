@@ -1,7 +1,7 @@
 """Name resolution of implementations through entry points (one door for built-ins and plugins).
 
 Groups, one per interface: ``hedgehog.spike_laws``, ``hedgehog.broad_phases``,
-``hedgehog.integrators``, ``hedgehog.constraints``. A name resolves to the entry
+``hedgehog.integrators``, ``hedgehog.constraints``, ``hedgehog.writers``. A name resolves to the entry
 point of that name in its group; a ``"package.module:Class"`` string resolves by
 import, for code that is not packaged yet. Resolution rules (docs/plugins.md):
 
@@ -35,6 +35,7 @@ GROUPS: dict[str, str] = {
     "broad_phase": "hedgehog.broad_phases",
     "integrator": "hedgehog.integrators",
     "constraint": "hedgehog.constraints",
+    "writer": "hedgehog.writers",
 }
 
 _KIND_OF_GROUP: dict[str, str] = {g: k for k, g in GROUPS.items()}
@@ -80,12 +81,10 @@ def interface(kind: str) -> type:
     from hedgehog.constraints import Constraint
     from hedgehog.integrators import Integrator
     from hedgehog.laws import SpikeLaw
+    from hedgehog.writers import Writer
 
     return {"spike_law": SpikeLaw, "broad_phase": BroadPhase, "integrator": Integrator,
-            "constraint": Constraint}[kind_of(kind)]
-
-
-_interface = interface
+            "constraint": Constraint, "writer": Writer}[kind_of(kind)]
 
 
 # -- scanning ---------------------------------------------------------------------------

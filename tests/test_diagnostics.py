@@ -9,7 +9,8 @@ import pytest
 
 from hedgehog import Die, Particle, Prandtl, SimulationBuilder
 from hedgehog.config import StageConfig
-from hedgehog.diagnostics import Monitor, bottom_force, dimensionless, outside_die, summarize
+from hedgehog.diagnostics import Monitor, bottom_force, outside_die, summarize
+from hedgehog.regime import numbers
 from hedgehog.stages import StageController
 
 LAW = Prandtl(E=100.0, yield_stress=5.0)
@@ -29,7 +30,7 @@ def column(dt: float, r_t: float, n: int = 12, background: str = "none") -> obje
 def test_kappa_and_lambda_closed_forms() -> None:
     n, dt, r_t, v = 12, 0.05, 30.0, 0.02
     sim = column(dt, r_t, n)
-    d = dimensionless(sim, v)
+    d = numbers(sim, v)
     a = 2 * math.pi / n
     assert d["kappa"] == pytest.approx(n * (100.0 * a / 1.0) * dt / r_t)
     assert d["Lambda"] == pytest.approx(r_t * v / (5.0 * a))

@@ -241,9 +241,9 @@ def test_sigkill_during_a_run_leaves_only_complete_files(tmp_path: Path) -> None
     proc = subprocess.Popen([sys.executable, "-c", script], stderr=subprocess.PIPE)
     deadline = time.monotonic() + 60
     try:
-        while time.monotonic() < deadline:
-            frames = list((out / "frames").glob("*.vtu")) if (out / "frames").exists() else []
-            if len(frames) >= 15 or proc.poll() is not None:
+        while time.monotonic() < deadline:  # the .pvd lists a frame once the frame is complete
+            listed = read_pvd(out / "frames.pvd") if (out / "frames.pvd").exists() else []
+            if len(listed) >= 15 or proc.poll() is not None:
                 break
             time.sleep(0.05)
         assert proc.poll() is None, proc.stderr.read().decode() if proc.stderr else ""

@@ -34,6 +34,7 @@ from __future__ import annotations
 import csv
 import io
 import os
+from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, BinaryIO
 
@@ -51,12 +52,6 @@ TAIL_COLUMNS: tuple[str, ...] = ("relative_density", "area_ratio", "axial_stress
                                  "plastic_work", "n_contacts")
 INT_COLUMNS: frozenset[str] = frozenset({"step", "n_contacts"})
 STR_COLUMNS: frozenset[str] = frozenset({"stage"})
-
-UNITS: dict[str, str] = {"step": "", "time": "s", "stage": "", "punch_position": "m",
-                         "relative_density": "", "area_ratio": "", "axial_stress": "Pa",
-                         "elastic_energy": "J/m", "plastic_work": "J/m", "n_contacts": ""}
-"""Unit of every fixed column; every wall force column ``F_<wall>_<x|y>`` is in N/m."""
-
 
 def columns_for(wall_names: list[str]) -> list[str]:
     """The header of a history for walls called ``wall_names``."""
@@ -148,8 +143,17 @@ class HistoryWriter:
         self.columns: list[str] | None = None
         self._fh: BinaryIO | None = None
 
-    def _open(self, sim: Simulation) -> BinaryIO:
-        cols = columns_for(sim.walls.names)
+    def open(self, wall_names: Sequence[str]) -> None:
+        """Open the file now, for walls called ``wall_names``: create it, or append (and trim).
+
+        ``write`` opens it at the first line otherwise; a restart opens it at once, so that the
+        lines after ``resume_step`` are dropped even if no line follows.
+        """
+        if self._fh is None:
+            self._fh = self._open(list(wall_names))
+
+    def _open(self, wall_names: list[str]) -> BinaryIO:
+        cols = columns_for(wall_names)
         self.columns = cols
         self.path.parent.mkdir(parents=True, exist_ok=True)
         header = _csv_line(cols)
@@ -189,7 +193,7 @@ class HistoryWriter:
     def write(self, sim: Simulation) -> None:
         """Append the line of the current state."""
         if self._fh is None:
-            self._fh = self._open(sim)
+            self._fh = self._open(sim.walls.names)
         self._write(self._fh, _csv_line(history_row(sim)))
 
     def close(self) -> None:

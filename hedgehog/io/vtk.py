@@ -40,7 +40,9 @@ a truncated file and the ``.pvd`` lists only complete frames.
 from __future__ import annotations
 
 import os
+import re
 import xml.etree.ElementTree as ET
+from collections.abc import Callable
 from pathlib import Path
 from typing import TYPE_CHECKING
 from xml.sax.saxutils import quoteattr
@@ -56,6 +58,13 @@ if TYPE_CHECKING:
 
 CELL_POLYGON, CELL_SPIKE, CELL_WALL = 0, 1, 2
 COMPRESSIONS = (None, "zlib", "lzma")
+_FRAME_NAME = re.compile(r"frame_(\d+)\.vtu$")
+
+
+def frame_step(name: str) -> int | None:
+    """The step number of a frame file name (``frame_00000100.vtu`` -> 100); None for another name."""
+    m = _FRAME_NAME.search(name)
+    return int(m.group(1)) if m else None
 
 
 def frame_mesh(sim: Simulation) -> meshio.Mesh:
@@ -204,6 +213,21 @@ class VTKWriter:
         self.entries.append((t, rel))
         atomic_write_text(self.pvd_path, pvd_text(self.entries), fsync=self.fsync)
         return path
+
+    def keep_only(self, keep: Callable[[int], bool]) -> None:
+        """Drop the frames whose step ``keep`` rejects: from ``frames.pvd`` and from ``frames/``.
+
+        ``frames.pvd`` is rewritten first (atomically), so it never lists a deleted frame;
+        ``keep_only(lambda step: False)`` empties the folder of an earlier run's frames.
+        """
+        self.entries = [(t, f) for t, f in self.entries
+                        if (step := frame_step(f)) is None or keep(step)]
+        atomic_write_text(self.pvd_path, pvd_text(self.entries), fsync=self.fsync)
+        listed = {f for _, f in self.entries}
+        for f in self.frames_dir.glob("frame_*.vtu"):
+            step = frame_step(f.name)
+            if step is not None and not keep(step) and f.relative_to(self.out_dir).as_posix() not in listed:
+                f.unlink(missing_ok=True)
 
     def close(self) -> None:
         """Nothing is held open: every frame and the ``.pvd`` are complete after each write."""

@@ -1,0 +1,156 @@
+"""The run loop's own callbacks: progress bar, stop on a step limit or a signal, checkpoints at
+stage ends, in-memory snapshots of the last good state.
+
+Each is a :class:`~hedgehog.callbacks.Callback` (``period`` and ``__call__``) that
+:meth:`~hedgehog.simulation.Simulation.run` calls after the steps of its period.
+"""
+
+from __future__ import annotations
+
+import signal
+import threading
+from collections.abc import Callable
+from typing import TYPE_CHECKING, Any
+
+from hedgehog import measures, regime
+
+if TYPE_CHECKING:
+    from hedgehog.config import Config
+    from hedgehog.simulation import Simulation
+    from hedgehog.stages import StageController
+    from hedgehog.writers.checkpoint import Checkpoints
+
+
+def estimate_steps(sim: Simulation, cfg: Config, controller: StageController) -> int | None:
+    """Rough number of the step the run will end at (for the progress bar's ETA); None when unknown."""
+    k = max(controller.index, 0)
+    total = 0
+    dt = sim.dt
+    height = measures.punch_position(sim)
+    width = cfg.die.width
+    area = measures.total_area(sim)
+    for i, st in enumerate(controller.stages[k:], start=k):
+        done = sim.timestep - controller.records[-1].start_step if i == k and controller.records else 0
+        if st.kind == "compact":
+            if st.until_density is None:
+                return None
+            target = area / (st.until_density * width)
+            n = max(0.0, height - target) / (float(st.velocity) * dt)  # type: ignore[arg-type]
+            height = min(height, target)
+            total += int(min(n + done, st.max_steps) - done)
+        elif st.kind == "hold":
+            n = st.steps if st.steps is not None else float(st.duration) / dt  # type: ignore[arg-type]
+            total += max(0, int(n) - done)
+        else:
+            eps_y = regime.law_bounds(g.law for g in sim.groups)[2]
+            n = 2.0 * eps_y * height / (float(st.velocity) * dt) + st.settle_steps  # type: ignore[arg-type]
+            total += max(0, int(n) - done)
+    return sim.timestep + total
+
+
+class Progress:
+    """Updates a tqdm bar (steps, stage, relative density, punch force, ETA) every ``period`` steps."""
+
+    def __init__(self, sim: Simulation, cfg: Config, controller: StageController, enabled: bool) -> None:
+        from tqdm.auto import tqdm
+
+        self.period = cfg.output.progress_period
+        self.cfg = cfg
+        self.controller = controller
+        self.enabled = enabled
+        self._stage = -1
+        self.bar = tqdm(total=estimate_steps(sim, cfg, controller) if enabled else None, unit="step",
+                        disable=not enabled, dynamic_ncols=True, leave=True, desc="hedgehog")
+
+    def __call__(self, sim: Simulation) -> None:
+        if self.controller.index != self._stage:
+            self._stage = self.controller.index
+            self.bar.total = estimate_steps(sim, self.cfg, self.controller)
+        if self.bar.total is not None and sim.timestep > self.bar.total:
+            self.bar.total = sim.timestep
+        self.bar.update(sim.timestep - self.bar.n)
+        self.bar.set_postfix(stage=sim.metadata.get("stage", ""),
+                             rho=f"{measures.relative_density(sim):.3f}",
+                             F_punch=f"{measures.punch_force(sim):.3g}", refresh=False)
+
+    def close(self) -> None:
+        self.bar.close()
+
+
+class Interrupted(KeyboardInterrupt):
+    """The run stopped on SIGINT or SIGTERM after writing a checkpoint; ``signum`` is the signal."""
+
+    def __init__(self, signum: int) -> None:
+        self.signum = signum
+        super().__init__(f"signal {signum}")
+
+
+class StopFlag:
+    """Set by the signal handlers; checked after every step so that the stop happens between steps."""
+
+    def __init__(self) -> None:
+        self.signum: int | None = None
+
+    def handler(self, signum: int, frame: Any) -> None:
+        if self.signum is not None:
+            raise KeyboardInterrupt  # a second signal: stop at once
+        self.signum = signum
+
+    def install(self) -> dict[int, Any]:
+        """SIGINT and SIGTERM set the flag (main thread only); returns the previous handlers."""
+        if threading.current_thread() is not threading.main_thread():
+            return {}
+        return {sig: signal.signal(sig, self.handler) for sig in (signal.SIGINT, signal.SIGTERM)}
+
+    @staticmethod
+    def restore(old: dict[int, Any]) -> None:
+        """Put back the handlers :meth:`install` returned."""
+        for sig, h in old.items():
+            signal.signal(sig, h)
+
+
+class Stopper:
+    """Last callback of a step: stops at a step limit or on a signal, and marks the step as complete."""
+
+    period: int = 1
+
+    def __init__(self, stop_at: int | None, flag: StopFlag, last_complete: int) -> None:
+        self.stop_at = stop_at
+        self.flag = flag
+        self.last_complete = last_complete
+
+    def __call__(self, sim: Simulation) -> bool:
+        self.last_complete = sim.timestep
+        return self.flag.signum is not None or (self.stop_at is not None and sim.timestep >= self.stop_at)
+
+
+class StageEnds:
+    """Writes a checkpoint at the step a stage ends (after the stage controller has seen it)."""
+
+    period: int = 1
+
+    def __init__(self, controller: StageController, checkpoint: Checkpoints) -> None:
+        self.controller = controller
+        self.checkpoint = checkpoint
+        self._mark = self._stage_mark()
+
+    def _stage_mark(self) -> int:
+        return len(self.controller.records) + int(self.controller.finished)
+
+    def __call__(self, sim: Simulation) -> None:
+        mark = self._stage_mark()
+        if mark != self._mark:
+            self._mark = mark
+            self.checkpoint.write(sim)
+
+
+class Snapshots:
+    """An in-memory snapshot (``capture()``) now and every ``period`` steps: the last good state."""
+
+    def __init__(self, period: int, capture: Callable[[], Any]) -> None:
+        self.period = period
+        self.capture = capture
+        self.snapshot = capture()
+
+    def __call__(self, sim: Simulation) -> None:
+        self.snapshot = self.capture()
