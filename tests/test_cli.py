@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.metadata
 import json
 import shutil
 import subprocess
@@ -50,6 +51,12 @@ def test_run_writes_the_output_folder_and_prints_the_summary(tiny: Path, tmp_pat
     assert info["diagnostics"]["kappa"] == pytest.approx(0.5, rel=0.02)  # r: mean actual spike length
     assert info["diagnostics"]["Lambda"] == pytest.approx(2.0, rel=1e-9)
     assert info["provenance"]["spike_laws"][0]["name"] == "prandtl"
+    assert info["provenance"]["writers"]["vtk"]["class"] == "hedgehog.writers.vtk:VTKFrames"
+    (dist,) = dict.fromkeys(importlib.metadata.packages_distributions()["hedgehog"])
+    version = importlib.metadata.version(dist)
+    assert info["packages"]["hedgehog"] == [{"distribution": dist, "version": version}]
+    assert [d["distribution"] for d in info["packages"]["hedgehog_plugins"]] == \
+        list(dict.fromkeys(importlib.metadata.packages_distributions()["hedgehog_plugins"]))
     hist = read_history(out / "history.csv")
     steps = info["steps"]
     assert hist["step"][0] == 0 and hist["step"][-1] == steps, "initial and final states recorded"
@@ -110,7 +117,8 @@ def test_version_and_help_on_every_subcommand(capsys: pytest.CaptureFixture[str]
 def test_plugins_lists_builtin_implementations(capsys: pytest.CaptureFixture[str]) -> None:
     assert main(["plugins"]) == 0
     out = capsys.readouterr().out
-    for name in ("prandtl", "overdamped_euler", "nsquared", "none"):
+    for name in ("prandtl", "overdamped_euler", "nsquared", "none", "hedgehog.writers (4)", "vtk", "history",
+                 "checkpoint", "figures"):
         assert name in out
 
 

@@ -242,7 +242,8 @@ ERRORS: list[tuple[dict[str, Any], str, str]] = [
     ({"output__progress_period": 0}, "output.progress_period", ">= 1"),
     ({"output__dir": 3}, "output.dir", "must be a string"),
     ({"output__formats": "vtk"}, "output.formats", "list of strings"),
-    ({"output__formats": ["vtk", "png"]}, "output.formats[1]", "one of ['checkpoint', 'figures', 'history', 'vtk']"),
+    ({"output__formats": ["vtk", "png"]}, "output.formats[1]",
+     "one of ['checkpoint', 'figures', 'history', 'vtk']"),
     ({"output__formats": ["figures"]}, "output.formats", "add 'history'"),
     ({"output__colour": 1}, "output.colour", "unknown key"),
 ]

@@ -13,8 +13,8 @@ import pytest
 from hedgehog.cli import main
 from hedgehog.config import parse_config
 from hedgehog.guards import Guard, GuardError, dt_suggestion
-from hedgehog.regime import stable_dt
 from hedgehog.io import checkpoint as ckpt
+from hedgehog.regime import stable_dt
 from hedgehog.runner import build_simulation, run
 from tests.test_checkpoint import TINY
 

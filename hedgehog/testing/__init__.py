@@ -3,14 +3,15 @@
 A plugin's own test suite calls one check per implementation (docs/plugins.md)::
 
     from hedgehog.testing import (check_spike_law, check_broad_phase, check_integrator,
-                                  check_constraint)
+                                  check_constraint, check_writer)
 
     def test_my_law():
         check_spike_law(lambda: MyLaw(E=100.0, yield_stress=1.0))
 
 Submodules, one per interface: :mod:`hedgehog.testing.laws` (SpikeLaw),
 :mod:`hedgehog.testing.broadphase` (BroadPhase), :mod:`hedgehog.testing.integrators`
-(Integrator), :mod:`hedgehog.testing.constraints` (Constraint), and
+(Integrator), :mod:`hedgehog.testing.constraints` (Constraint), :mod:`hedgehog.testing.writers`
+(Writer), and
 :mod:`hedgehog.testing.strategies` (random star-shaped particles and dense
 configurations). Every public name of the submodules is available here; the
 submodules are imported on first use, so ``import hedgehog.testing`` is cheap.
@@ -23,7 +24,7 @@ from types import ModuleType
 from typing import Any
 
 #: Submodules whose public names this package re-exports, searched in this order.
-SUBMODULES: tuple[str, ...] = ("strategies", "integrators", "constraints", "laws", "broadphase")
+SUBMODULES: tuple[str, ...] = ("strategies", "integrators", "constraints", "laws", "broadphase", "writers")
 
 
 def _module(name: str) -> ModuleType | None:

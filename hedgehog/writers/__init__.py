@@ -7,7 +7,8 @@ parameters are its constructor's (a config gives them in ``[output.<name>]``); i
 no file before :meth:`~Writer.open`. The runner (:mod:`hedgehog.runner`) drives every
 writer the same way:
 
-1. ``open(sim, out_dir)`` binds the writer to the folder. Nothing is written or deleted yet.
+1. ``open(sim, out_dir)`` binds the writer to the folder (which exists). Nothing is written
+   or deleted yet.
 2. To continue a run from its checkpoint at step ``k``, ``resume(k)``: the writer trims
    what it wrote after step ``k``, so that the continued files have no gap and no
    duplicate (a line or frame the stopped run wrote at ``k`` out of its period goes too,
