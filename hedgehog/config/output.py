@@ -18,13 +18,12 @@ from hedgehog.config.reader import Table
 from hedgehog.config.resolve import check_params, instantiate
 from hedgehog.config.schema import OutputConfig
 from hedgehog.errors import ConfigError, PluginError
+from hedgehog.writers.vtk import COMPRESSIONS as VTK_COMPRESSIONS
 
 #: ``output.formats`` when the key is absent.
 DEFAULT_FORMATS = ("vtk", "history", "figures")
 #: Writers every run attaches, listed or not.
 ALWAYS = ("checkpoint",)
-#: ``output.vtk_compression``: raw binary frames (fast) or meshio's zlib / lzma (smaller).
-VTK_COMPRESSIONS = ("none", "zlib", "lzma")
 #: Shorthand key of ``[output]`` -> (writer, parameter) it sets.
 SHORTHANDS: dict[str, tuple[str, str]] = {
     "frame_period": ("vtk", "period"), "vtk_compression": ("vtk", "compression"),

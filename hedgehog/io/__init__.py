@@ -1,5 +1,7 @@
-"""Run output: ParaView frames (:mod:`.vtk`), ``history.csv`` (:mod:`.history`), ``run.json``
-(:mod:`.runinfo`), all written so that a kill leaves only complete files (:mod:`.atomic`).
+"""File formats of a run: ParaView frames (:mod:`.vtk`), ``history.csv`` (:mod:`.history`),
+checkpoints (:mod:`.checkpoint`), ``run.json`` (:mod:`.runinfo`), all written so that a kill
+leaves only complete files (:mod:`.atomic`). The writers of a run (:mod:`hedgehog.writers`)
+drive them.
 
 See ``docs/output.md`` for every file, column and unit.
 """
