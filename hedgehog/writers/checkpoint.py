@@ -32,7 +32,7 @@ def _zero_or_more(value: Any) -> int:
 
 @attrs.define
 class Checkpoints(Writer):
-    """A checkpoint every ``period`` steps (0: only when the runner asks, at stage ends and the end).
+    """A checkpoint every ``period`` steps (0: only the first, at the stage ends and the last).
 
     Writing twice at one step writes once: the runner also checkpoints at every stage end.
 

@@ -13,10 +13,10 @@ from typing import TYPE_CHECKING
 import attrs
 
 from hedgehog.errors import ValidationError
-from hedgehog.io.vtk import VTKWriter
 from hedgehog.writers import Writer, check_period, not_open
 
 if TYPE_CHECKING:
+    from hedgehog.io.vtk import VTKWriter
     from hedgehog.simulation import Simulation
 
 #: ``compression``: raw binary frames (fast) or meshio's zlib / lzma (smaller).
@@ -49,6 +49,8 @@ class VTKFrames(Writer):
         self._file = None
 
     def _writer(self, *, append: bool) -> VTKWriter:
+        from hedgehog.io.vtk import VTKWriter  # meshio: imported when frames are written, not to parse
+
         if self._out is None:
             raise not_open("output.vtk")
         return VTKWriter(self._out, self.period, append=append,
