@@ -29,7 +29,6 @@ check, the particle and the quantity.
 
 from __future__ import annotations
 
-import copy
 from collections.abc import Callable
 
 import attrs
@@ -40,6 +39,7 @@ from hypothesis import strategies as st
 from hedgehog.constraints import Constraint, NoConstraint
 from hedgehog.integrators import OverdampedEuler
 from hedgehog.simulation import Simulation
+from hedgehog.testing._factory import fresh
 from hedgehog.testing.strategies import Configuration, dense_configurations
 
 ConstraintFactory = Callable[[], Constraint]
@@ -54,12 +54,7 @@ _FIELDS: tuple[tuple[str, str, bool], ...] = (
 
 
 def _fresh(constraint: Constraint | ConstraintFactory) -> Constraint:
-    if isinstance(constraint, Constraint):
-        return copy.deepcopy(constraint)
-    made = constraint()
-    if not isinstance(made, Constraint):
-        raise AssertionError(f"the factory returned {made!r}, not a Constraint")
-    return made
+    return fresh(constraint, Constraint)
 
 
 def _settings(max_examples: int, shrink: bool) -> settings:

@@ -28,7 +28,6 @@ Failures raise :class:`AssertionError` naming the check and the file.
 
 from __future__ import annotations
 
-import copy
 import math
 import tempfile
 from collections.abc import Callable
@@ -40,6 +39,7 @@ from hedgehog.builder import SimulationBuilder
 from hedgehog.laws import Prandtl
 from hedgehog.particles import Particle
 from hedgehog.simulation import Simulation
+from hedgehog.testing._factory import fresh
 from hedgehog.walls import Die
 from hedgehog.writers import Writer
 
@@ -64,12 +64,7 @@ def kit_simulation() -> Simulation:
 
 
 def _fresh(writer: Writer | WriterFactory) -> Writer:
-    if isinstance(writer, Writer):
-        return copy.deepcopy(writer)
-    made = writer()
-    if not isinstance(made, Writer):
-        raise AssertionError(f"the factory returned {made!r}, not a hedgehog.writers.Writer")
-    return made
+    return fresh(writer, Writer)
 
 
 def _team(writer: Writer | WriterFactory) -> list[Writer]:
