@@ -5,7 +5,7 @@ scalar (time, step, plastic work), the walls (positions, velocities, forces), ea
 group's extra state, ``sim.elastic_energy``, ``sim.initial_area``, ``sim.metadata``, the
 integrator's parameters (a stage may change its background flow), the constraint's
 :meth:`~hedgehog.constraints.Constraint.get_state`, the stage controller's and the
-diagnostics monitor's state, the writers' periods and the validated config document. No
+diagnostics monitor's state, every writer's parameters and the validated config document. No
 random numbers are drawn after the placement (which the config's seed reproduces), so
 there is no generator state to keep.
 
