@@ -5,7 +5,7 @@ scalar (time, step, plastic work, elastic energy), each law group's state, the b
 (positions, velocities, forces, the background override a stage may set),
 ``sim.initial_area``, ``sim.metadata``, the integrator's parameters (for the record), the constraint's
 :meth:`~hedgehog.constraints.Constraint.get_state`, the stage controller's and the
-diagnostics monitor's state, the writers' periods and the validated config document. No
+diagnostics monitor's state, every writer's parameters and the validated config document. No
 random numbers are drawn after the placement (which the config's seed reproduces), so
 there is no generator state to keep.
 
