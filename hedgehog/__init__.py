@@ -4,6 +4,8 @@ A particle is a star of radial elasto-plastic spikes (the paper's "hedgehog");
 see ``docs/model.md`` and the contract ``MODEL.md`` it follows.
 """
 
+import importlib.metadata
+
 from hedgehog.broadphase import BroadPhase, NSquared
 from hedgehog.builder import SimulationBuilder
 from hedgehog.callbacks import Callback, Every
@@ -21,7 +23,13 @@ from hedgehog.particles import Particle
 from hedgehog.simulation import Simulation
 from hedgehog.walls import Die, Wall
 
-__version__ = "0.1.0"
+#: Name of the distribution that installs this package (the import name stays ``hedgehog``).
+DISTRIBUTION = "hedgehog-dem"
+
+try:
+    __version__: str = importlib.metadata.version(DISTRIBUTION)
+except importlib.metadata.PackageNotFoundError:  # imported from a source tree that was never installed
+    __version__ = "0+unknown"
 
 __all__ = [
     "BroadPhase",

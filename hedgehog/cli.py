@@ -20,9 +20,16 @@ EXIT_ERROR = 2
 
 
 def _version() -> str:
+    """``hedgehog-dem X (hedgehog-dem-plugins Y)``: the distributions behind the command."""
+    from importlib.metadata import PackageNotFoundError, version
+
     import hedgehog
 
-    return f"hedgehog {hedgehog.__version__}"
+    try:
+        plugins = f"hedgehog-dem-plugins {version('hedgehog-dem-plugins')}"
+    except PackageNotFoundError:
+        plugins = "hedgehog-dem-plugins not installed"
+    return f"{hedgehog.DISTRIBUTION} {hedgehog.__version__} ({plugins})"
 
 
 def _cmd_run(args: argparse.Namespace) -> int:

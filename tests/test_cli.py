@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import importlib.metadata
 import json
 import shutil
 import subprocess
@@ -98,7 +99,10 @@ def test_version_and_help_on_every_subcommand(capsys: pytest.CaptureFixture[str]
     with pytest.raises(SystemExit) as info:
         main(["--version"])
     assert info.value.code == 0
-    assert capsys.readouterr().out.strip() == f"hedgehog {hedgehog.__version__}"
+    plugins = importlib.metadata.version("hedgehog-dem-plugins")
+    expected = f"hedgehog-dem {hedgehog.__version__} (hedgehog-dem-plugins {plugins})"
+    assert capsys.readouterr().out.strip() == expected
+    assert hedgehog.__version__ == importlib.metadata.version("hedgehog-dem")
     for sub in ([], ["run"], ["check"], ["plot"], ["plugins"]):
         with pytest.raises(SystemExit) as info:
             main([*sub, "--help"])

@@ -42,7 +42,7 @@ def test_builtins_are_listed_with_distribution_and_parameters() -> None:
     groups = {i.group for i in infos}
     assert set(registry.GROUPS.values()) <= groups
     (prandtl,) = by_name(infos, "prandtl")
-    assert prandtl.ok and prandtl.distribution == "hedgehog" and prandtl.version
+    assert prandtl.ok and prandtl.distribution == "hedgehog-dem" and prandtl.version
     assert prandtl.class_path == "hedgehog.laws.prandtl:Prandtl"
     params = {p.name: p for p in prandtl.parameters}
     assert set(params) == {"E", "yield_stress"}
@@ -84,14 +84,14 @@ def test_table_lists_every_group_name_version_and_units() -> None:
     for group in registry.GROUPS.values():
         assert group in table
     line = next(ln for ln in table.splitlines() if ln.strip().startswith("prandtl "))
-    assert "hedgehog 0.1.0" in line and "hedgehog.laws.prandtl:Prandtl" in line
+    assert "hedgehog-dem 0.1.0" in line and "hedgehog.laws.prandtl:Prandtl" in line
     assert any(ln.split()[:3] == ["dt", "required", "s"] for ln in table.splitlines())
     assert plugin_info.format_plugin_table("integrator").startswith("hedgehog.integrators")
 
 
 def test_provenance_of_builtins_and_of_plain_classes(site: Path) -> None:
     p = plugin_info.provenance(Prandtl(E=1.0, yield_stress=1.0))
-    assert p == {"kind": "spike_law", "name": "prandtl", "distribution": "hedgehog", "version": "0.1.0",
+    assert p == {"kind": "spike_law", "name": "prandtl", "distribution": "hedgehog-dem", "version": "0.1.0",
                  "class": "hedgehog.laws.prandtl:Prandtl"}
     assert plugin_info.provenance(NSquared())["name"] == "nsquared"
     assert plugin_info.provenance(OverdampedEuler)["name"] == "overdamped_euler"
@@ -106,4 +106,4 @@ def test_provenance_of_an_unregistered_class_path() -> None:
     from hedgehog.walls import Die
 
     p = plugin_info.provenance(Die(1.0, 1.0))
-    assert p["name"] is None and p["class"] == "hedgehog.walls:Die" and p["distribution"] == "hedgehog"
+    assert p["name"] is None and p["class"] == "hedgehog.walls:Die" and p["distribution"] == "hedgehog-dem"

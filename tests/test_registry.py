@@ -93,7 +93,8 @@ def test_duplicate_name_across_two_distributions_names_both(site: Path) -> None:
 def test_duplicate_with_a_builtin_name_is_an_error(site: Path) -> None:
     make_dist(site, "fake-shadow", "0.1", {"hedgehog.spike_laws": {"prandtl": "fake_soft:SoftPrandtl"}},
               {"fake_soft": GOOD_LAW})
-    with pytest.raises(PluginError, match=r"hedgehog 0\.1\.0.*fake-shadow|fake-shadow.*hedgehog 0\.1\.0"):
+    both = r"hedgehog-dem 0\.1\.0.*fake-shadow|fake-shadow.*hedgehog-dem 0\.1\.0"
+    with pytest.raises(PluginError, match=both):
         registry.load_class("spike_law", "prandtl")
     assert registry.load_class("spike_law", "hedgehog.laws.prandtl:Prandtl") is Prandtl
 

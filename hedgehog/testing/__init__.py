@@ -14,6 +14,9 @@ Submodules, one per interface: :mod:`hedgehog.testing.laws` (SpikeLaw),
 :mod:`hedgehog.testing.strategies` (random star-shaped particles and dense
 configurations). Every public name of the submodules is available here; the
 submodules are imported on first use, so ``import hedgehog.testing`` is cheap.
+
+The kit needs hypothesis (and a plugin's suite runs it under pytest): both come with the
+extra ``hedgehog-dem[testing]``; without hypothesis, importing this package says so.
 """
 
 from __future__ import annotations
@@ -21,6 +24,17 @@ from __future__ import annotations
 import importlib
 from types import ModuleType
 from typing import Any
+
+#: The extra that installs the kit's own dependencies.
+EXTRA = "hedgehog-dem[testing]"
+
+try:
+    import hypothesis  # noqa: F401
+except ModuleNotFoundError as exc:
+    if exc.name != "hypothesis":
+        raise
+    raise ModuleNotFoundError("hedgehog.testing (the conformance kit) needs hypothesis, which is not "
+                              f"installed: pip install \"{EXTRA}\"", name="hypothesis") from exc
 
 #: Submodules whose public names this package re-exports, searched in this order.
 SUBMODULES: tuple[str, ...] = ("strategies", "integrators", "constraints", "laws", "broadphase")

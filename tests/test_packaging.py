@@ -1,0 +1,64 @@
+"""The distributions: names, version, dependencies of the core, and the kit's extra."""
+
+from __future__ import annotations
+
+import importlib.metadata
+import subprocess
+import sys
+
+import hedgehog
+
+CORE, PLUGINS = "hedgehog-dem", "hedgehog-dem-plugins"
+
+
+def _requirements(dist: str) -> tuple[set[str], dict[str, set[str]]]:
+    """(plain requirement names, {extra: names}) of an installed distribution."""
+    plain: set[str] = set()
+    extras: dict[str, set[str]] = {}
+    for req in importlib.metadata.requires(dist) or []:
+        name = req.split(";")[0].split("[")[0].split(">")[0].split("<")[0].split("=")[0].strip().lower()
+        if "extra ==" in req:
+            extra = req.split("extra ==")[1].strip().strip("\"'")
+            extras.setdefault(extra, set()).add(name)
+        else:
+            plain.add(name)
+    return plain, extras
+
+
+def test_the_version_comes_from_the_distribution_metadata() -> None:
+    assert hedgehog.DISTRIBUTION == CORE
+    assert hedgehog.__version__ == importlib.metadata.version(CORE)
+    assert importlib.metadata.version(PLUGINS) == hedgehog.__version__
+
+
+def test_the_core_depends_only_on_what_it_imports() -> None:
+    plain, extras = _requirements(CORE)
+    assert plain == {"numpy", "attrs", "meshio", "matplotlib", "tqdm", "numba"}
+    assert extras["testing"] == {"pytest", "hypothesis"}
+    assert {"mkdocs", "mkdocs-material", "mkdocstrings"} <= extras["docs"]
+    assert CORE in extras["dev"]  # dev pulls in testing and docs
+
+
+def test_the_plugins_depend_on_the_core_under_its_own_name() -> None:
+    plain, _ = _requirements(PLUGINS)
+    assert CORE in plain and "hedgehog" not in plain
+
+
+def test_the_kit_names_its_extra_when_hypothesis_is_missing() -> None:
+    code = "import sys; sys.modules['hypothesis'] = None; import hedgehog.testing"
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
+                          check=False)
+    assert proc.returncode == 1
+    last = proc.stderr.strip().splitlines()[-1]
+    assert last.startswith("ModuleNotFoundError: hedgehog.testing (the conformance kit) needs hypothesis")
+    assert 'pip install "hedgehog-dem[testing]"' in last
+
+
+def test_the_core_imports_without_the_kits_dependencies() -> None:
+    code = ("import sys; sys.modules['hypothesis'] = None; sys.modules['pytest'] = None; "
+            "import hedgehog, hedgehog.cli, hedgehog.runner, hedgehog.config, hedgehog_plugins.broadphase; "
+            "print(hedgehog.__version__)")
+    proc = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, timeout=120,
+                          check=False)
+    assert proc.returncode == 0, proc.stderr
+    assert proc.stdout.strip() == hedgehog.__version__
