@@ -12,10 +12,10 @@ import os
 from collections.abc import Callable
 from typing import Any
 
+import hedgehog_plugins
 import pytest
 
 import hedgehog
-import hedgehog_plugins
 from hedgehog import registry
 from hedgehog.testing import check_broad_phase, check_constraint, check_spike_law
 
