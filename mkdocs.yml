@@ -5,7 +5,6 @@ site_name: hedgehog
 site_description: Discrete-element simulation of powder compaction with deformable polygonal "hedgehog" particles
 docs_dir: docs
 site_dir: site
-strict: true
 
 theme:
   name: material

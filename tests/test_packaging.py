@@ -6,6 +6,8 @@ import importlib.metadata
 import subprocess
 import sys
 
+from packaging.requirements import Requirement
+
 import hedgehog
 
 CORE, PLUGINS = "hedgehog-dem", "hedgehog-dem-plugins"
@@ -15,13 +17,14 @@ def _requirements(dist: str) -> tuple[set[str], dict[str, set[str]]]:
     """(plain requirement names, {extra: names}) of an installed distribution."""
     plain: set[str] = set()
     extras: dict[str, set[str]] = {}
-    for req in importlib.metadata.requires(dist) or []:
-        name = req.split(";")[0].split("[")[0].split(">")[0].split("<")[0].split("=")[0].strip().lower()
-        if "extra ==" in req:
-            extra = req.split("extra ==")[1].strip().strip("\"'")
-            extras.setdefault(extra, set()).add(name)
-        else:
-            plain.add(name)
+    for text in importlib.metadata.requires(dist) or []:
+        req = Requirement(text)
+        names = [e for e in importlib.metadata.metadata(dist).get_all("Provides-Extra") or []
+                 if req.marker is not None and req.marker.evaluate({"extra": e})]
+        if req.marker is None:
+            plain.add(req.name)
+        for extra in names:
+            extras.setdefault(extra, set()).add(req.name)
     return plain, extras
 
 
