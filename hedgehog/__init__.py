@@ -1,8 +1,10 @@
 """hedgehog: discrete-element simulation of powder compaction with deformable polygonal particles.
 
 A particle is a star of radial elasto-plastic spikes (the paper's "hedgehog");
-see ``docs/model.md`` and the contract ``MODEL.md`` it follows.
+see ``docs/model.md``, the model's contract.
 """
+
+import importlib.metadata
 
 from hedgehog.boundary import Boundary
 from hedgehog.broadphase import BroadPhase, NSquared
@@ -25,7 +27,13 @@ from hedgehog.step import Adjustment, Evaluation, Increment
 from hedgehog.topology import Topology
 from hedgehog.walls import Die, Wall
 
-__version__ = "0.1.0"
+#: Name of the distribution that installs this package (the import name stays ``hedgehog``).
+DISTRIBUTION = "hedgehog-dem"
+
+try:
+    __version__: str = importlib.metadata.version(DISTRIBUTION)
+except importlib.metadata.PackageNotFoundError:  # imported from a source tree that was never installed
+    __version__ = "0+unknown"
 
 __all__ = [
     "Adjustment",
