@@ -67,13 +67,28 @@ def _inputs(sim: hh.Simulation) -> tuple:
 def _assert_same(c: Crossings, ref: Crossings) -> None:
     np.testing.assert_array_equal(c.partner, ref.partner)
     np.testing.assert_array_equal(c.wall, ref.wall)
+    np.testing.assert_array_equal(c.edge, ref.edge)
     np.testing.assert_allclose(c.distance, ref.distance, rtol=0.0, atol=1e-12)
     np.testing.assert_allclose(c.point, ref.point, rtol=0.0, atol=1e-12)
+
+
+def _assert_on_edge(g, cr: Crossings) -> None:
+    """Every particle crossing lies on its recorded edge ``T_e T_next(e)`` of the partner; walls have no edge."""
+    on = cr.partner >= 0
+    assert np.all(cr.edge[~on] == -1) and np.all(cr.edge[on] >= 0)
+    e = cr.edge[on]
+    assert np.all(g.owner[e] == cr.partner[on])
+    t1, t2 = g.tip[e], g.tip[g.next_spike[e]]
+    x = cr.point[on]
+    side = (t2 - t1)[:, 0] * (x - t1)[:, 1] - (t2 - t1)[:, 1] * (x - t1)[:, 0]
+    scale = np.linalg.norm(t2 - t1, axis=1) * (1.0 + np.linalg.norm(x, axis=1))
+    assert np.all(np.abs(side) <= 1e-9 * scale)
 
 
 def _check_all_modes(sim: hh.Simulation) -> tuple[Crossings, Crossings]:
     args = _inputs(sim)
     ref = binding_crossings(*args, sector=False)
+    _assert_on_edge(args[0], ref)
     ref_sector = binding_crossings(*args, sector=True)
     _assert_same(ref_sector, ref)
     full = compiled_crossings(*args, sector=False)

@@ -120,33 +120,16 @@ def _cross_eq3(s1x: float, s1y: float, rx: float, ry: float, e1x: float, e1y: fl
 
 @nb.njit(cache=True)
 def _narrow(center: np.ndarray, cos_rotation: np.ndarray, sin_rotation: np.ndarray, first: np.ndarray,
-            owner: np.ndarray,
-            angle: np.ndarray, direction: np.ndarray, probe: np.ndarray, tip: np.ndarray,
+            owner: np.ndarray, angle: np.ndarray, direction: np.ndarray, probe: np.ndarray, tip: np.ndarray,
             next_spike: np.ndarray, radius: np.ndarray, pairs: np.ndarray, wall_pairs: np.ndarray,
-            wall_p0: np.ndarray, wall_p1: np.ndarray, sector: bool, point: np.ndarray
-            ) -> tuple[np.ndarray, np.ndarray, np.ndarray, int]:
-    n_spikes = angle.shape[0]
-    dist = np.empty(n_spikes)
-    partner = np.empty(n_spikes, dtype=np.int64)
-    wall = np.empty(n_spikes, dtype=np.int64)
-    n_tests = _narrow_into(center, cos_rotation, sin_rotation, first, owner, angle, direction, probe, tip,
-                           next_spike, radius, pairs, wall_pairs, wall_p0, wall_p1, sector, point,
-                           dist, partner, wall)
-    return dist, partner, wall, n_tests
-
-
-@nb.njit(cache=True)
-def _narrow_into(center: np.ndarray, cos_rotation: np.ndarray, sin_rotation: np.ndarray, first: np.ndarray,
-                 owner: np.ndarray,
-                 angle: np.ndarray, direction: np.ndarray, probe: np.ndarray, tip: np.ndarray,
-                 next_spike: np.ndarray, radius: np.ndarray, pairs: np.ndarray, wall_pairs: np.ndarray,
-                 wall_p0: np.ndarray, wall_p1: np.ndarray, sector: bool, point: np.ndarray,
-                 dist: np.ndarray, partner: np.ndarray, wall: np.ndarray) -> int:
-    """:func:`_narrow` writing distances, partners and walls into the given arrays; returns the test count."""
+            wall_p0: np.ndarray, wall_p1: np.ndarray, sector: bool, point: np.ndarray, dist: np.ndarray,
+            partner: np.ndarray, wall: np.ndarray, edge: np.ndarray) -> int:
+    """The binding crossing of every spike into the given arrays (:class:`Crossings`); returns the test count."""
     n_spikes = angle.shape[0]
     dist[:] = np.inf
     partner[:] = -1
     wall[:] = -1
+    edge[:] = -1
     is_wall = np.zeros(n_spikes, dtype=np.int64)
     n_tests = 0
     for k in range(pairs.shape[0] * 2):
@@ -234,6 +217,7 @@ def _narrow_into(center: np.ndarray, cos_rotation: np.ndarray, sin_rotation: np.
                     dist[i] = d
                     partner[i] = b
                     wall[i] = -1
+                    edge[i] = e
                     is_wall[i] = 0
     for k in range(wall_pairs.shape[0]):
         p = wall_pairs[k, 0]
@@ -257,6 +241,7 @@ def _narrow_into(center: np.ndarray, cos_rotation: np.ndarray, sin_rotation: np.
                 dist[i] = d
                 partner[i] = -1
                 wall[i] = w
+                edge[i] = -1
                 is_wall[i] = 1
     for i in range(n_spikes):
         point[i, 0] = np.nan
@@ -292,12 +277,15 @@ def compiled_crossings(g: FrozenGeometry, pairs: np.ndarray, wall_pairs: np.ndar
     wall_pairs = _index_rows(wall_pairs)
     cr = g.cos_rotation if g.cos_rotation is not None else np.cos(g.rotation)
     sr = g.sin_rotation if g.sin_rotation is not None else np.sin(g.rotation)
-    point = buffer((len(g.angle), 2))
-    dist, partner, wall, n_tests = _narrow(
-        g.center, cr, sr, g.first, g.owner, g.angle, g.direction, g.probe_length, g.tip,
-        g.next_spike, g.radius, pairs, wall_pairs, _point_rows(wall_p0), _point_rows(wall_p1), bool(sector),
-        point)
-    return Crossings(distance=dist, partner=partner, wall=wall, point=point, n_tests=int(n_tests))
+    n = len(g.angle)
+    point = buffer((n, 2))
+    dist = np.empty(n)
+    ints = np.empty((3, n), dtype=np.int64)
+    n_tests = _narrow(g.center, cr, sr, g.first, g.owner, g.angle, g.direction, g.probe_length, g.tip,
+                      g.next_spike, g.radius, pairs, wall_pairs, _point_rows(wall_p0), _point_rows(wall_p1),
+                      bool(sector), point, dist, ints[0], ints[1], ints[2])
+    return Crossings(distance=dist, partner=ints[0], wall=ints[1], edge=ints[2], point=point,
+                     n_tests=int(n_tests))
 
 
 # -- frozen geometry (MODEL.md section 1) -----------------------------------------------------
@@ -568,15 +556,14 @@ def _detect_all_pairs(center: np.ndarray, cos_rotation: np.ndarray, sin_rotation
                       sin_angle: np.ndarray, ref_length: np.ndarray, plastic_strain: np.ndarray,
                       length: np.ndarray, next_spike: np.ndarray, wall_p0: np.ndarray,
                       wall_p1: np.ndarray, sector: bool, direction: np.ndarray, tip: np.ndarray,
-                      point: np.ndarray) -> tuple:
+                      point: np.ndarray, dist: np.ndarray, ints: np.ndarray) -> tuple:
     probe, radius = _geometry(center, first, cos_rotation, sin_rotation, cos_angle, sin_angle, ref_length,
                               plastic_strain, length, direction, tip)
     pairs = all_pairs(center, radius)
     walls = wall_pairs(center, radius, wall_p0, wall_p1)
-    dist, partner, wall, n_tests = _narrow(center, cos_rotation, sin_rotation, first, owner, angle,
-                                           direction, probe, tip, next_spike, radius, pairs, walls,
-                                           wall_p0, wall_p1, sector, point)
-    return probe, radius, pairs, walls, dist, partner, wall, n_tests
+    n_tests = _narrow(center, cos_rotation, sin_rotation, first, owner, angle, direction, probe, tip, next_spike,
+                      radius, pairs, walls, wall_p0, wall_p1, sector, point, dist, ints[0], ints[1], ints[2])
+    return probe, radius, pairs, walls, n_tests
 
 
 def detect_all_pairs(center: np.ndarray, rotation: np.ndarray, first: np.ndarray, owner: np.ndarray,
@@ -590,14 +577,18 @@ def detect_all_pairs(center: np.ndarray, rotation: np.ndarray, first: np.ndarray
     :func:`compiled_crossings` in turn; one call saves their per-call overhead at small N.
     """
     cr, sr = np.cos(rotation), np.sin(rotation)
-    direction, tip, point = (buffer((len(angle), 2)) for _ in range(3))
-    (probe, radius, pairs, walls, dist, partner, wall, n_tests) = _detect_all_pairs(
+    n = len(angle)
+    direction, tip, point = buffer((n, 2)), buffer((n, 2)), buffer((n, 2))
+    dist = np.empty(n)
+    ints = np.empty((3, n), dtype=np.int64)
+    probe, radius, pairs, walls, n_tests = _detect_all_pairs(
         center, cr, sr, first, owner, angle, angle_trig[0], angle_trig[1], ref_length, plastic_strain,
-        length, next_spike, _point_rows(wall_p0), _point_rows(wall_p1), bool(sector), direction, tip, point)
+        length, next_spike, _point_rows(wall_p0), _point_rows(wall_p1), bool(sector), direction, tip, point,
+        dist, ints)
     g = FrozenGeometry(center=center, rotation=rotation, first=first, owner=owner, angle=angle,
                        sector_key=sector_key, direction=direction, probe_length=probe, tip=tip,
                        next_spike=next_spike, radius=radius, cos_rotation=cr, sin_rotation=sr)
-    return g, pairs, walls, Crossings(distance=dist, partner=partner, wall=wall, point=point,
+    return g, pairs, walls, Crossings(distance=dist, partner=ints[0], wall=ints[1], edge=ints[2], point=point,
                                       n_tests=int(n_tests))
 
 

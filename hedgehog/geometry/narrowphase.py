@@ -37,6 +37,7 @@ class Crossings:
     distance: np.ndarray  #: (S,) d, distance from the spike's centre to the crossing (m)
     partner: np.ndarray   #: (S,) edge-owning particle, or -1
     wall: np.ndarray      #: (S,) wall, or -1
+    edge: np.ndarray      #: (S,) crossed edge of the partner (the spike index of its first vertex), or -1
     point: np.ndarray     #: (S, 2) crossing point X (m); NaN where none
     n_tests: int          #: spike-edge tests evaluated (for benchmarks)
 
@@ -132,6 +133,7 @@ def binding_crossings(g: FrozenGeometry, pairs: np.ndarray, wall_pairs: np.ndarr
     cand_theta = [theta_a[ok]]
     cand_partner = [eb[ok]]
     cand_wall = [np.full(int(ok.sum()), -1, dtype=np.int64)]
+    cand_edge = [edge[ok]]
 
     if len(wall_pairs):
         wall_pairs = np.asarray(wall_pairs, dtype=np.int64).reshape(-1, 2)
@@ -145,16 +147,19 @@ def binding_crossings(g: FrozenGeometry, pairs: np.ndarray, wall_pairs: np.ndarr
         cand_theta.append(wtheta[wok])
         cand_partner.append(np.full(int(wok.sum()), -1, dtype=np.int64))
         cand_wall.append(wid[wok])
+        cand_edge.append(np.full(int(wok.sum()), -1, dtype=np.int64))
 
     c_spike = np.concatenate(cand_spike)
     c_theta = np.concatenate(cand_theta)
     c_partner = np.concatenate(cand_partner)
     c_wall = np.concatenate(cand_wall)
+    c_edge = np.concatenate(cand_edge)
     c_dist = (1.0 - c_theta) * g.probe_length[c_spike]
 
     distance = np.full(n_spikes, np.inf)
     partner = np.full(n_spikes, -1, dtype=np.int64)
     wall = np.full(n_spikes, -1, dtype=np.int64)
+    edge_out = np.full(n_spikes, -1, dtype=np.int64)
     point = np.full((n_spikes, 2), np.nan)
     if len(c_spike):
         order = np.lexsort((c_dist, c_spike))
@@ -165,5 +170,6 @@ def binding_crossings(g: FrozenGeometry, pairs: np.ndarray, wall_pairs: np.ndarr
         distance[s] = c_dist[best]
         partner[s] = c_partner[best]
         wall[s] = c_wall[best]
+        edge_out[s] = c_edge[best]
         point[s] = g.center[g.owner[s]] + distance[s, None] * g.direction[s]
-    return Crossings(distance=distance, partner=partner, wall=wall, point=point, n_tests=n_tests)
+    return Crossings(distance=distance, partner=partner, wall=wall, edge=edge_out, point=point, n_tests=n_tests)
