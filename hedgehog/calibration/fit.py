@@ -1,0 +1,94 @@
+"""The fit: :func:`scipy.optimize.least_squares` with a Jacobian whose columns run in parallel on Dask.
+
+Why this optimiser: the misfit is a sum of squared residuals of a curve, the case a
+Gauss-Newton trust-region method (``trf``, bounded) is made for; it converges in a few
+iterations where a derivative-free or Bayesian optimiser needs tens to hundreds of candidates.
+Each iteration needs the residual at one point and its Jacobian by forward differences: the
+``p`` perturbed candidates (times the seeds) are independent runs, submitted as one batch of
+Dask tasks (:meth:`Objective.evaluate`), so ``p x seeds`` runs execute at once. Forward
+differences with a relative step ``diff_step`` (default 2 %, larger than the step-to-step
+roughness of a DEM curve) are taken towards the interior at a bound.
+
+Uncertainty (the spread over seeds): with ``J`` the Jacobian of the mean residual and
+``Sigma`` the sample covariance over the ``S`` seeds of the per-seed residuals at the fit,
+the linearised covariance of the fitted ``x`` is ``A (Sigma / S) A^T`` with ``A = pinv(J)``:
+how far the fit would move for another draw of ``S`` random packings. Reported is its square
+root per parameter (one standard deviation, in the parameter's unit); NaN with one seed.
+"""
+
+from __future__ import annotations
+
+import math
+from typing import Any
+
+import attrs
+import numpy as np
+
+from hedgehog.calibration.objective import BudgetExhausted, Evaluation, Objective
+
+
+@attrs.frozen
+class FitResult:
+    best: Evaluation
+    jacobian: np.ndarray          #: d(mean residual)/dx at ``best``
+    uncertainty: dict[str, float]  #: one standard deviation per parameter (its unit)
+    message: str
+    success: bool
+    iterations: int
+
+
+def _steps(x: np.ndarray, lower: np.ndarray, upper: np.ndarray, diff_step: float) -> np.ndarray:
+    h = diff_step * np.maximum(1.0, np.abs(x))
+    return np.where(x + h <= upper, h, -h)
+
+
+def jacobian(obj: Objective, x: np.ndarray, lower: np.ndarray, upper: np.ndarray, diff_step: float,
+             force: bool = False) -> np.ndarray:
+    """Forward-difference Jacobian of the mean residual at ``x``: the stencil runs as one Dask batch."""
+    h = _steps(x, lower, upper, diff_step)
+    points = [x, *(x + h[j] * np.eye(len(x))[j] for j in range(len(x)))]
+    evs = obj.evaluate(points, "jacobian", force=force)
+    return np.stack([(evs[j + 1].residual - evs[0].residual) / h[j] for j in range(len(x))], axis=1)
+
+
+def uncertainty(obj: Objective, best: Evaluation, jac: np.ndarray) -> dict[str, float]:
+    """One standard deviation of each fitted parameter from the seed-to-seed spread (module docstring)."""
+    s = best.per_seed.shape[0]
+    keys = [p.key for p in obj.spec.parameters]
+    if s < 2:
+        return {k: math.nan for k in keys}
+    sigma = np.cov(best.per_seed, rowvar=False) / s
+    a = np.linalg.pinv(jac)
+    cov = a @ sigma @ a.T
+    scales = np.array([p.scale for p in obj.spec.parameters])
+    std = np.sqrt(np.clip(np.diag(cov), 0.0, None)) * scales
+    return dict(zip(keys, (float(v) for v in std), strict=True))
+
+
+def fit(obj: Objective) -> FitResult:
+    """Minimise the misfit from the initial values within the bounds; then the uncertainty."""
+    from scipy.optimize import least_squares
+
+    spec = obj.spec
+    opt = spec.optimiser
+    x0 = np.array([p.initial / p.scale for p in spec.parameters])
+    lower = np.array([p.lower / p.scale for p in spec.parameters])
+    upper = np.array([p.upper / p.scale for p in spec.parameters])
+    iterations = 0
+
+    def jac(x: np.ndarray) -> np.ndarray:
+        nonlocal iterations
+        iterations += 1
+        return jacobian(obj, x, lower, upper, opt.diff_step)
+
+    message, success = "", False
+    try:
+        res: Any = least_squares(obj.residual, x0, jac=jac, bounds=(lower, upper), method=opt.method,
+                                 xtol=opt.xtol, ftol=opt.ftol, gtol=1e-10, x_scale=1.0)
+        message, success = str(res.message), bool(res.success)
+    except BudgetExhausted as exc:
+        message = str(exc)
+    best = min(obj.cache.values(), key=lambda e: e.cost)
+    jac_best = jacobian(obj, best.x, lower, upper, opt.diff_step, force=True)
+    return FitResult(best=best, jacobian=jac_best, uncertainty=uncertainty(obj, best, jac_best),
+                     message=message, success=success, iterations=iterations)
