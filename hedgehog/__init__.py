@@ -23,6 +23,19 @@ from hedgehog.walls import Die, Wall
 
 __version__ = "0.1.0"
 
+
+def __getattr__(name: str) -> object:
+    """``hedgehog.sweep`` and ``hedgehog.calibrate``, imported on first use (they need the 'sweep' extra)."""
+    if name == "sweep":
+        from hedgehog.sweeps import sweep
+
+        return sweep
+    if name == "calibrate":
+        from hedgehog.calibration import calibrate
+
+        return calibrate
+    raise AttributeError(f"module 'hedgehog' has no attribute {name!r}")
+
 __all__ = [
     "BroadPhase",
     "Callback",
@@ -45,4 +58,6 @@ __all__ = [
     "ValidationError",
     "Wall",
     "__version__",
+    "calibrate",
+    "sweep",
 ]

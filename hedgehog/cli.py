@@ -143,6 +143,12 @@ def build_parser() -> argparse.ArgumentParser:
                        description="List every installed implementation with its distribution, version "
                                    "and parameters.")
     p.set_defaults(func=_cmd_plugins)
+
+    from hedgehog.calibration.cli import register as register_calibrate
+    from hedgehog.sweeps.cli import register as register_sweep
+
+    register_sweep(sub)
+    register_calibrate(sub)
     return parser
 
 

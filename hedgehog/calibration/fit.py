@@ -3,11 +3,14 @@
 Why this optimiser: the misfit is a sum of squared residuals of a curve, the case a
 Gauss-Newton trust-region method (``trf``, bounded) is made for; it converges in a few
 iterations where a derivative-free or Bayesian optimiser needs tens to hundreds of candidates.
-Each iteration needs the residual at one point and its Jacobian by forward differences: the
-``p`` perturbed candidates (times the seeds) are independent runs, submitted as one batch of
-Dask tasks (:meth:`Objective.evaluate`), so ``p x seeds`` runs execute at once. Forward
-differences with a relative step ``diff_step`` (default 2 %, larger than the step-to-step
-roughness of a DEM curve) are taken towards the interior at a bound.
+Each iteration needs the residual at one point and its Jacobian by finite differences: the
+perturbed candidates (times the seeds) are independent runs, submitted as one batch of Dask
+tasks (:meth:`Objective.evaluate`), so all of them execute at once. Central differences
+(default; ``2p`` candidates) cost no more wall time than forward ones (``p``) once there are
+``2p x seeds`` workers, and their second-order accuracy makes Gauss-Newton converge in a few
+iterations where forward differences crawl along a valley of correlated parameters. The
+relative step ``diff_step`` (default 2 %) is larger than the roughness of a DEM curve under
+small parameter changes; at a bound the difference is one-sided.
 
 Uncertainty (the spread over seeds): with ``J`` the Jacobian of the mean residual and
 ``Sigma`` the sample covariance over the ``S`` seeds of the per-seed residuals at the fit,
@@ -38,17 +41,35 @@ class FitResult:
 
 
 def _steps(x: np.ndarray, lower: np.ndarray, upper: np.ndarray, diff_step: float) -> np.ndarray:
+    """Forward steps, turned backward where the forward point would leave the bounds."""
     h = diff_step * np.maximum(1.0, np.abs(x))
     return np.where(x + h <= upper, h, -h)
 
 
 def jacobian(obj: Objective, x: np.ndarray, lower: np.ndarray, upper: np.ndarray, diff_step: float,
-             force: bool = False) -> np.ndarray:
-    """Forward-difference Jacobian of the mean residual at ``x``: the stencil runs as one Dask batch."""
-    h = _steps(x, lower, upper, diff_step)
-    points = [x, *(x + h[j] * np.eye(len(x))[j] for j in range(len(x)))]
-    evs = obj.evaluate(points, "jacobian", force=force)
-    return np.stack([(evs[j + 1].residual - evs[0].residual) / h[j] for j in range(len(x))], axis=1)
+             difference: str = "central", force: bool = False) -> np.ndarray:
+    """Finite-difference Jacobian of the mean residual at ``x``; the whole stencil runs as one Dask batch.
+
+    ``central``: ``(r(x + h e_j) - r(x - h e_j)) / 2h`` (one-sided where a bound is in the way),
+    second-order accurate, 2p candidates; ``forward``: ``(r(x + h e_j) - r(x)) / h``, p candidates.
+    """
+    n = len(x)
+    eye = np.eye(n)
+    h = diff_step * np.maximum(1.0, np.abs(x))
+    if difference == "forward":
+        h = _steps(x, lower, upper, diff_step)
+        plus, minus = [x + h[j] * eye[j] for j in range(n)], [x] * n
+    else:
+        up = np.minimum(x + h, upper)
+        down = np.maximum(x - h, lower)
+        plus, minus = [np.where(eye[j] > 0, up, x) for j in range(n)], [np.where(eye[j] > 0, down, x)
+                                                                        for j in range(n)]
+    evs = obj.evaluate([x, *plus, *minus], "jacobian", force=force)
+    cols = []
+    for j in range(n):
+        step = plus[j][j] - minus[j][j]
+        cols.append((evs[1 + j].residual - evs[1 + n + j].residual) / step)
+    return np.stack(cols, axis=1)
 
 
 def uncertainty(obj: Objective, best: Evaluation, jac: np.ndarray) -> dict[str, float]:
@@ -79,7 +100,7 @@ def fit(obj: Objective) -> FitResult:
     def jac(x: np.ndarray) -> np.ndarray:
         nonlocal iterations
         iterations += 1
-        return jacobian(obj, x, lower, upper, opt.diff_step)
+        return jacobian(obj, x, lower, upper, opt.diff_step, opt.difference)
 
     message, success = "", False
     try:
@@ -89,6 +110,6 @@ def fit(obj: Objective) -> FitResult:
     except BudgetExhausted as exc:
         message = str(exc)
     best = min(obj.cache.values(), key=lambda e: e.cost)
-    jac_best = jacobian(obj, best.x, lower, upper, opt.diff_step, force=True)
+    jac_best = jacobian(obj, best.x, lower, upper, opt.diff_step, opt.difference, force=True)
     return FitResult(best=best, jacobian=jac_best, uncertainty=uncertainty(obj, best, jac_best),
                      message=message, success=success, iterations=iterations)

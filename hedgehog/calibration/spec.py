@@ -21,6 +21,7 @@
 
     [optimiser]                          # scipy.optimize.least_squares
     method = "trf"                       # "trf" or "dogbox" (both honour the bounds)
+    difference = "central"               # finite differences of the Jacobian: "central" or "forward"
     diff_step = 0.02                     # finite-difference step, relative to max(1, |x|) of x = p / scale
     xtol = 1e-4
     ftol = 1e-6
@@ -42,6 +43,7 @@ from hedgehog.sweeps.spec import check_keys, load_base, make_run, read_toml
 
 TOP_KEYS = ("description", "base", "out", "seeds", "seed_key", "parameters", "target", "optimiser")
 METHODS = ("trf", "dogbox")
+DIFFERENCES = ("central", "forward")
 
 
 def _num(key: str, value: Any, *, gt: float | None = None, ge: float | None = None) -> float:
@@ -83,6 +85,7 @@ class TargetSpec:
 @attrs.frozen
 class OptimiserSpec:
     method: str = "trf"
+    difference: str = "central"
     diff_step: float = 0.02
     xtol: float = 1e-4
     ftol: float = 1e-6
@@ -181,16 +184,19 @@ def _target(data: Any, here: Path | None, keys: set[str]) -> TargetSpec:
 def _optimiser(data: Any) -> OptimiserSpec:
     if not isinstance(data, dict):
         raise ConfigError("optimiser", "must be a table")
-    check_keys(data, ("method", "diff_step", "xtol", "ftol", "max_evaluations"), "optimiser.")
+    check_keys(data, ("method", "difference", "diff_step", "xtol", "ftol", "max_evaluations"), "optimiser.")
     d = OptimiserSpec()
     method = data.get("method", d.method)
     if method not in METHODS:
         raise ConfigError("optimiser.method", f"must be one of {list(METHODS)}, got {method!r}")
+    difference = data.get("difference", d.difference)
+    if difference not in DIFFERENCES:
+        raise ConfigError("optimiser.difference", f"must be one of {list(DIFFERENCES)}, got {difference!r}")
     n = data.get("max_evaluations", d.max_evaluations)
     if isinstance(n, bool) or not isinstance(n, int) or n < 2:
         raise ConfigError("optimiser.max_evaluations", f"must be an integer >= 2, got {n!r}")
     step = _num("optimiser.diff_step", data.get("diff_step", d.diff_step), gt=0.0)
-    return OptimiserSpec(method=method, diff_step=step,
+    return OptimiserSpec(method=method, difference=difference, diff_step=step,
                          xtol=_num("optimiser.xtol", data.get("xtol", d.xtol), gt=0.0),
                          ftol=_num("optimiser.ftol", data.get("ftol", d.ftol), gt=0.0), max_evaluations=n)
 

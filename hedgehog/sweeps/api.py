@@ -106,6 +106,9 @@ def sweep(spec: str | Path | Mapping[str, Any] | SweepSpec, *, out: str | Path |
         status = "interrupted"
         raise
     finally:
+        for r in todo:  # a run that finished on its worker, whose result never reached this client
+            if rows[r.index]["status"] == "pending" and is_done(r.run_dir, r.fingerprint):
+                rows[r.index] = {**reused_row(r, s.heckel_min_fraction), "reused": False}
         df = table.frame(rows.values(), s.axes)
         table.write(df, out_dir)
         from hedgehog.sweeps.figure import plot_curves
@@ -134,8 +137,8 @@ def summary(df: Any, out_dir: Path, figure: Path | None, info: Mapping[str, Any]
     reused = int(df["reused"].fillna(False).astype(bool).sum())
     failed = int((df["status"] == "failed").sum())
     lines = [f"hedgehog sweep: {n} runs: {finished} finished ({reused} reused from an earlier sweep), "
-             f"{failed} failed, {n - finished - failed} other; {info.get('wall_clock', 0.0):.1f} s on "
-             f"{info.get('workers', 0)} workers"]
+             f"{failed} failed, {n - finished - failed} other; {info.get('wall_clock', 0.0):.1f} s"
+             + (f" on {info['workers']} workers" if "workers" in info else " (nothing left to run)")]
     for _, row in df[df["status"] == "failed"].iterrows():
         lines.append(f"  run {row['run']} failed: {row['error']}")
     lines.append(f"table: {out_dir / 'results.parquet'}, {out_dir / 'results.csv'}")

@@ -22,7 +22,7 @@ from hedgehog.sweeps.task import RunSpec, execute, failed_row
 #: Extra attempts of a task that raised something other than a HedgehogError.
 DEFAULT_RETRIES = 1
 #: Seconds to wait for a scheduler given by address.
-CONNECT_TIMEOUT = 30
+CONNECT_TIMEOUT = 15
 
 
 class SchedulerError(HedgehogError):
