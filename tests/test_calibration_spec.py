@@ -83,3 +83,62 @@ def test_uncertainty_of_a_linear_model_is_the_seed_spread_of_the_optimum(seed: i
     got = uncertainty(obj, SimpleNamespace(per_seed=per_seed), jac)  # type: ignore[arg-type]
     want = np.sqrt(np.var(offsets, axis=0, ddof=1) / n_seeds) * [2.0, 50.0]
     np.testing.assert_allclose([got["a.x"], got["a.y"]], want, rtol=1e-9)
+
+
+class _Analytic:
+    """An Objective stand-in with a closed-form residual that is rough away from its zero at ``truth``."""
+
+    def __init__(self, truth: np.ndarray, steps: tuple[float, ...], budget: int = 200) -> None:
+        from hedgehog.calibration.spec import OptimiserSpec
+
+        self.truth = truth
+        self.jac = np.array([[1.0, 0.3], [0.2, 1.0], [0.5, -0.4], [1.0, 1.0]])
+        params = [Parameter("a.x", 3.5, 0.5, 20.0), Parameter("a.y", 90.0, 0.0, 600.0)]
+        self.spec = SimpleNamespace(parameters=params,
+                                    optimiser=OptimiserSpec(diff_steps=steps, max_evaluations=budget))
+        self.cache: dict = {}
+        self.budget = budget
+
+    def _eval(self, x: np.ndarray) -> object:
+        from hedgehog.calibration.objective import Evaluation
+
+        d = x - self.truth
+        dist = float(np.linalg.norm(d))
+        base = self.jac @ d + 0.3 * dist * np.sin(dist / 0.01) * np.array([1.0, -1.0, 0.5, 0.2])
+        per_seed = np.stack([base + 0.01 * np.arange(4), base - 0.01 * np.arange(4)])
+        return Evaluation(index=len(self.cache), x=np.array(x), params={}, model=per_seed, residual=base,
+                          per_seed=per_seed, rows=[])
+
+    def evaluate(self, xs: list[np.ndarray], purpose: str, *, force: bool = False) -> list[object]:
+        from hedgehog.calibration.objective import BudgetExhausted
+
+        new = [x for x in xs if tuple(x) not in self.cache]
+        if new and not force and len(self.cache) + len(new) > self.budget:
+            raise BudgetExhausted("budget")
+        for x in new:
+            self.cache[tuple(x)] = self._eval(x)
+        return [self.cache[tuple(x)] for x in xs]
+
+    def residual(self, x: np.ndarray) -> np.ndarray:
+        return self.evaluate([x], "point")[0].residual
+
+
+def test_staged_fit_reaches_the_zero_of_a_rough_misfit() -> None:
+    from hedgehog.calibration.fit import fit
+
+    truth = np.array([5.0 / 3.5, 150.0 / 90.0])
+    obj = _Analytic(truth, (0.2, 0.05))
+    result = fit(obj)  # type: ignore[arg-type]
+    np.testing.assert_allclose(result.best.x, truth, rtol=1e-4)
+    assert len(obj.cache) <= obj.budget + 5 * 3  # the final stencils may exceed the budget
+    assert result.uncertainty["a.x"] > 0
+
+
+def test_fit_stops_at_the_budget_with_the_best_candidate() -> None:
+    from hedgehog.calibration.fit import fit
+
+    obj = _Analytic(np.array([5.0 / 3.5, 150.0 / 90.0]), (0.2, 0.05), budget=8)
+    result = fit(obj)  # type: ignore[arg-type]
+    assert "max_evaluations" not in result.message or not result.success
+    assert result.best.cost == min(e.cost for e in obj.cache.values())
+    assert len(obj.cache) <= 8 + 5 * 3

@@ -147,7 +147,7 @@ def test_killing_the_worker_mid_sweep_keeps_finished_runs_and_a_rerun_completes(
             assert 2 <= len(before) < 8
             time.sleep(1.0)  # no worker: nothing more can finish
             assert _finished(out) == before
-            proc.send_signal(signal.SIGINT)  # the user gives up on the stalled sweep
+            proc.send_signal(signal.SIGTERM)  # a batch system (or the user) stops the stalled sweep
             _, err = proc.communicate(timeout=60)
         finally:
             if proc.poll() is None:
@@ -180,7 +180,7 @@ def test_synthetic_calibration_recovers_both_parameters(tmp_path: Path) -> None:
                           "material.isotropic_modulus": {"initial": 120.0, "min": 0.0, "max": 600.0}},
            "target": {"synthetic": true, "densities": {"start": 0.6, "stop": 0.74, "num": 8},
                       "lateral": True},
-           "optimiser": {"difference": "forward", "xtol": 3e-3, "max_evaluations": 30}}
+           "optimiser": {"difference": "forward", "diff_step": 0.02, "xtol": 3e-3, "max_evaluations": 30}}
     df = hedgehog.calibrate(doc, workers=2, progress=False)
     info = json.loads((tmp_path / "cal" / "calibration.json").read_text())
     for key, value in true.items():

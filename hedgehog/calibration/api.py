@@ -12,7 +12,6 @@ Output folder (``out``)::
 from __future__ import annotations
 
 import datetime as _dt
-import io
 import math
 import time
 from collections.abc import Callable, Mapping
@@ -23,7 +22,6 @@ from hedgehog.analysis import HECKEL_MIN_FRACTION, read_curve
 from hedgehog.calibration import target as tg
 from hedgehog.calibration.spec import CalibrationSpec, load_calibration, parse_calibration
 from hedgehog.errors import ConfigError
-from hedgehog.io.atomic import atomic_write_text
 from hedgehog.io.runinfo import write_run_json
 from hedgehog.sweeps.execute import dask_client, n_workers, run_specs
 from hedgehog.sweeps.record import is_done
@@ -89,7 +87,7 @@ def calibrate(spec: str | Path | Mapping[str, Any] | CalibrationSpec, *, out: st
         try:
             result = fit(obj)
         finally:
-            _write_history(obj, out_dir)
+            obj.write_history()
     wall = time.perf_counter() - clock
     best = result.best
     params = {}
@@ -104,7 +102,7 @@ def calibrate(spec: str | Path | Mapping[str, Any] | CalibrationSpec, *, out: st
         "cost": best.cost, "rms_residual": math.sqrt(2.0 * best.cost / len(best.residual)),
         "best_candidate": best.index, "lateral": obj.lateral, "target": str(out_dir / "target.csv"),
         "optimiser": {"library": "scipy.optimize.least_squares", "method": s.optimiser.method,
-                      "difference": s.optimiser.difference, "diff_step": s.optimiser.diff_step,
+                      "difference": s.optimiser.difference, "diff_step": list(s.optimiser.diff_steps),
                       "xtol": s.optimiser.xtol, "ftol": s.optimiser.ftol,
                       "max_evaluations": s.optimiser.max_evaluations, "iterations": result.iterations,
                       "message": result.message, "success": result.success},
@@ -121,14 +119,6 @@ def calibrate(spec: str | Path | Mapping[str, Any] | CalibrationSpec, *, out: st
     if echo is not None:
         echo(summary(info, out_dir))
     return df
-
-
-def _write_history(obj: Any, out_dir: Path) -> None:
-    import pandas as pd
-
-    buf = io.StringIO()
-    pd.DataFrame(obj.history).to_csv(buf, index=False)
-    atomic_write_text(out_dir / "fit_history.csv", buf.getvalue())
 
 
 def summary(info: Mapping[str, Any], out_dir: Path) -> str:

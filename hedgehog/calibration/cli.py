@@ -5,14 +5,15 @@ from __future__ import annotations
 import argparse
 from typing import Any
 
-from hedgehog.sweeps.cli import add_cluster_args
+from hedgehog.sweeps.cli import add_cluster_args, sigterm_as_interrupt
 
 
 def _cmd_calibrate(args: argparse.Namespace) -> int:
     from hedgehog.calibration.api import calibrate
 
-    calibrate(args.calibration, out=args.out, scheduler=args.scheduler, workers=args.workers,
-              progress=not args.no_progress, echo=print)
+    with sigterm_as_interrupt():
+        calibrate(args.calibration, out=args.out, scheduler=args.scheduler, workers=args.workers,
+                  progress=not args.no_progress, echo=print)
     return 0
 
 

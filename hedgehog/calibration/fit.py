@@ -6,11 +6,17 @@ iterations where a derivative-free or Bayesian optimiser needs tens to hundreds 
 Each iteration needs the residual at one point and its Jacobian by finite differences: the
 perturbed candidates (times the seeds) are independent runs, submitted as one batch of Dask
 tasks (:meth:`Objective.evaluate`), so all of them execute at once. Central differences
-(default; ``2p`` candidates) cost no more wall time than forward ones (``p``) once there are
-``2p x seeds`` workers, and their second-order accuracy makes Gauss-Newton converge in a few
-iterations where forward differences crawl along a valley of correlated parameters. The
-relative step ``diff_step`` (default 2 %) is larger than the roughness of a DEM curve under
-small parameter changes; at a bound the difference is one-sided.
+(default; ``2p`` candidates, second-order accurate) cost no more wall time than forward ones
+(``p`` candidates) once there are ``2p x seeds`` workers; forward differences halve the runs
+on a small machine.
+
+A DEM misfit is rough away from its minimum: a changed parameter moves the particles'
+rearrangements, so a small finite-difference step can see a local wiggle instead of the
+trend (measured in docs/sweeps.md). The fit therefore runs in stages of decreasing relative
+step ``diff_step`` (default 20 % then 5 %), each a ``least_squares`` run from the best
+candidate so far: implicit filtering (C. T. Kelley, *Implicit Filtering*, SIAM 2011), the large
+step smoothing over the roughness, the small one refining the minimum. At a bound the
+difference is one-sided.
 
 Uncertainty (the spread over seeds): with ``J`` the Jacobian of the mean residual and
 ``Sigma`` the sample covariance over the ``S`` seeds of the per-seed residuals at the fit,
@@ -28,6 +34,9 @@ import attrs
 import numpy as np
 
 from hedgehog.calibration.objective import BudgetExhausted, Evaluation, Objective
+
+#: Jacobians at most evaluated after the optimiser stopped (each at the best candidate so far).
+FINAL_STENCILS = 3
 
 
 @attrs.frozen
@@ -87,29 +96,45 @@ def uncertainty(obj: Objective, best: Evaluation, jac: np.ndarray) -> dict[str, 
 
 
 def fit(obj: Objective) -> FitResult:
-    """Minimise the misfit from the initial values within the bounds; then the uncertainty."""
+    """Minimise the misfit from the initial values within the bounds, one stage per step size; then the
+    uncertainty.
+
+    Each stage is a :func:`scipy.optimize.least_squares` run with the finite-difference step of
+    that stage, started from the best candidate so far (implicit filtering: a large step sees the
+    trend of a rough objective, the following smaller ones refine the minimum).
+    """
     from scipy.optimize import least_squares
 
     spec = obj.spec
     opt = spec.optimiser
-    x0 = np.array([p.initial / p.scale for p in spec.parameters])
+    x = np.array([p.initial / p.scale for p in spec.parameters])
     lower = np.array([p.lower / p.scale for p in spec.parameters])
     upper = np.array([p.upper / p.scale for p in spec.parameters])
     iterations = 0
-
-    def jac(x: np.ndarray) -> np.ndarray:
-        nonlocal iterations
-        iterations += 1
-        return jacobian(obj, x, lower, upper, opt.diff_step, opt.difference)
-
     message, success = "", False
-    try:
-        res: Any = least_squares(obj.residual, x0, jac=jac, bounds=(lower, upper), method=opt.method,
-                                 xtol=opt.xtol, ftol=opt.ftol, gtol=1e-10, x_scale=1.0)
-        message, success = str(res.message), bool(res.success)
-    except BudgetExhausted as exc:
-        message = str(exc)
+    for stage, step in enumerate(opt.diff_steps):
+        last = stage == len(opt.diff_steps) - 1
+
+        def jac(x: np.ndarray, step: float = step) -> np.ndarray:
+            nonlocal iterations
+            iterations += 1
+            return jacobian(obj, x, lower, upper, step, opt.difference)
+
+        try:
+            res: Any = least_squares(obj.residual, x, jac=jac, bounds=(lower, upper), method=opt.method,
+                                     xtol=opt.xtol if last else max(opt.xtol, 0.5 * step), ftol=opt.ftol,
+                                     gtol=1e-10, x_scale=1.0)
+            message, success = str(res.message), bool(res.success)
+        except BudgetExhausted as exc:
+            message, success = str(exc), False
+            break
+        x = min(obj.cache.values(), key=lambda e: e.cost).x
     best = min(obj.cache.values(), key=lambda e: e.cost)
-    jac_best = jacobian(obj, best.x, lower, upper, opt.diff_step, opt.difference, force=True)
+    for _ in range(FINAL_STENCILS):  # the Jacobian at the best candidate; its stencil may find a better one
+        jac_best = jacobian(obj, best.x, lower, upper, opt.diff_steps[-1], opt.difference, force=True)
+        better = min(obj.cache.values(), key=lambda e: e.cost)
+        if better is best:
+            break
+        best = better
     return FitResult(best=best, jacobian=jac_best, uncertainty=uncertainty(obj, best, jac_best),
                      message=message, success=success, iterations=iterations)

@@ -11,6 +11,7 @@ execute concurrently. Evaluations are cached by ``x``; each is a line of the fit
 
 from __future__ import annotations
 
+import io
 import math
 import time
 from collections.abc import Sequence
@@ -24,6 +25,7 @@ from hedgehog.analysis import HECKEL_MIN_FRACTION, read_curve
 from hedgehog.calibration.spec import CalibrationSpec
 from hedgehog.calibration.target import Target, model_vector
 from hedgehog.errors import HedgehogError
+from hedgehog.io.atomic import atomic_write_text
 from hedgehog.sweeps.execute import run_specs
 from hedgehog.sweeps.record import is_done
 from hedgehog.sweeps.spec import make_run
@@ -111,7 +113,17 @@ class Objective:
             self.history.append({"candidate": k, "purpose": purpose, **ev.params, "cost": ev.cost,
                                  "rms": math.sqrt(2.0 * ev.cost / len(ev.residual)),
                                  "failed_runs": ev.failed, "elapsed": time.perf_counter() - self.clock})
+        if new:
+            self.write_history()
         return [self.cache[tuple(x)] for x in xs]
+
+    def write_history(self) -> None:
+        """``fit_history.csv`` in the output folder, rewritten atomically after every batch."""
+        import pandas as pd
+
+        buf = io.StringIO()
+        pd.DataFrame(self.history).to_csv(buf, index=False)
+        atomic_write_text(self.out_dir / "fit_history.csv", buf.getvalue())
 
     def _evaluation(self, k: int, x: np.ndarray, rows: list[dict[str, Any]]) -> Evaluation:
         model = []

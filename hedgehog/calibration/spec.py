@@ -22,7 +22,8 @@
     [optimiser]                          # scipy.optimize.least_squares
     method = "trf"                       # "trf" or "dogbox" (both honour the bounds)
     difference = "central"               # finite differences of the Jacobian: "central" or "forward"
-    diff_step = 0.02                     # finite-difference step, relative to max(1, |x|) of x = p / scale
+    diff_step = [0.2, 0.05]              # finite-difference steps of the stages, relative to max(1, |x|)
+                                         # of x = p / scale (a number: one stage)
     xtol = 1e-4
     ftol = 1e-6
     max_evaluations = 60                 # candidates (each one run on every seed)
@@ -86,7 +87,7 @@ class TargetSpec:
 class OptimiserSpec:
     method: str = "trf"
     difference: str = "central"
-    diff_step: float = 0.02
+    diff_steps: tuple[float, ...] = (0.2, 0.05)
     xtol: float = 1e-4
     ftol: float = 1e-6
     max_evaluations: int = 60
@@ -195,8 +196,12 @@ def _optimiser(data: Any) -> OptimiserSpec:
     n = data.get("max_evaluations", d.max_evaluations)
     if isinstance(n, bool) or not isinstance(n, int) or n < 2:
         raise ConfigError("optimiser.max_evaluations", f"must be an integer >= 2, got {n!r}")
-    step = _num("optimiser.diff_step", data.get("diff_step", d.diff_step), gt=0.0)
-    return OptimiserSpec(method=method, difference=difference, diff_step=step,
+    raw = data.get("diff_step", list(d.diff_steps))
+    raw = raw if isinstance(raw, list) else [raw]
+    if not raw:
+        raise ConfigError("optimiser.diff_step", "must be a number or a non-empty list of numbers")
+    steps = tuple(_num(f"optimiser.diff_step[{k}]", v, gt=0.0) for k, v in enumerate(raw))
+    return OptimiserSpec(method=method, difference=difference, diff_steps=steps,
                          xtol=_num("optimiser.xtol", data.get("xtol", d.xtol), gt=0.0),
                          ftol=_num("optimiser.ftol", data.get("ftol", d.ftol), gt=0.0), max_evaluations=n)
 

@@ -7,7 +7,25 @@ import Dask (the command does, when it runs).
 from __future__ import annotations
 
 import argparse
+import contextlib
+import signal
+from collections.abc import Iterator
 from typing import Any
+
+
+@contextlib.contextmanager
+def sigterm_as_interrupt() -> Iterator[None]:
+    """SIGTERM (a batch system's stop) raises KeyboardInterrupt, so the table is written and the
+    local cluster shut down as on Ctrl-C; the previous handler is restored afterwards."""
+
+    def handler(signum: int, frame: Any) -> None:
+        raise KeyboardInterrupt
+
+    old = signal.signal(signal.SIGTERM, handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, old)
 
 
 def workers_arg(text: str) -> int:
@@ -36,8 +54,9 @@ def add_cluster_args(p: argparse.ArgumentParser) -> None:
 def _cmd_sweep(args: argparse.Namespace) -> int:
     from hedgehog.sweeps.api import check_failures, sweep
 
-    df = sweep(args.sweep, out=args.out, scheduler=args.scheduler, workers=args.workers,
-               progress=not args.no_progress, echo=print)
+    with sigterm_as_interrupt():
+        df = sweep(args.sweep, out=args.out, scheduler=args.scheduler, workers=args.workers,
+                   progress=not args.no_progress, echo=print)
     check_failures(df)
     return 0
 
