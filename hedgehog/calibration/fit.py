@@ -1,8 +1,9 @@
 """The fit: :func:`scipy.optimize.least_squares` with a Jacobian whose columns run in parallel on Dask.
 
 Why this optimiser: the misfit is a sum of squared residuals of a curve, the case a
-Gauss-Newton trust-region method (``trf``, bounded) is made for; it converges in a few
-iterations where a derivative-free or Bayesian optimiser needs tens to hundreds of candidates.
+Gauss-Newton trust-region method (``trf``, bounded) is made for; it uses the residual vector,
+not just its sum, and converges fast near a zero-residual minimum, where a derivative-free or
+Bayesian optimiser sees one number per candidate.
 Each iteration needs the residual at one point and its Jacobian by finite differences: the
 perturbed candidates (times the seeds) are independent runs, submitted as one batch of Dask
 tasks (:meth:`Objective.evaluate`), so all of them execute at once. Central differences
