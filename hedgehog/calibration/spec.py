@@ -40,7 +40,7 @@ import attrs
 from hedgehog.errors import ConfigError
 from hedgehog.sweeps.design import DEFAULT_SEED_KEY, parse_seeds
 from hedgehog.sweeps.overrides import parse_key
-from hedgehog.sweeps.spec import check_keys, load_base, make_run, read_toml
+from hedgehog.sweeps.spec import check_keys, make_run, out_folder, read_head, read_toml
 
 TOP_KEYS = ("description", "base", "out", "seeds", "seed_key", "parameters", "target", "optimiser")
 METHODS = ("trf", "dogbox")
@@ -209,14 +209,7 @@ def _optimiser(data: Any) -> OptimiserSpec:
 def parse_calibration(data: Mapping[str, Any], path: str | Path | None = None,
                       out: str | Path | None = None) -> CalibrationSpec:
     """Validate a calibration document; the base config with the initial, the bounds' and the true values."""
-    if not isinstance(data, Mapping):
-        raise ConfigError("calibration", "must be a table")
-    check_keys(data, TOP_KEYS)
-    here = Path(path).parent if path is not None else None
-    base, source = load_base(data.get("base"), here)
-    description = data.get("description", "")
-    if not isinstance(description, str):
-        raise ConfigError("description", "must be a string")
+    here, base, source, description = read_head(data, path, TOP_KEYS, "calibration")
     params = _parameters(data.get("parameters"))
     seed_key = data.get("seed_key", DEFAULT_SEED_KEY)
     parse_key(seed_key)
@@ -228,14 +221,7 @@ def parse_calibration(data: Mapping[str, Any], path: str | Path | None = None,
         raise ConfigError("parameters", f"{seed_key!r} is the seed key and cannot be fitted")
     target = _target(data.get("target"), here, keys)
     optimiser = _optimiser(data.get("optimiser", {}))
-    if out is not None:
-        out_dir = Path(out)
-    elif isinstance(data.get("out"), str):
-        out_dir = Path(data["out"])
-    elif "out" in data:
-        raise ConfigError("out", "must be a folder name (a string)")
-    else:
-        out_dir = Path(f"{Path(path).stem if path else 'calibration'}_out")
+    out_dir = out_folder(data, path, out, "calibration")
     # Validate the base config at the start point, both bounds and the true values before any run.
     probes = [("initial", {p.key: p.initial for p in params}),
               ("lower bound", {p.key: p.lower for p in params}),

@@ -75,6 +75,33 @@ def check_keys(data: Mapping[str, Any], allowed: Sequence[str], where: str = "")
             raise ConfigError(f"{where}{name}", f"unknown key; allowed here: {sorted(allowed)}")
 
 
+def read_head(data: Any, path: str | Path | None, allowed: Sequence[str], what: str
+              ) -> tuple[Path | None, dict[str, Any], str | None, str]:
+    """The keys a sweep and a calibration file share: ``(folder of the file, base config, its source,
+    description)``, after rejecting unknown top-level keys."""
+    if not isinstance(data, Mapping):
+        raise ConfigError(what, "must be a table")
+    check_keys(data, allowed)
+    here = Path(path).parent if path is not None else None
+    base, source = load_base(data.get("base"), here)
+    description = data.get("description", "")
+    if not isinstance(description, str):
+        raise ConfigError("description", "must be a string")
+    return here, base, source, description
+
+
+def out_folder(data: Mapping[str, Any], path: str | Path | None, out: str | Path | None,
+               default: str) -> Path:
+    """``out`` if given, else the file's ``out`` key, else ``<file stem>_out`` (``default``: no file)."""
+    if out is not None:
+        return Path(out)
+    if "out" in data:
+        if not isinstance(data["out"], str):
+            raise ConfigError("out", "must be a folder name (a string)")
+        return Path(data["out"])
+    return Path(f"{Path(path).stem if path else default}_out")
+
+
 def _describe(values: Mapping[str, Any]) -> str:
     return ", ".join(f"{k} = {v!r}" for k, v in values.items()) or "the base config"
 
@@ -122,14 +149,7 @@ class SweepSpec:
 def parse_sweep(data: Mapping[str, Any], path: str | Path | None = None, out: str | Path | None = None
                 ) -> SweepSpec:
     """Validate a sweep document (``path`` is the file it came from, for relative names)."""
-    if not isinstance(data, Mapping):
-        raise ConfigError("sweep", "must be a table")
-    check_keys(data, SWEEP_KEYS)
-    here = Path(path).parent if path is not None else None
-    base, source = load_base(data.get("base"), here)
-    description = data.get("description", "")
-    if not isinstance(description, str):
-        raise ConfigError("description", "must be a string")
+    _, base, source, description = read_head(data, path, SWEEP_KEYS, "sweep")
     grid_spec = data.get("grid", {})
     if not isinstance(grid_spec, dict):
         raise ConfigError("grid", "must be a table of \"dotted.key\" = [values] or {start, stop, num}")
@@ -148,14 +168,7 @@ def parse_sweep(data: Mapping[str, Any], path: str | Path | None = None, out: st
         raise ConfigError("colour_by", f"must be one of the swept keys {keys}, got {colour_by!r}")
     if colour_by is None:
         colour_by = next((k for k in keys if k != seed_key), keys[0] if keys else None)
-    if out is not None:
-        out_dir = Path(out)
-    elif "out" in data:
-        if not isinstance(data["out"], str):
-            raise ConfigError("out", "must be a folder name (a string)")
-        out_dir = Path(data["out"])
-    else:
-        out_dir = Path(f"{Path(path).stem if path else 'sweep'}_out")
+    out_dir = out_folder(data, path, out, "sweep")
     runs_dir = out_dir / "runs"
     width = max(4, len(str(len(points) - 1)))
     runs = tuple(make_run(base, p, i, runs_dir / f"run_{i:0{width}d}", source, f"sweep run {i}")
