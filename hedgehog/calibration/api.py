@@ -73,13 +73,14 @@ def calibrate(spec: str | Path | Mapping[str, Any] | CalibrationSpec, *, out: st
     else:
         s = load_calibration(spec, out)
     out_dir = s.out_dir.absolute()
+    measured = tg.read_csv(s.target.file) if s.target.file is not None else None
     out_dir.mkdir(parents=True, exist_ok=True)
     clock = time.perf_counter()
     target_runs = 0
     with dask_client(scheduler, workers, client) as c:
         workers_used = n_workers(c)
-        if s.target.file is not None:
-            target = tg.read_csv(s.target.file)
+        if measured is not None:
+            target = measured
             tg.write_csv(target, out_dir / "target.csv")
         else:
             target, target_runs = _synthetic_target(c, s, out_dir, progress)
