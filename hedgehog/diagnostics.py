@@ -109,13 +109,31 @@ class Monitor:
     max_punch_spikes: int = 0
     escaped: np.ndarray = attrs.field(factory=lambda: np.empty(0, dtype=np.int64))
     escaped_step: int = -1
+    #: equilibrium increments (docs/model.md §6): how many, their iterations, residuals and cuts
+    increments: int = 0
+    iterations: int = 0
+    max_iterations: int = 0
+    max_residual: float = 0.0
+    cuts: int = 0
+    #: per compaction increment of an equilibrium run: the sum of all wall forces along the punch
+    #: normal (N/m; 0 at equilibrium) and the side walls' part of it
+    compact_sum: list[float] = attrs.field(factory=list)
+    compact_side: list[float] = attrs.field(factory=list)
     _eps_y: float = np.nan
 
     def __call__(self, sim: Simulation) -> bool:
         if not math.isfinite(self._eps_y):
             self._eps_y = regime.law_bounds(g.law for g in sim.groups if len(g.index))[2]
         compact = sim.metadata.get("stage_kind", "") == "compact"
-        top = sim.walls.index("top") if compact else -2
+        roles = sim.boundary.die
+        top = roles.top if compact and roles is not None else -2
+        inc = sim.last_increment
+        if inc is not None and inc.iterations:
+            self.increments += 1
+            self.iterations += inc.iterations
+            self.max_iterations = max(self.max_iterations, inc.iterations)
+            self.max_residual = max(self.max_residual, float(inc.residual))
+            self.cuts += inc.cuts
         data = sim.last
         on_punch = -1
         if data is not None and len(data.strain_increment):
@@ -141,11 +159,29 @@ class Monitor:
             if on_punch < 0:
                 on_punch = int(np.count_nonzero((sim.state.wall == top) & (sim.state.force > 0)))
             self.max_punch_spikes = max(self.max_punch_spikes, on_punch)
+            if inc is not None and inc.iterations and roles is not None:
+                self._record_balance(sim, roles)
         out = outside_die(sim)
         if len(out):
             self.escaped, self.escaped_step = out, sim.timestep
             return True
         return False
+
+    def _record_balance(self, sim: Simulation, die: Any) -> None:
+        """The wall forces along the punch normal of an equilibrium increment (docs/model.md §6.6)."""
+        along = sim.boundary.force @ measures._punch_normal(sim, die.top, die.bottom)
+        self.compact_sum.append(float(np.sum(along)))
+        self.compact_side.append(float(along[die.left] + along[die.right]))
+
+    def balance(self, loaded: float = 0.01) -> tuple[float, float]:
+        """Largest ``|sum of the wall forces| / F_top`` and ``|side walls| / F_top`` over the compaction
+        increments whose punch force exceeds ``loaded`` times its final value (NaN without any)."""
+        top = np.asarray(self.compact_top)[-len(self.compact_sum):] if self.compact_sum else np.empty(0)
+        if not len(top) or not top[-1] > 0.0:
+            return float("nan"), float("nan")
+        m = top > loaded * top[-1]
+        return (float(np.max(np.abs(np.asarray(self.compact_sum)[m]) / top[m])),
+                float(np.max(np.abs(np.asarray(self.compact_side)[m]) / top[m])))
 
     def force_ratio(self, window: float = 0.2) -> float:
         """Mean bottom force over mean punch force during the last ``window`` of the compaction steps."""
@@ -174,6 +210,8 @@ class Summary:
     background: str
     warnings: tuple[str, ...]
     values: dict[str, float] = attrs.field(factory=dict)
+    #: the equilibrium increments of a quasi-static run (docs/model.md §6), or None for an explicit one
+    equilibrium: dict[str, float] | None = None
 
     def to_dict(self) -> dict[str, Any]:
         return attrs.asdict(self)
@@ -182,6 +220,22 @@ class Summary:
         """A short human-readable block for the end-of-run summary."""
         inc = self.max_strain_increment
         rel = inc / self.yield_strain if self.yield_strain > 0 else float("nan")
+        if self.equilibrium is not None:
+            q = self.equilibrium
+            lines = [
+                "quasi-static diagnostics (docs/model.md §6, equilibrium at every increment):",
+                f"  {q['increments']:.0f} increments, {q['mean_iterations']:.3g} evaluations each on average, at "
+                f"most {q['max_iterations']:.0f}; {q['cuts']:.0f} cut(s)",
+                f"  largest final residual = {q['max_residual']:.3g} f_ref (tolerance {q['tolerance']:g})",
+                f"  wall forces along the punch (F_top > 1 % of its final value): largest |sum| / F_top = "
+                f"{q['max_imbalance']:.3g}, side walls / F_top up to {q['max_side_share']:.3g} (spike forces act",
+                "  along the spikes, so inclined spikes load the frictionless side walls vertically)",
+                f"  F_bottom / F_top (end of compaction) = {self.force_ratio:.3g}",
+                f"  largest per-increment strain increment = {inc:.3g} = {rel:.3g} eps_y",
+                f"  particles outside the die: {self.particles_outside}",
+            ]
+            return "\n".join([*lines, *(["warnings:", *(f"  WARNING: {w}" for w in self.warnings)]
+                                         if self.warnings else ["  every increment reached equilibrium"])])
         lines = [
             "quasi-static diagnostics (docs/model.md §5):",
             f"  kappa = n (E A / r) dt / r_t      = {self.kappa:.3g}   (monotone below 1, unstable from 2)",
@@ -215,6 +269,23 @@ def summarize(sim: Simulation, monitor: Monitor, stages: Sequence[StageRecord], 
     ratio = monitor.force_ratio()
     inc = monitor.max_increment
     warn: list[str] = []
+    if not regime.explicit(sim):
+        for rec in stages:
+            if rec.reason == "max_steps":
+                warn.append(f"stage {rec.name!r} ended at max_steps before reaching its target")
+        if len(monitor.escaped):
+            warn.append(f"{len(monitor.escaped)} particle(s) left the die at step {monitor.escaped_step} "
+                        f"(first: {int(monitor.escaped[0])}): the run is invalid")
+        n = max(monitor.increments, 1)
+        imbalance, side = monitor.balance()
+        equilibrium = {"increments": monitor.increments, "mean_iterations": monitor.iterations / n,
+                       "max_iterations": monitor.max_iterations, "max_residual": monitor.max_residual,
+                       "cuts": monitor.cuts, "tolerance": float(getattr(sim.integrator, "tolerance", np.nan)),
+                       "max_imbalance": imbalance, "max_side_share": side}
+        return Summary(kappa=d["kappa"], Lambda=d["Lambda"], layers=layers, punch_spikes=monitor.max_punch_spikes,
+                       force_ratio=ratio, max_strain_increment=inc, yield_strain=d["yield_strain"],
+                       jitter_fraction=0.0, over_yield_fraction=0.0, particles_outside=len(monitor.escaped),
+                       background=background, warnings=tuple(warn), values=d, equilibrium=equilibrium)
     kappa, lam = d["kappa"], d["Lambda"]
     if kappa >= 2.0:
         warn.append(f"kappa = {kappa:.3g} >= 2: explicit overdamped Euler is unstable; lower dt")

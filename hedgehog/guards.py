@@ -5,11 +5,11 @@ that
 
 - particle centres and rotations, particle forces (N/m), spike forces (N/m) and spike
   lengths (m) are finite;
-- no particle centre has left the die (walls named as :class:`~hedgehog.walls.Die` makes
-  them; docs/model.md §5: an error, not a result);
-- no loaded spike's strain increment (its indentation change over its length ``L`` in
-  the step, ``sim.last.strain_increment``) exceeds ``max_indentation``: the sign of too
-  large a time step.
+- no particle centre has left the die (:attr:`Boundary.die <hedgehog.boundary.Boundary.die>`;
+  docs/model.md §5: an error, not a result);
+- with an explicit integrator, no loaded spike's strain increment (its indentation change over
+  its length ``L`` in the step, ``sim.last.strain_increment``) exceeds ``max_indentation``: the
+  sign of too large a time step (an equilibrium increment, docs/model.md §6, may rearrange).
 
 Each check is one reduction over arrays the step already made (the finiteness check one
 compiled sum over all five: a sum is finite only when every term is, so the common case costs
@@ -27,9 +27,9 @@ from typing import TYPE_CHECKING
 import numba as nb
 import numpy as np
 
+from hedgehog import regime
 from hedgehog.diagnostics import centres_inside
 from hedgehog.errors import SimulationError
-from hedgehog.measures import DIE_WALLS
 from hedgehog.regime import stable_dt
 
 if TYPE_CHECKING:
@@ -46,6 +46,8 @@ class GuardError(SimulationError):
 
 def dt_suggestion(sim: Simulation) -> str:
     """A suggested fix for a blow-up: the largest stable dt (docs/model.md §5)."""
+    if not regime.explicit(sim):
+        return "reduce integrator.dt (the load increment)"
     dt_max, kappa = stable_dt(sim)
     if not math.isfinite(dt_max):
         return "reduce integrator.dt"
@@ -90,14 +92,10 @@ class Guard:
 
             raise ValidationError("guards.max_indentation", f"must be a number > 0, got {max_indentation!r}")
         self.max_indentation = float(max_indentation)
-        self._die: tuple[int, int, int, int] | bool | None = False
 
     def _die_walls(self, sim: Simulation) -> tuple[int, int, int, int] | None:
-        if self._die is False:
-            names = sim.walls.names
-            self._die = (tuple(names.index(n) for n in DIE_WALLS)  # type: ignore[assignment]
-                         if all(names.count(n) == 1 for n in DIE_WALLS) else None)
-        return self._die  # type: ignore[return-value]
+        die = sim.boundary.die
+        return None if die is None else die.as_tuple()
 
     def _fail(self, sim: Simulation, what: str, suggestion: str | None = None) -> GuardError:
         step = sim.timestep
@@ -145,6 +143,9 @@ class Guard:
                                               "velocity)")
 
     def check_indentation(self, sim: Simulation) -> None:
+        """The explicit scheme's step-size check; an equilibrium increment may rearrange contacts at will."""
+        if not regime.explicit(sim):
+            return
         data = sim.last
         if data is None or not len(data.strain_increment):
             return

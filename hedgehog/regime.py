@@ -60,6 +60,13 @@ def law_bounds(laws: Iterable[Any]) -> tuple[float, float, float]:
     return e_max, s_min, eps_min
 
 
+def explicit(sim: Simulation) -> bool:
+    """Whether the simulation's integrator is an explicit (drag) scheme, where kappa and Lambda apply."""
+    from hedgehog.integrators import ExplicitIntegrator
+
+    return isinstance(sim.integrator, ExplicitIntegrator)
+
+
 def numbers(sim: Simulation, v_punch: float) -> dict[str, float]:
     """``kappa``, ``Lambda`` of a built simulation and the quantities they are made of.
 
@@ -73,7 +80,7 @@ def numbers(sim: Simulation, v_punch: float) -> dict[str, float]:
     r = float(np.mean(s.ref_length))
     area = float(np.mean(s.cross_section))
     e_max, s_min, eps_y = law_bounds(g.law for g in sim.groups if len(g.index))
-    r_t = float(getattr(sim.integrator, "translational_resistance", np.nan))
+    r_t = float(getattr(sim.integrator, "translational_resistance", None) or np.nan) if explicit(sim) else np.nan
     dt = sim.dt
     return {"kappa": kappa(n, e_max, area, r, dt, r_t), "Lambda": Lambda(r_t, v_punch, s_min, area),
             "n_spikes": n, "r": r, "A": area, "E": e_max, "yield_stress": s_min, "yield_strain": eps_y,
@@ -89,4 +96,4 @@ def stable_dt(sim: Simulation) -> tuple[float, float]:
     return (sim.dt / k if k > 0 else float("nan")), k
 
 
-__all__ = ["Lambda", "dt_for", "kappa", "law_bounds", "numbers", "resistance_for", "stable_dt"]
+__all__ = ["Lambda", "dt_for", "explicit", "kappa", "law_bounds", "numbers", "resistance_for", "stable_dt"]

@@ -103,7 +103,7 @@ class Simulation:
                                external_force=external_force,
                                reference_force=reference_forces(self.groups, topology),
                                spike_stiffness=spike_stiffness(self.groups, topology),
-                               length_tolerance=length_scale(self.groups, topology))
+                               length_tolerance=length_scale(self.groups, topology), tangent=self.tangent)
         #: the last committed evaluation (None before the first step)
         self.last: Evaluation | None = None
         #: the last committed increment (None before the first step)
@@ -256,6 +256,11 @@ class Simulation:
                           length=spikes.length if adj.length is None else adj.length,
                           plastic_strain=spikes.plastic_strain if adj.plastic_strain is None
                           else adj.plastic_strain, forces=forces)
+
+    def tangent(self, ev: Evaluation, dt: float | None = None) -> np.ndarray:
+        """(S,) the spike laws' tangent ``ds/deps`` (Pa) at ``ev``'s strains, from the committed state."""
+        s = self.state
+        return self.laws.tangent(ev.strain, ev.active, s.plastic_strain, s.law_state, self.dt if dt is None else dt)
 
     def commit(self, inc: Increment) -> None:
         """Write an increment: the one place where the state, the boundary's positions and forces change."""

@@ -47,6 +47,7 @@ class Problem:
     reference_force: np.ndarray                      #: (N,) f_ref = sigma_y A of each particle's spikes (N/m)
     spike_stiffness: np.ndarray                      #: (S,) E A / L of every spike (N/m per m)
     length_tolerance: np.ndarray                     #: (S,) (sigma_y / E) L (m): sigma_y A of force in length
+    tangent: Callable[[Evaluation, float], np.ndarray]  #: (S,) ds/deps (Pa) of every spike's trial law
 
     @property
     def configuration(self) -> Configuration:

@@ -1,28 +1,43 @@
 """Equilibrium at every load increment, docs/model.md §6: the quasi-static integrator.
 
-One step is one load increment ``k -> k+1``. The walls move by their prescribed motion
-over ``dt`` (the punch by ``v dt``) and stay there; the particle centres and rotations are
-then iterated until every particle is in static equilibrium, every trial evaluated from the
-committed state ``H_k`` (laws, plastic strains, lengths) with the edges formed by the
-previous iterate's lengths (:meth:`Simulation.evaluate <hedgehog.simulation.Simulation.evaluate>`
-commits nothing). The converged evaluation is what the simulation commits: ``H_{k+1}``.
+One step is one load increment ``k -> k+1``. The walls move by their prescribed motion over
+``dt`` (the punch by ``v dt``) and stay there; then the particle centres and rotations, and
+the spike lengths that form the edges, are solved for until every particle is in static
+equilibrium and the lengths are consistent. Every trial is evaluated from the committed
+state ``H_k`` (:meth:`Simulation.evaluate <hedgehog.simulation.Simulation.evaluate>` commits
+nothing); the converged evaluation is what the simulation commits, ``H_{k+1}``.
 
-Converged (§6.4) when every particle has ``|F_p| <= tol f_ref`` and
-``|m_p| <= tol f_ref R_p``, with ``f_ref = sigma_y A`` of its spikes and ``R_p`` its
-enveloping radius; a particle without load is converged. The iteration is FIRE 2.0
-(Guénolé et al., Comput. Mater. Sci. 175, 109584 (2020); FIRE: Bitzek et al., PRL 97,
-170201 (2006)) with semi-implicit Euler steps in the metric ``diag(r_t, r_t, r_r)``:
-damped pseudo-dynamics whose only fixed points are the equilibria. ``r_t``, ``r_r`` and
-the FIRE constants change how fast it converges, never where (to the tolerance). An
-increment that does not converge within ``max_iterations`` is halved and retried from
-``H_k``, up to ``max_cuts`` times; then :class:`ConvergenceError` names the increment, the
-worst particle and its residual.
+Converged (§6.4): every particle has ``|F_p| <= tol f_ref`` and ``|m_p| <= tol f_ref R_p``
+(``f_ref = sigma_y A`` of its spikes, ``R_p`` its enveloping radius), and every spike's length
+agrees with the one the evaluation gives it to ``tol (sigma_y / E) L`` (a length error moves a
+force by ``E A dl / L``). A particle without load is converged.
+
+The solver (measured in docs/quasistatic.md, where the alternatives are compared):
+
+1. Damped Newton on ``R(q, l) = 0`` with the exact contact stiffness of
+   :mod:`hedgehog.stiffness` (sparse LU, SciPy), a step limit and a backtracking line search;
+   from the committed positions or, with ``background = "die"``, from the die's affine flow.
+2. Where Newton stalls (contacts opening and closing, near-singular loose packings),
+   pseudo-time relaxation with the walls frozen: the explicit overdamped step, each
+   particle's step scaled by its own contact stiffness, heavy-ball momentum restarted when
+   the power turns negative. The contact forces of the hedgehog model are not the gradient
+   of an energy (a spike's force acts along its own axis, no moment on its owner), so the
+   relaxation can circle an equilibrium it cannot settle into; every ``newton_every``
+   iterations Newton starts again from the running average of the relaxation's iterates,
+   which sits near the centre of such a cycle.
+3. An increment that does not converge within ``max_iterations`` evaluations is halved and
+   retried from ``H_k``, up to ``max_cuts`` times; then :class:`ConvergenceError` names the
+   increment, the worst particle and its residual.
+
+Inertial relaxation (FIRE, FIRE 2.0) was tried first and fails here: with a non-symmetric
+stiffness the damped second-order dynamics flutter (complex eigenvalues of the stiffness whose
+square roots have positive real parts) and never settle.
 """
 
 from __future__ import annotations
 
 import math
-from typing import TYPE_CHECKING, ClassVar, Literal
+from typing import ClassVar, Literal
 
 import attrs
 import numpy as np
@@ -32,9 +47,6 @@ from hedgehog.errors import SimulationError, ValidationError
 from hedgehog.integrators import Integrator, Problem
 from hedgehog.state import Configuration
 from hedgehog.step import Evaluation, Increment
-
-if TYPE_CHECKING:
-    pass
 
 
 class ConvergenceError(SimulationError):
@@ -51,11 +63,21 @@ def _positive(instance: object, attribute: attrs.Attribute, value: float) -> Non
     positive_finite(f"integrator.{attribute.name}", value)
 
 
+def _optional_positive(instance: object, attribute: attrs.Attribute, value: float | None) -> None:
+    if value is not None:
+        positive_finite(f"integrator.{attribute.name}", value)
+
+
 def _count(lo: int) -> object:
     def check(instance: object, attribute: attrs.Attribute, value: int) -> None:
         if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < lo:
             raise ValidationError(f"integrator.{attribute.name}", f"must be an integer >= {lo}, got {value!r}")
     return check
+
+
+def _fraction(instance: object, attribute: attrs.Attribute, value: float) -> None:
+    if not (math.isfinite(value) and 0.0 <= value < 1.0):
+        raise ValidationError(f"integrator.{attribute.name}", f"must be in [0, 1), got {value!r}")
 
 
 def _tolerance(instance: object, attribute: attrs.Attribute, value: float) -> None:
@@ -75,136 +97,233 @@ def residuals(ev: Evaluation, reference_force: np.ndarray) -> np.ndarray:
     return np.maximum(force, moment) / reference_force
 
 
+@attrs.frozen(eq=False)
+class _Trial:
+    """One evaluated iterate of an increment: where, what, and how far from equilibrium."""
+
+    center: np.ndarray
+    rotation: np.ndarray
+    length: np.ndarray
+    ev: Evaluation
+    residual: np.ndarray  #: (3N + S,) forces, moments, length mismatches
+    merit: float          #: scaled 2-norm of ``residual``
+    worst: float          #: the largest relative residual of §6.4 (forces, moments and lengths)
+    particle: int         #: the particle with the largest force or moment residual
+
+
+class _Increment:
+    """The equilibrium problem of one load increment: the walls at ``k+1``, iterates from ``H_k``."""
+
+    def __init__(self, integ: QuasiStatic, problem: Problem, dt: float) -> None:
+        self.integ, self.problem, self.dt = integ, problem, dt
+        start = problem.configuration
+        self.p0, self.p1 = problem.boundary.moved(start.wall_p0, start.wall_p1, dt)
+        t = problem.topology
+        self.n, self.nq = t.n_particles, 3 * t.n_particles
+        self.r = float(np.mean(t.ref_length)) if t.n_spikes else 1.0
+        f_ref = problem.reference_force
+        self.scale = np.empty(self.nq)
+        self.scale[0::3] = self.scale[1::3] = f_ref
+        self.scale[2::3] = f_ref * self.r
+        self.floor = float(np.min(problem.spike_stiffness)) if t.n_spikes else 1.0
+        self.evaluations = 0
+        self.mu = integ.MU_START
+
+    def trial(self, center: np.ndarray, rotation: np.ndarray, length: np.ndarray) -> _Trial:
+        pb, nq = self.problem, self.nq
+        ev = pb.evaluate(Configuration(center, rotation, length, self.p0, self.p1), self.dt)
+        self.evaluations += 1
+        res = np.empty(nq + len(length))
+        res[0:nq:3] = ev.particle_force[:, 0]
+        res[1:nq:3] = ev.particle_force[:, 1]
+        res[2:nq:3] = ev.moment
+        res[nq:] = ev.length - length
+        lerr = res[nq:] / pb.length_tolerance
+        merit = math.sqrt(float(np.sum((res[:nq] / self.scale) ** 2)) + float(np.dot(lerr, lerr)))
+        per = residuals(ev, pb.reference_force)
+        p = int(np.argmax(per)) if len(per) else -1
+        worst = max(float(per[p]) if len(per) else 0.0, float(np.max(np.abs(lerr))) if len(lerr) else 0.0)
+        return _Trial(center, rotation, length, ev, res, merit, worst, p)
+
+    def converged(self, tr: _Trial) -> bool:
+        return tr.worst <= self.integ.tolerance
+
+    def newton(self, tr: _Trial, budget: int) -> _Trial:
+        """Levenberg-Marquardt-damped Newton from ``tr`` until converged, stalled or out of ``budget``.
+
+        The step solves ``(mu K - dR/dx) dx = R`` with ``K`` each particle's contact stiffness
+        (and 1 for the lengths): ``mu -> 0`` is Newton, a large ``mu`` the preconditioned
+        relaxation. ``mu`` falls after a step that lowers the merit (the scaled norm of ``R``) and
+        rises after one that does not; past :data:`QuasiStatic.MU_MAX` Newton gives up.
+        """
+        import scipy.sparse as sp
+        import scipy.sparse.linalg as spla
+
+        from hedgehog.stiffness import jacobian, local_stiffness
+
+        integ, pb, n, nq, r = self.integ, self.problem, self.n, self.nq, self.r
+        stop = self.evaluations + budget
+        for _ in range(integ.newton_iterations):
+            if self.converged(tr) or self.evaluations >= stop:
+                return tr
+            jac = jacobian(pb.topology, tr.ev, pb.tangent(tr.ev, self.dt))
+            k = np.concatenate([local_stiffness(pb.topology, tr.ev, pb.spike_stiffness, self.floor),
+                                np.ones(len(tr.length))])
+            while True:
+                try:
+                    dx = spla.spsolve((sp.diags(self.mu * k) - jac).tocsc(), tr.residual)
+                except RuntimeError:
+                    dx = np.full(len(k), np.nan)
+                new = None
+                if np.all(np.isfinite(dx)):
+                    dq = dx[:nq].reshape(n, 3)
+                    dl = dx[nq:]
+                    limit = max(float(np.max(np.abs(dq[:, :2]), initial=0.0)) / (integ.step_limit * r),
+                                float(np.max(np.abs(dq[:, 2]), initial=0.0)) / integ.step_limit,
+                                float(np.max(np.abs(dl), initial=0.0)) / (integ.step_limit * r), 1.0)
+                    a = 1.0 / limit
+                    new = self.trial(tr.center + a * dq[:, :2], tr.rotation + a * dq[:, 2], tr.length + a * dl)
+                if new is not None and new.merit < tr.merit:
+                    self.mu = max(self.mu / 3.0, integ.MU_MIN)
+                    tr = new
+                    break
+                self.mu *= 10.0
+                if self.mu > integ.MU_MAX or self.evaluations >= stop:
+                    self.mu = integ.MU_START
+                    return tr
+        return tr
+
+    def relax(self, tr: _Trial, budget: int) -> _Trial:
+        """Preconditioned relaxation with momentum; Newton from the running average every ``newton_every``."""
+        from hedgehog.stiffness import local_stiffness
+
+        integ, pb, n = self.integ, self.problem, self.n
+        stop = self.evaluations + budget
+        ratio = integ.rotation_weight(self.r)
+        c, phi, length = tr.center, tr.rotation, tr.length
+        mean_c, mean_phi, mean_l = c.copy(), phi.copy(), length.copy()
+        v_c, v_phi = np.zeros_like(c), np.zeros_like(phi)
+        it = 0
+        while self.evaluations < stop:
+            k = local_stiffness(pb.topology, tr.ev, pb.spike_stiffness, self.floor).reshape(n, 3)
+            step_c = tr.ev.particle_force / k[:, :2]
+            k_phi = k[:, 2] * ratio
+            step_phi = tr.ev.moment / k_phi
+            if float(np.sum(step_c * v_c * k[:, :2]) + np.sum(step_phi * v_phi * k_phi)) < 0.0:
+                v_c[:] = 0.0
+                v_phi[:] = 0.0
+            v_c = integ.momentum * v_c + step_c
+            v_phi = integ.momentum * v_phi + step_phi
+            reach = integ.step_limit * self.r
+            v_c *= np.minimum(1.0, reach / np.maximum(np.hypot(v_c[:, 0], v_c[:, 1]), 1e-300))[:, None]
+            np.clip(v_phi, -integ.step_limit, integ.step_limit, out=v_phi)
+            c, phi = c + v_c, phi + v_phi
+            length = length + integ.LENGTH_MIXING * (tr.ev.length - length)
+            tr = self.trial(c, phi, length)
+            if self.converged(tr):
+                return tr
+            w = integ.AVERAGE
+            mean_c += w * (c - mean_c)
+            mean_phi += w * (phi - mean_phi)
+            mean_l += w * (length - mean_l)
+            it += 1
+            if it % integ.newton_every == 0:
+                polished = self.newton(self.trial(mean_c.copy(), mean_phi.copy(), mean_l.copy()),
+                                       max(0, stop - self.evaluations))
+                if self.converged(polished):
+                    return polished
+        return tr
+
+    def solve(self) -> _Trial:
+        integ, pb = self.integ, self.problem
+        start = pb.configuration
+        center = start.center
+        if integ.flow(pb.boundary) == "die" and pb.boundary.die is not None:
+            center = center + pb.boundary.flow_velocity(center, start.wall_p0) * self.dt
+        tr = self.trial(center.copy(), start.rotation.copy(), start.length.copy())
+        if self.converged(tr):
+            return tr
+        tr = self.newton(tr, integ.max_iterations)
+        if self.converged(tr):
+            return tr
+        return self.relax(tr, integ.max_iterations - self.evaluations)
+
+
 @attrs.frozen
 class QuasiStatic(Integrator):
-    """Static equilibrium of every particle at every load increment (docs/model.md §6), by FIRE 2.0.
+    """Static equilibrium of every particle at every load increment (docs/model.md §6).
 
     Attributes:
         dt: the load increment (s): the walls move by their velocity times ``dt``; rate-dependent
             laws see it.
         tolerance: ``tol`` of the convergence test, relative to ``f_ref = sigma_y A`` (dimensionless).
-        max_iterations: iterations per attempt before the increment is cut.
+        max_iterations: evaluations per attempt before the increment is cut.
         max_cuts: how often an increment may be halved before the run fails.
-        translational_resistance: ``r_t``, the iteration's metric for translation (N s/m^2).
-        rotational_resistance: ``r_r``, the iteration's metric for rotation (N s).
         background: the first iterate: ``"none"`` starts from the committed positions,
-            ``"die"`` moves them by the die's affine flow over the increment (docs/model.md §2.5).
-        step_limit: the iteration's largest pseudo-time step in units of ``sqrt(r_t / k_s)``,
-            ``k_s`` the stiffest spike's ``E A / L``.
+            ``"die"`` moves them by the die's affine flow over the increment (§2.5).
+        translational_resistance, rotational_resistance: ``r_t`` (N s/m^2) and ``r_r`` (N s), the
+            relaxation's mobilities; only their ratio enters: each particle turns by its moment over
+            its rotational contact stiffness times ``(r_r / r_t) / r^2`` (``r`` the mean spike
+            length); None: a factor 1. They change the path of the iteration, not its end.
+        momentum: the relaxation's heavy-ball factor ([0, 1)).
+        newton_every: relaxation iterations between two Newton attempts from the running average.
+        newton_iterations: Newton iterations per attempt.
+        step_limit: the largest move of a particle in one iteration (Newton or relaxation), in
+            spike lengths and radians: no iterate jumps a particle through a wall.
     """
 
     dt: float = attrs.field(converter=float, validator=_positive)
     tolerance: float = attrs.field(default=1e-6, converter=float, validator=_tolerance)
     max_iterations: int = attrs.field(default=20_000, validator=_count(1))
     max_cuts: int = attrs.field(default=4, validator=_count(0))
-    translational_resistance: float = attrs.field(default=1.0, converter=float, validator=_positive)
-    rotational_resistance: float = attrs.field(default=1.0, converter=float, validator=_positive)
-    background: Literal["none", "die"] = attrs.field(default="none", validator=_check_background)
-    step_limit: float = attrs.field(default=0.3, converter=float, validator=_positive)
+    background: Literal["none", "die"] = attrs.field(default="die", validator=_check_background)
+    translational_resistance: float | None = attrs.field(default=None, validator=_optional_positive)
+    rotational_resistance: float | None = attrs.field(default=None, validator=_optional_positive)
+    momentum: float = attrs.field(default=0.5, converter=float, validator=_fraction)
+    newton_every: int = attrs.field(default=100, validator=_count(1))
+    newton_iterations: int = attrs.field(default=15, validator=_count(1))
+    step_limit: float = attrs.field(default=0.1, converter=float, validator=_positive)
 
     units: ClassVar[dict[str, str]] = {
-        "dt": "s", "tolerance": "1", "max_iterations": "", "max_cuts": "", "translational_resistance": "N s/m^2",
-        "rotational_resistance": "N s", "background": "", "step_limit": "1"}
+        "dt": "s", "tolerance": "1", "max_iterations": "", "max_cuts": "", "background": "",
+        "translational_resistance": "N s/m^2", "rotational_resistance": "N s", "momentum": "1",
+        "newton_every": "", "newton_iterations": "", "step_limit": "m/m, rad"}
 
-    #: FIRE 2.0 constants (Guénolé et al. 2020, table 1)
-    N_DELAY: ClassVar[int] = 20
-    F_INC: ClassVar[float] = 1.1
-    F_DEC: ClassVar[float] = 0.5
-    ALPHA_START: ClassVar[float] = 0.25
-    F_ALPHA: ClassVar[float] = 0.99
-    DT_START: ClassVar[float] = 0.1   #: first pseudo-time step over the largest
-    DT_MIN: ClassVar[float] = 0.02    #: smallest pseudo-time step over the first
-    #: under-relaxation of the edge lengths between iterates: two spikes indenting each other's
-    #: edges tip to tip make the plain update ``l <- l(q, l)`` alternate (ratio near -1); half a
-    #: step reaches the same fixed point in a few iterations
+    #: under-relaxation of the edge lengths between relaxation iterates: two spikes indenting each
+    #: other's edges tip to tip make the plain update alternate (a ratio near -1)
     LENGTH_MIXING: ClassVar[float] = 0.5
+    #: weight of the newest iterate in the relaxation's running average
+    AVERAGE: ClassVar[float] = 0.02
+    #: Levenberg-Marquardt damping of Newton, in units of each particle's contact stiffness
+    MU_START: ClassVar[float] = 1e-4
+    MU_MIN: ClassVar[float] = 1e-10
+    MU_MAX: ClassVar[float] = 1e3
 
     def flow(self, walls: object) -> str:
         """The predictor's flow: the boundary's override where a stage set one, else ``background``."""
         override = getattr(walls, "background", None)
         return override if override is not None else self.background
 
+    def rotation_weight(self, r: float) -> float:
+        """How much slower the relaxation turns than the default: ``(r_r / r_t) / r^2``, 1 when unset."""
+        if self.translational_resistance is None or self.rotational_resistance is None:
+            return 1.0
+        return self.rotational_resistance / (self.translational_resistance * r * r)
+
     def increment(self, problem: Problem) -> Increment:
         dt = self.dt
+        used = 0
         for cut in range(self.max_cuts + 1):
-            ev, center, rotation, p0, p1, iterations, worst = self._solve(problem, dt)
-            if ev is not None:
-                return Increment(evaluation=ev, center=center, rotation=rotation, wall_p0=p0, wall_p1=p1, dt=dt,
-                                 iterations=iterations, residual=worst[1], cuts=cut)
+            attempt = _Increment(self, problem, dt)
+            tr = attempt.solve()
+            used += attempt.evaluations
+            if attempt.converged(tr):
+                return Increment(evaluation=tr.ev, center=tr.center, rotation=tr.rotation, wall_p0=attempt.p0,
+                                 wall_p1=attempt.p1, dt=dt, iterations=used, residual=tr.worst, cuts=cut)
             dt *= 0.5
         k = problem.state.timestep + 1
-        p, r = worst
         raise ConvergenceError(
-            f"load increment {k} (t = {problem.state.time:.6g} s) found no equilibrium: after "
-            f"{self.max_cuts} cuts to dt = {2 * dt:.3g} s and {self.max_iterations} iterations each, particle "
-            f"{p} keeps a residual {r:.3g} f_ref (tolerance {self.tolerance:g}); raise integrator.max_iterations "
-            "or integrator.max_cuts, or lower integrator.dt", k, p, r)
-
-    def _solve(self, problem: Problem, dt: float) -> tuple:
-        """One attempt at the increment of ``dt``; the evaluation is None when it did not converge."""
-        b = problem.boundary
-        start = problem.configuration
-        p0, p1 = b.moved(start.wall_p0, start.wall_p1, dt)
-        center = start.center.copy()
-        rotation = start.rotation.copy()
-        if self.flow(b) == "die" and b.die is not None:
-            center = center + b.flow_velocity(center, start.wall_p0) * dt
-        f_ref = problem.reference_force
-        m_t, m_r = self.translational_resistance, self.rotational_resistance
-        t = problem.topology
-        k_s = float(np.max(problem.spike_stiffness)) if t.n_spikes else 1.0
-        dt_max = self.step_limit * math.sqrt(m_t / k_s)
-        h = self.DT_START * dt_max
-        alpha = self.ALPHA_START
-        n_pos = 0
-        v_c = np.zeros_like(center)
-        v_r = np.zeros_like(rotation)
-        length = start.length
-        ev = problem.evaluate(Configuration(center, rotation, length, p0, p1), dt)
-        it = 0
-        while True:
-            res = residuals(ev, f_ref)
-            worst = int(np.argmax(res)) if len(res) else -1
-            r = float(res[worst]) if len(res) else 0.0
-            if r <= self.tolerance and self._consistent(ev.length, length, problem):
-                return ev, center, rotation, p0, p1, it, (worst, r)
-            if it >= self.max_iterations:
-                return None, None, None, None, None, it, (worst, r)
-            force, moment = ev.particle_force, ev.moment
-            power = float(np.sum(force * v_c) + np.dot(moment, v_r))
-            if power > 0.0:
-                n_pos += 1
-                if n_pos > self.N_DELAY:
-                    h = min(h * self.F_INC, dt_max)
-                    alpha *= self.F_ALPHA
-            else:
-                n_pos = 0
-                if it >= self.N_DELAY:
-                    h = max(h * self.F_DEC, self.DT_MIN * self.DT_START * dt_max)
-                    alpha = self.ALPHA_START
-                center = center - 0.5 * h * v_c
-                rotation = rotation - 0.5 * h * v_r
-                v_c[:] = 0.0
-                v_r[:] = 0.0
-            v_c += (h / m_t) * force
-            v_r += (h / m_r) * moment
-            if power > 0.0:
-                v_norm = math.sqrt(m_t * float(np.sum(v_c * v_c)) + m_r * float(np.dot(v_r, v_r)))
-                f_norm = math.sqrt(float(np.sum(force * force)) / m_t + float(np.dot(moment, moment)) / m_r)
-                if f_norm > 0.0:
-                    mix = alpha * v_norm / f_norm
-                    v_c = (1.0 - alpha) * v_c + (mix / m_t) * force
-                    v_r = (1.0 - alpha) * v_r + (mix / m_r) * moment
-            center = center + h * v_c
-            rotation = rotation + h * v_r
-            length = length + self.LENGTH_MIXING * (ev.length - length)
-            ev = problem.evaluate(Configuration(center, rotation, length, p0, p1), dt)
-            it += 1
-
-    def _consistent(self, new: np.ndarray, old: np.ndarray, problem: Problem) -> bool:
-        """Whether the lengths an evaluation returns agree with those it was given, to the tolerance.
-
-        A length error ``dl`` changes a spike force by ``E A dl / L``: within ``tol f_ref`` when
-        ``|dl| <= tol (sigma_y / E) L``.
-        """
-        return bool(np.all(np.abs(new - old) <= self.tolerance * problem.length_tolerance))
+            f"load increment {k} (t = {problem.state.time:.6g} s) found no equilibrium: after {self.max_cuts} "
+            f"cuts to dt = {2 * dt:.3g} s and {self.max_iterations} evaluations each, particle {tr.particle} "
+            f"keeps a residual {tr.worst:.3g} f_ref (tolerance {self.tolerance:g}); raise "
+            "integrator.max_iterations or integrator.max_cuts, or lower integrator.dt", k, tr.particle, tr.worst)

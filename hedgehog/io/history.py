@@ -19,6 +19,16 @@ column                 unit      meaning
 ``n_contacts``         --        spikes carrying force in the last step
 =====================  ========  ===========================================================
 
+With an equilibrium integrator (docs/model.md §6, :class:`~hedgehog.integrators.quasistatic.QuasiStatic`)
+four more columns follow, per recorded increment:
+
+=======================  ====  =========================================================
+``iterations``           --    evaluations the increment took (all its attempts)
+``residual``             --    its final relative residual (§6.4, in units of ``f_ref``)
+``cuts``                 --    how often it was halved before it converged
+``F_bottom_over_F_top``  --    bottom over punch force along the punch normal
+=======================  ====  =========================================================
+
 Wall columns use the wall names (``bottom``, ``right``, ``top``, ``left`` for a
 die); unnamed walls are ``wall<k>``. Die quantities are ``nan`` without a die.
 Floats are written with Python's shortest round-trip ``repr`` (so the file
@@ -50,13 +60,16 @@ if TYPE_CHECKING:
 LEAD_COLUMNS: tuple[str, ...] = ("step", "time", "stage", "punch_position")
 TAIL_COLUMNS: tuple[str, ...] = ("relative_density", "area_ratio", "axial_stress", "elastic_energy",
                                  "plastic_work", "n_contacts")
-INT_COLUMNS: frozenset[str] = frozenset({"step", "n_contacts"})
+#: the columns of an equilibrium integrator's increments (docs/model.md §6)
+EQUILIBRIUM_COLUMNS: tuple[str, ...] = ("iterations", "residual", "cuts", "F_bottom_over_F_top")
+INT_COLUMNS: frozenset[str] = frozenset({"step", "n_contacts", "iterations", "cuts"})
 STR_COLUMNS: frozenset[str] = frozenset({"stage"})
 
-def columns_for(wall_names: list[str]) -> list[str]:
-    """The header of a history for walls called ``wall_names``."""
+def columns_for(wall_names: list[str], equilibrium: bool = False) -> list[str]:
+    """The header of a history for walls called ``wall_names`` (and an equilibrium integrator's columns)."""
     walls = [measures.wall_label(wall_names, k) for k in range(len(wall_names))]
-    return [*LEAD_COLUMNS, *(f"F_{w}_{c}" for w in walls for c in "xy"), *TAIL_COLUMNS]
+    return [*LEAD_COLUMNS, *(f"F_{w}_{c}" for w in walls for c in "xy"), *TAIL_COLUMNS,
+            *(EQUILIBRIUM_COLUMNS if equilibrium else ())]
 
 
 def _csv_line(values: list[Any]) -> bytes:
@@ -74,7 +87,22 @@ def clean_stage(name: str) -> str:
     return "".join(c if c.isprintable() else " " for c in " ".join(name.splitlines()))
 
 
-def history_row(sim: Simulation) -> list[str]:
+def equilibrium_row(sim: Simulation) -> list[str]:
+    """The :data:`EQUILIBRIUM_COLUMNS` of the last increment (zeros and NaN before the first)."""
+    inc = sim.last_increment
+    bottom, top = measures.punch_force(sim), float("nan")
+    die = sim.boundary.die
+    if die is not None:
+        normal = measures._punch_normal(sim, die.top, die.bottom)
+        top = float(sim.boundary.force[die.top] @ normal)
+        bottom = -float(sim.boundary.force[die.bottom] @ normal)
+    ratio = bottom / top if top > 0.0 else float("nan")
+    if inc is None:
+        return ["0", _fmt(float("nan")), "0", _fmt(ratio)]
+    return [str(int(inc.iterations)), _fmt(inc.residual), str(int(inc.cuts)), _fmt(ratio)]
+
+
+def history_row(sim: Simulation, equilibrium: bool = False) -> list[str]:
     """The values of one history line for the current state, as strings, in column order."""
     wf = sim.walls.force
     forces = [_fmt(v) for k in range(len(sim.walls)) for v in wf[k]]
@@ -84,7 +112,8 @@ def history_row(sim: Simulation) -> list[str]:
     return [str(int(sim.timestep)), _fmt(sim.time), stage, _fmt(height), *forces,
             _fmt(area / (width * height)), _fmt(area / float(np.sum(sim.initial_area))),
             _fmt(measures.punch_force(sim) / width), _fmt(sim.elastic_energy),
-            _fmt(sim.state.plastic_work), str(measures.n_active_contacts(sim))]
+            _fmt(sim.state.plastic_work), str(measures.n_active_contacts(sim)),
+            *(equilibrium_row(sim) if equilibrium else ())]
 
 
 def repair_trailing_line(path: str | os.PathLike[str], chunk: int = 1 << 16) -> int:
@@ -141,19 +170,21 @@ class HistoryWriter:
         self.resume_step = resume_step
         self.fsync = fsync
         self.columns: list[str] | None = None
+        self.equilibrium = False
         self._fh: BinaryIO | None = None
 
-    def open(self, wall_names: Sequence[str]) -> None:
+    def open(self, wall_names: Sequence[str], equilibrium: bool = False) -> None:
         """Open the file now, for walls called ``wall_names``: create it, or append (and trim).
 
         ``write`` opens it at the first line otherwise; a restart opens it at once, so that the
         lines after ``resume_step`` are dropped even if no line follows.
         """
         if self._fh is None:
+            self.equilibrium = equilibrium
             self._fh = self._open(list(wall_names))
 
     def _open(self, wall_names: list[str]) -> BinaryIO:
-        cols = columns_for(wall_names)
+        cols = columns_for(wall_names, self.equilibrium)
         self.columns = cols
         self.path.parent.mkdir(parents=True, exist_ok=True)
         header = _csv_line(cols)
@@ -193,8 +224,11 @@ class HistoryWriter:
     def write(self, sim: Simulation) -> None:
         """Append the line of the current state."""
         if self._fh is None:
+            from hedgehog.regime import explicit
+
+            self.equilibrium = not explicit(sim)
             self._fh = self._open(sim.walls.names)
-        self._write(self._fh, _csv_line(history_row(sim)))
+        self._write(self._fh, _csv_line(history_row(sim, self.equilibrium)))
 
     def close(self) -> None:
         """Close the file (every line written is already complete and flushed)."""

@@ -91,6 +91,27 @@ class LawUpdate:
                            length=length, plastic_strain=new_eps_p, law_state=tuple(new_states),
                            plastic_work=work, elastic_energy=stored)
 
+    def tangent(self, strain: np.ndarray, active: np.ndarray, plastic_strain: np.ndarray,
+                law_state: Sequence[dict[str, np.ndarray]], dt: float, step: float = 1e-8) -> np.ndarray:
+        """(S,) ``ds/deps`` (Pa) of every indented spike's trial from the committed state; 0 elsewhere.
+
+        A one-sided difference of each law's :meth:`~hedgehog.laws.SpikeLaw.stress` in the
+        loading direction (compression): exact for the piecewise-linear return mappings
+        (``E`` elastic, ``E (K + H) / (E + K + H)`` plastic), and it needs nothing from a law
+        beyond its contract. The quasi-static solver's stiffness (:mod:`hedgehog.stiffness`).
+        """
+        out = np.zeros(self.topology.n_spikes)
+        for grp, extra in zip(self.groups, law_state, strict=True):
+            idx = grp.select
+            if not np.any(active[idx]):
+                continue
+            state = {**extra, "plastic_strain": plastic_strain[idx]}
+            eps = strain[idx]
+            hi, _ = grp.law.stress(eps + step, state, dt)
+            lo, _ = grp.law.stress(eps, state, dt)
+            out[idx] = np.where(active[idx], (np.asarray(hi) - np.asarray(lo)) / step, 0.0)
+        return out
+
     def _group(self, grp: LawGroup, extra: dict[str, np.ndarray], law_strain: np.ndarray, active: np.ndarray,
                free: np.ndarray, old_eps_p: np.ndarray, stress: np.ndarray, new_eps_p: np.ndarray, dt: float
                ) -> tuple[dict[str, np.ndarray], float]:

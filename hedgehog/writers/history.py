@@ -34,11 +34,15 @@ class HistoryCSV(Writer):
     fsync: bool = attrs.field(default=False, validator=attrs.validators.instance_of(bool))
     _path: Path | None = attrs.field(default=None, init=False)
     _walls: list[str] = attrs.field(factory=list, init=False)
+    _equilibrium: bool = attrs.field(default=False, init=False)
     _file: HistoryWriter | None = attrs.field(default=None, init=False)
 
     def open(self, sim: Simulation, out_dir: Path) -> None:
+        from hedgehog.regime import explicit
+
         self._path = Path(out_dir) / FILE
         self._walls = list(sim.walls.names)
+        self._equilibrium = not explicit(sim)
         self._file = None
 
     def _writer(self, **kwargs: object) -> HistoryWriter:
@@ -50,7 +54,7 @@ class HistoryCSV(Writer):
         """Keep the lines up to ``step`` (the line at ``step`` only if it is in the period)."""
         keep_to = step if step % self.period == 0 else step - 1
         self._file = self._writer(append=True, resume_step=keep_to)
-        self._file.open(self._walls)
+        self._file.open(self._walls, self._equilibrium)
 
     def write(self, sim: Simulation) -> None:
         if self._file is None:

@@ -1,0 +1,128 @@
+"""The tangent of one evaluation: how particle forces, moments and spike lengths change with the configuration.
+
+For the quasi-static solver (docs/model.md §6) the unknowns are ``x = (q, l)``: every
+particle's centre and rotation ``q = (x_p, y_p, phi_p)`` and every spike length ``l_i``
+(the lengths that form the edges). The residual is ``R(x) = (F_p, m_p, G_i(x) - l_i)``,
+particle forces and moments (§2.4) and the length consistency: ``G_i`` is the length the
+evaluation gives spike ``i`` (the crossing distance ``d_i`` where indented, ``l_free``
+elsewhere, §2.3). :func:`jacobian` is ``dR/dx`` at an evaluation, exact for a fixed set of
+contacts, from the geometry of eq. (3):
+
+a spike of ``a`` along ``u`` from ``c_a`` crosses the edge ``T1 T2`` (``e = T2 - T1``) at
+``d = ((T1 - c_a) x e) / (u x e)``; its force ``f = A s(eps)`` with ``eps = (L - d) / L``
+changes by ``df = -(A / L) s'(eps) dd`` (``s'`` the law's tangent); ``a`` feels ``-f u``
+through its centre, the partner ``b`` feels ``+f u`` and the moment ``f (c_a - c_b) x u``
+(the crossing point lies on the spike's line). Edge tips move with the partner
+(``T = c_b + l w``), walls do not move.
+"""
+
+from __future__ import annotations
+
+from typing import TYPE_CHECKING
+
+import numpy as np
+
+if TYPE_CHECKING:
+    import scipy.sparse as sp
+
+    from hedgehog.step import Evaluation
+    from hedgehog.topology import Topology
+
+
+def _perp(v: np.ndarray) -> np.ndarray:
+    """``v`` turned by +90 degrees (the derivative of a unit vector by its angle)."""
+    return np.stack([-v[..., 1], v[..., 0]], axis=-1)
+
+
+def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
+    """z-component of ``a x b``."""
+    return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+
+
+def local_stiffness(topology: Topology, ev: Evaluation, spike_stiffness: np.ndarray,
+                    floor: float) -> np.ndarray:
+    """(3N,) a bound on each particle's translational (N/m per m) and rotational (N m per rad) stiffness.
+
+    The sum of ``E A / L`` over the particle's indented spikes and the spikes indenting it,
+    for rotation weighted by the squared lever arm ``|X - c_p|^2``; at least ``floor``
+    (a particle without contact keeps a finite step). The relaxation's per-particle scale.
+    """
+    t = topology
+    n = t.n_particles
+    k = np.where(ev.active, spike_stiffness, 0.0)
+    kt = np.bincount(t.owner, weights=k, minlength=n)
+    pa = ev.crossings.partner
+    on = ev.active & (pa >= 0)
+    kt += np.bincount(pa[on], weights=k[on], minlength=n)
+    arm = ev.crossings.point[on] - ev.geometry.center[pa[on]]
+    kr = np.bincount(pa[on], weights=k[on] * np.einsum("ij,ij->i", arm, arm), minlength=n)
+    r2 = float(np.mean(t.ref_length)) ** 2
+    out = np.empty(3 * n)
+    out[0::3] = out[1::3] = np.maximum(kt, floor)
+    out[2::3] = np.maximum(kr, floor * r2)
+    return out
+
+
+def jacobian(topology: Topology, ev: Evaluation, tangent: np.ndarray) -> sp.csc_matrix:
+    """``dR/dx`` (sparse, (3N + S) square) at ``ev``; ``tangent`` is ``ds/deps`` of every spike (Pa).
+
+    Rows and columns: ``3 p + (0, 1, 2)`` for ``(x_p, y_p, phi_p)`` and ``3 N + i`` for ``l_i``.
+    """
+    import scipy.sparse as sp
+
+    t, g, cr = topology, ev.geometry, ev.crossings
+    n, s = t.n_particles, t.n_spikes
+    nq = 3 * n
+    i = np.flatnonzero(ev.active)
+    a = t.owner[i]
+    u = g.direction[i]
+    up = _perp(u)
+    d = cr.distance[i]
+    f = ev.spikes.force[i]
+    k = -(t.cross_section[i] / t.ref_length[i]) * tangent[i]
+    b = cr.partner[i]
+    on_b = b >= 0
+    bb = np.maximum(b, 0)
+    w = np.maximum(cr.wall[i], 0)
+    j1 = np.where(on_b, cr.edge[i], 0)
+    j2 = t.next_spike[j1]
+    p0, p1 = ev.configuration.wall_p0, ev.configuration.wall_p1
+    t1 = np.where(on_b[:, None], g.tip[j1], p0[w]) if len(p0) else g.tip[j1]
+    t2 = np.where(on_b[:, None], g.tip[j2], p1[w]) if len(p1) else g.tip[j2]
+    e = t2 - t1
+    den = _cross(u, e)
+    ca, cb = g.center[a], g.center[bb]
+    w1, w2 = g.direction[j1], g.direction[j2]
+    dd_ca = np.stack([-e[:, 1], e[:, 0]], axis=1) / den[:, None]
+    dd_pa = -d * _cross(up, e) / den
+    dd_pb = (_cross(_perp(t1 - cb), e) + _cross(t1 - ca, _perp(e)) - d * _cross(u, _perp(e))) / den
+    dd_l1 = (_cross(w1, e) - _cross(t1 - ca, w1) + d * _cross(u, w1)) / den
+    dd_l2 = (_cross(t1 - ca, w2) - d * _cross(u, w2)) / den
+    arm = _cross(ca - cb, u)
+    zero = np.zeros(len(i))
+    everyone = np.ones(len(i), dtype=bool)
+    loaded = f > 0.0
+    #: per column: its index, dd/dcolumn, d((c_a - c_b) x u)/dcolumn, whether it turns u, which spikes have it
+    columns = (
+        (3 * a, dd_ca[:, 0], u[:, 1], False, everyone), (3 * a + 1, dd_ca[:, 1], -u[:, 0], False, everyone),
+        (3 * a + 2, dd_pa, _cross(ca - cb, up), True, everyone),
+        (3 * bb, -dd_ca[:, 0], -u[:, 1], False, on_b), (3 * bb + 1, -dd_ca[:, 1], u[:, 0], False, on_b),
+        (3 * bb + 2, dd_pb, zero, False, on_b), (nq + j1, dd_l1, zero, False, on_b),
+        (nq + j2, dd_l2, zero, False, on_b))
+    rows, cols, vals = [np.arange(nq, nq + s)], [np.arange(nq, nq + s)], [-np.ones(s)]
+
+    def add(r: np.ndarray, c: np.ndarray, v: np.ndarray, m: np.ndarray) -> None:
+        rows.append(r[m])
+        cols.append(c[m])
+        vals.append(v[m])
+
+    for col, dd, darm, turns, has in columns:
+        df = k * dd
+        for comp in range(2):
+            dfa = -u[:, comp] * df - (f * up[:, comp] if turns else 0.0)
+            add(3 * a + comp, col, dfa, has & loaded)
+            add(3 * bb + comp, col, -dfa, has & on_b & loaded)
+        add(3 * bb + 2, col, arm * df + f * darm, has & on_b & loaded)
+        add(nq + i, col, dd, has)
+    return sp.csc_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
+                         shape=(nq + s, nq + s))

@@ -1,0 +1,166 @@
+"""The quasi-static integrator (docs/model.md §6): equilibrium at every increment, its stiffness, its failures."""
+
+from __future__ import annotations
+
+import math
+
+import numpy as np
+import pytest
+from hypothesis import given, settings
+from hypothesis import strategies as st
+
+import hedgehog as hh
+from hedgehog.integrators.quasistatic import ConvergenceError, QuasiStatic, residuals
+from hedgehog.state import Configuration
+from hedgehog.stiffness import jacobian
+
+E, SY = 100.0, 1.0
+
+
+def _qs(dt: float = 1.0, **kw: object) -> QuasiStatic:
+    return QuasiStatic(dt=dt, **kw)  # type: ignore[arg-type]
+
+
+def _squeeze(speed_top: float, speed_bottom: float, n: int = 6, increments: int = 40, dt: float = 0.05):
+    """A regular particle (spikes 0 and n/2 vertical) between two walls moving towards it."""
+    law = hh.Prandtl(E=E, yield_stress=SY)
+    p = hh.Particle.regular(n, 1.0, (0.0, 0.0), law, rotation=np.pi / 2)
+    b = hh.SimulationBuilder().add_particle(p)
+    b.add_wall(hh.Wall((-2, -1.001), (2, -1.001), velocity=(0, speed_bottom), name="bottom"))
+    b.add_wall(hh.Wall((2, 1.001), (-2, 1.001), velocity=(0, -speed_top), name="top"))
+    sim = b.integrator(_qs(dt)).build()
+    rows = []
+    for _ in range(increments):
+        sim.step()
+        rows.append((sim.walls.p0[0, 1], sim.walls.p0[1, 1], sim.wall_force[0, 1], sim.wall_force[1, 1],
+                     sim.centers[0, 1]))
+    return sim, np.array(rows)
+
+
+def test_one_wall_moving_particle_finds_the_middle_and_the_closed_form_force() -> None:
+    """Only the top wall moves: at equilibrium both vertical spikes carry the same force.
+
+    While elastic the particle sits midway, each spike at ``d = gap / 2`` with ``f = E A eps``,
+    ``eps = 1 - gap / 2`` (L = 1); once yielding, the force stays ``sigma_y A`` and the plastic
+    flow goes into the top spike, the one loaded first (the trial starts from the committed state),
+    while the bottom spike stays at its elastic limit ``eps_y``. To the tolerance: what the drag of
+    the explicit scheme never gives.
+    """
+    sim, h = _squeeze(speed_top=0.4, speed_bottom=0.0, increments=24)  # the inclined spikes stay clear
+    area = 2 * np.pi / 6
+    y_bottom, y_top, f_bottom, f_top, y_c = h.T
+    gap = y_top - y_bottom
+    eps = np.clip(1.0 - gap / 2.0, 0.0, None)
+    expected = area * np.minimum(E * eps, SY)
+    f_ref = SY * area
+    loaded = expected > 0
+    assert loaded.sum() > 20
+    np.testing.assert_allclose(f_top, expected, rtol=0, atol=1e-6 * f_ref)
+    np.testing.assert_allclose(-f_bottom, expected, rtol=0, atol=1e-6 * f_ref)
+    elastic = loaded & (E * eps < SY)
+    plastic = E * eps > SY
+    assert elastic.sum() >= 1 and plastic.sum() > 15
+    np.testing.assert_allclose(y_c[elastic], 0.5 * (y_top + y_bottom)[elastic], atol=1e-6)
+    np.testing.assert_allclose(y_c[plastic], y_bottom[plastic] + 1.0 - SY / E, atol=1e-6)
+    assert abs(sim.plastic_strain[3]) < 1e-6 < 0.1 < sim.plastic_strain[0]
+    assert np.all(sim.last_increment.residual <= 1e-6)
+
+
+def _die(n_side: int = 3, integrator: hh.Integrator | None = None, seed: int = 3, speed: float = 0.05,
+         law: hh.SpikeLaw | None = None) -> hh.Simulation:
+    rng = np.random.default_rng(seed)
+    a = 2.5
+    law = law or hh.Prandtl(E=E, yield_stress=SY)
+    ps = [hh.Particle.random_star(16, 1.0, ((i + 0.5) * a + rng.uniform(-0.05, 0.05),
+                                            (j + 0.5) * a + rng.uniform(-0.05, 0.05)), law, seed=rng,
+                                  angle_jitter=0.5, length_jitter=0.15)
+          for j in range(n_side) for i in range(n_side)]
+    b = hh.SimulationBuilder().add_particles(ps).add_die(hh.Die(n_side * a, n_side * a,
+                                                                punch_velocity=speed, overhang=0.5))
+    return b.integrator(integrator or _qs(1.0)).build()
+
+
+def test_small_die_every_increment_in_equilibrium() -> None:
+    """Every particle's residual within tol at every increment; the wall forces sum to zero (§6.6)."""
+    sim = _die(speed=0.1)
+    f_ref = sim.problem.reference_force
+    loaded = 0
+    for _ in range(34):
+        sim.step()
+        inc = sim.last_increment
+        assert inc.residual <= 1e-6
+        assert np.all(residuals(sim.last, f_ref) <= 1e-6)
+        total = sim.wall_force.sum(axis=0)
+        assert np.all(np.abs(total) <= sim.n_particles * 1e-6 * f_ref.max() * 1.01)
+        loaded += sim.wall_force[2, 1] > 0.05 * f_ref.max()
+    assert loaded > 5
+
+
+def _random_trial(seed: int) -> tuple[hh.Simulation, Configuration]:
+    sim = _die(n_side=2, seed=seed, integrator=hh.OverdampedEuler(dt=0.05, translational_resistance=1.0,
+                                                                   rotational_resistance=1.0))
+    rng = np.random.default_rng(seed)
+    cfg = sim.configuration
+    c = cfg.center + rng.normal(0.0, 0.35, cfg.center.shape)
+    c = (c - c.mean(axis=0)) * 0.62 + c.mean(axis=0)  # pulled together: in contact
+    phi = cfg.rotation + rng.normal(0.0, 0.5, cfg.rotation.shape)
+    length = cfg.length * (1.0 - rng.uniform(0.0, 0.08, cfg.length.shape))
+    return sim, Configuration(c, phi, length, cfg.wall_p0, cfg.wall_p1)
+
+
+@settings(max_examples=12, deadline=None)
+@given(st.integers(0, 10_000))
+def test_stiffness_is_the_derivative_of_the_residual(seed: int) -> None:
+    """:func:`hedgehog.stiffness.jacobian` equals central differences of ``R(q, l)`` where ``R`` is smooth.
+
+    Columns where the one-sided differences disagree straddle a kink (a contact opening,
+    a spike yielding) and are skipped; most columns are not.
+    """
+    sim, cfg = _random_trial(seed)
+    ev = sim.evaluate(cfg, 0.05)
+    n, nq = sim.n_particles, 3 * sim.n_particles
+    jac = jacobian(sim.topology, ev, sim.tangent(ev, 0.05)).toarray()
+
+    def residual(x: np.ndarray) -> np.ndarray:
+        q = x[:nq].reshape(n, 3)
+        e = sim.evaluate(Configuration(q[:, :2].copy(), q[:, 2].copy(), x[nq:], cfg.wall_p0, cfg.wall_p1),
+                         0.05)
+        out = np.concatenate([np.column_stack([e.particle_force, e.moment]).ravel(), e.length - x[nq:]])
+        return out
+
+    x0 = np.concatenate([np.column_stack([cfg.center, cfg.rotation]).ravel(), cfg.length])
+    r0 = residual(x0)
+    active = np.flatnonzero(ev.active)
+    assert len(active) >= 2
+    columns = [*range(nq), *(nq + active)]
+    h = 1e-7
+    checked = 0
+    for j in columns:
+        dx = np.zeros_like(x0)
+        dx[j] = h
+        fwd = (residual(x0 + dx) - r0) / h
+        bwd = (r0 - residual(x0 - dx)) / h
+        scale = max(1.0, float(np.max(np.abs(jac))))
+        if np.max(np.abs(fwd - bwd)) > 1e-4 * scale:
+            continue
+        np.testing.assert_allclose(jac[:, j], 0.5 * (fwd + bwd), rtol=0, atol=2e-5 * scale)
+        checked += 1
+    assert checked >= 0.8 * len(columns)
+
+
+def test_a_hopeless_increment_names_increment_particle_and_residual() -> None:
+    sim = _die(integrator=_qs(1.0, max_iterations=1, max_cuts=1, newton_iterations=1))
+    with pytest.raises(ConvergenceError) as info:
+        for _ in range(40):
+            sim.step()
+    err = info.value
+    assert err.increment >= 1 and 0 <= err.particle < sim.n_particles and err.residual > 1e-6
+    assert f"load increment {err.increment}" in str(err) and f"particle {err.particle}" in str(err)
+
+
+def test_parameters_are_validated() -> None:
+    for kw, field in (({"dt": 0.0}, "dt"), ({"tolerance": 1.5}, "tolerance"), ({"max_cuts": -1}, "max_cuts"),
+                      ({"momentum": 1.0}, "momentum"), ({"background": "up"}, "background")):
+        with pytest.raises(hh.ValidationError, match=f"integrator.{field}"):
+            QuasiStatic(**{"dt": 1.0, **kw})  # type: ignore[arg-type]
+    assert math.isclose(QuasiStatic(dt=2.0).tolerance, 1e-6)
