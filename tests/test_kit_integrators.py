@@ -116,9 +116,27 @@ def test_kit_catches_order_dependence() -> None:
         check_order_independence(FirstParticleFavoured(), max_examples=20)
 
 
+@attrs.frozen
+class InPlaceNoChange(ExplicitIntegrator):
+    """Broken: writes into its inputs, but values that leave them as they were (a zero increment)."""
+
+    dt: float = 1e-2
+
+    def advance(self, center, rotation, force, moment, walls):
+        center *= 1.0
+        return center.copy(), rotation.copy()
+
+
 def test_kit_catches_mutation() -> None:
-    with pytest.raises(AssertionError, match="mutated its input"):
+    """One AssertionError (not an ExceptionGroup), whatever examples are drawn: also for a zero force."""
+    with pytest.raises(AssertionError, match="mutated its input") as info:
         check_pure_and_shapes(InPlace(), max_examples=10)
+    assert type(info.value) is AssertionError
+
+
+def test_kit_catches_a_write_that_changes_no_value() -> None:
+    with pytest.raises(AssertionError, match="mutated its input"):
+        check_pure_and_shapes(InPlaceNoChange(), max_examples=3)
 
 
 def test_kit_catches_rotation_without_moment() -> None:

@@ -60,6 +60,7 @@ def _fresh(constraint: Constraint | ConstraintFactory) -> Constraint:
 def _settings(max_examples: int, shrink: bool) -> settings:
     phases = [Phase.explicit, Phase.reuse, Phase.generate] + ([Phase.shrink] if shrink else [])
     return settings(max_examples=max_examples, deadline=None, database=None, phases=phases,
+                    report_multiple_bugs=False,
                     suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large,
                                            HealthCheck.filter_too_much])
 

@@ -20,7 +20,11 @@ Use from a plugin's test suite::
         check_integrator(MyIntegrator(dt=1e-3, ...))
 
 Each check draws random inputs with hypothesis (``max_examples`` of them) and
-raises :class:`AssertionError` naming the check and the failing quantity.
+raises one :class:`AssertionError` naming the check and the failing quantity (the first
+failure hypothesis finds, shrunk; never an ``ExceptionGroup`` of several). The inputs are
+handed to ``advance`` as read-only arrays, so an integrator that writes into them fails
+:func:`check_pure_and_shapes` for every input, also where its write happens to change no
+value (a zero force).
 """
 
 from __future__ import annotations
@@ -96,8 +100,16 @@ def _run(integ: Integrator, center: np.ndarray, rotation: np.ndarray, force: np.
 
 
 def _settings(max_examples: int) -> settings:
-    return settings(max_examples=max_examples, deadline=None, database=None,
+    """The kit's hypothesis settings: one failure reported (``report_multiple_bugs=False``), no database."""
+    return settings(max_examples=max_examples, deadline=None, database=None, report_multiple_bugs=False,
                     suppress_health_check=[HealthCheck.too_slow, HealthCheck.data_too_large])
+
+
+def _read_only(a: np.ndarray) -> np.ndarray:
+    """A read-only copy of ``a``: writing into it raises ValueError."""
+    out = np.array(a, copy=True)
+    out.flags.writeable = False
+    return out
 
 
 def check_zero_force(integrator: Integrator | IntegratorFactory, *, max_examples: int = 30,
@@ -182,9 +194,14 @@ def check_pure_and_shapes(integrator: Integrator | IntegratorFactory, *, max_exa
     def run(inputs: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, float]) -> None:
         center, rotation, force, moment, speed = inputs
         walls = die_walls(punch_velocity=speed)
-        args = [center.copy(), rotation.copy(), force.copy(), moment.copy()]
+        args = [_read_only(a) for a in (center, rotation, force, moment)]
         wall_before = (walls.p0.copy(), walls.p1.copy(), walls.velocity.copy())
-        c, r = integ.advance(*args, walls)
+        try:
+            c, r = integ.advance(*args, walls)
+        except ValueError as exc:
+            if "read-only" not in str(exc):
+                raise
+            raise AssertionError(f"advance mutated its input (wrote into a read-only argument: {exc})") from None
         for name, a, b in zip(("center", "rotation", "force", "moment"), args,
                               (center, rotation, force, moment), strict=True):
             if not np.array_equal(a, b):
