@@ -136,12 +136,14 @@ def shake(sim: object, rng: np.random.Generator, sweeps: int, step: float, turn:
 
 
 def place(particles: list[Particle], width: float, height: float, rng: np.random.Generator, *,
-          max_rounds: int = 100, sweeps: int = 20) -> list[Particle]:
+          max_rounds: int = 100, sweeps: int = 20, height_key: str = "die.height") -> list[Particle]:
     """The particles moved to random non-overlapping positions in the die ``[0, width] x [0, height]`` (m).
 
     A (jittered) hexagonal lattice start, then ``sweeps`` Monte Carlo sweeps of :func:`shake`
     (step: a quarter of the mean enveloping radius) to lose the lattice order. Raises
-    :class:`ConfigError` naming ``particles.packing_fraction`` when the particles do not fit.
+    :class:`ConfigError` naming ``particles.packing_fraction`` when the particles do not fit
+    (and ``height_key`` when the die is lower than a particle: ``particles.packing_fraction``
+    where the height was derived from it).
     """
     n = len(particles)
     radius = np.array([float(np.max(p.ref_lengths)) for p in particles])
@@ -150,10 +152,17 @@ def place(particles: list[Particle], width: float, height: float, rng: np.random
     box_w, box_h = width - 2.0 * (r_max + gap), height - 2.0 * (r_max + gap)
     total = sum(star_area(p) for p in particles)
     fraction = total / (width * height)
-    if box_w < 0 or box_h < 0:
-        raise ConfigError("die.width" if box_w < 0 else "die.height",
-                          f"the die ({width:g} x {height:g} m) is narrower than the largest particle "
-                          f"(diameter {2 * r_max:g} m)")
+    if box_w < 0:
+        raise ConfigError("die.width", f"the die ({width:g} x {height:g} m) is narrower than the largest "
+                                       f"particle (diameter {2 * r_max:g} m)")
+    if box_h < 0:
+        if height_key == "die.height":
+            raise ConfigError("die.height", f"the die ({width:g} x {height:g} m) is lower than the largest "
+                                            f"particle (diameter {2 * r_max:g} m)")
+        raise ConfigError(height_key, f"gives a die height of {height:g} m for {n} particle(s) in a die "
+                                      f"{width:g} m wide, lower than the largest particle (diameter "
+                                      f"{2 * r_max:g} m)", suggestion="lower particles.packing_fraction, add "
+                                      "particles or narrow the die (die.width)")
     a = widest_spacing(n, box_w, box_h, 2.0 * (r_max + gap))
     dense = a is None
     if dense:
@@ -256,4 +265,5 @@ def particles_from_config(cfg: object) -> tuple[list[Particle], float]:
     else:
         assert pc.packing_fraction is not None
         height = sum(star_area(p) for p in shapes) / (pc.packing_fraction * width)
-    return place(shapes, width, height, rng, sweeps=pc.shake_sweeps), height
+    key = "die.height" if cfg.die.height is not None else "particles.packing_fraction"
+    return place(shapes, width, height, rng, sweeps=pc.shake_sweeps, height_key=key), height

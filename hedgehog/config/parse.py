@@ -15,6 +15,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from hedgehog.config.derived import check_scales
 from hedgehog.config.output import parse_output
 from hedgehog.config.reader import Table, type_name
 from hedgehog.config.resolve import check_params, default_broad_phase, instantiate
@@ -86,6 +87,7 @@ def parse_config(data: Mapping[str, Any], source: str | None = None) -> Config:
                  output=output, description=description, source=source, guards=guards,
                  document=_document(data))
     instantiate("integrator", iname, cfg.integrator_params(), "integrator")
+    check_scales(cfg)
     background = cfg.integrator_params().get("background", "none")
     if background == "die" and cfg.compact_velocity is None:
         raise ConfigError("integrator.background", "'die' needs a compact stage (the punch velocity)")
@@ -96,15 +98,43 @@ def parse_config(data: Mapping[str, Any], source: str | None = None) -> Config:
     return cfg
 
 
+def _decode(p: Path, data: bytes) -> str:
+    """The text of a config file: UTF-8 (a byte-order mark is allowed); ConfigError otherwise."""
+    for bom, name in ((b"\xff\xfe", "UTF-16"), (b"\xfe\xff", "UTF-16"), (b"\x00\x00\xfe\xff", "UTF-32")):
+        if data.startswith(bom):
+            raise ConfigError(str(p), f"is {name} text; a config must be UTF-8",
+                              suggestion="save the file as UTF-8")
+    if b"\x00" in data:
+        k = data.index(b"\x00")
+        raise ConfigError(str(p), f"is not a text file (a NUL byte at offset {k}); a config is UTF-8 TOML "
+                                  "text (docs/config.md)")
+    try:
+        return data.decode("utf-8-sig")
+    except UnicodeDecodeError as exc:
+        line = data[:exc.start].count(b"\n") + 1
+        raise ConfigError(str(p), f"is not UTF-8 text (byte 0x{data[exc.start]:02x} on line {line} cannot be "
+                                  "decoded); a config must be UTF-8",
+                          suggestion="save the file as UTF-8 (e.g. `iconv -f latin1 -t utf-8`)") from None
+
+
 def load_config(path: str | Path) -> Config:
-    """Read and validate a TOML config file."""
+    """Read and validate a TOML config file (UTF-8 text)."""
+    if isinstance(path, bytes) or not isinstance(path, str | Path):
+        raise ConfigError("path", f"must be the path of a TOML file (a str or pathlib.Path), got "
+                                  f"{type_name(path)}")
     p = Path(path)
+    if p.is_dir():
+        raise ConfigError(str(p), "is a directory, not a TOML config file")
     try:
-        text = p.read_text(encoding="utf-8")
-    except OSError as exc:
-        raise ConfigError(str(p), f"cannot be read: {exc.strerror or exc}") from None
+        data = p.read_bytes()
+    except (OSError, ValueError) as exc:
+        reason = getattr(exc, "strerror", None) or str(exc)
+        raise ConfigError(str(p), f"cannot be read: {reason}") from None
+    text = _decode(p, data)
     try:
-        data = tomllib.loads(text)
+        doc = tomllib.loads(text)
     except tomllib.TOMLDecodeError as exc:
         raise ConfigError(str(p), f"is not valid TOML: {exc}") from None
-    return parse_config(data, source=str(p))
+    except RecursionError:
+        raise ConfigError(str(p), "is not valid TOML: nested too deeply") from None
+    return parse_config(doc, source=str(p))

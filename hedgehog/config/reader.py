@@ -76,22 +76,46 @@ class Table:
                 raise ConfigError(self.key(name), f"unknown key; allowed here: {allowed}")
 
 
+#: Integers of a config must fit in a signed 64-bit integer (numpy's index type).
+MAX_INT = 2**63 - 1
+
+
 def check_number(key: str, value: Any, *, gt: float | None = None, ge: float | None = None,
                  lt: float | None = None, le: float | None = None, integer: bool = False) -> Any:
-    """``value`` as int/float, or :class:`ConfigError` naming ``key`` and the allowed range."""
+    """``value`` as int/float, or :class:`ConfigError` naming ``key`` and the allowed range.
+
+    Checked as a number: an integer too large for a float (or, with ``integer``, for a
+    64-bit integer) is refused, not converted; ``-0.0`` is returned as ``0.0``.
+    """
     kind = "an integer" if integer else "a number"
     bounds = [f"> {gt:g}" if gt is not None else "", f">= {ge:g}" if ge is not None else "",
               f"< {lt:g}" if lt is not None else "", f"<= {le:g}" if le is not None else ""]
     allowed = kind + (" " + " and ".join(b for b in bounds if b) if any(bounds) else "")
     wrong_type = isinstance(value, bool) or not isinstance(value, int | float)
     if wrong_type or (integer and not isinstance(value, int)):
-        raise ConfigError(key, f"must be {allowed}, got {type_name(value)} {value!r}")
+        raise ConfigError(key, f"must be {allowed}, got {type_name(value)} {_short(value)}")
+    if isinstance(value, int):
+        if integer and abs(value) > MAX_INT:
+            raise ConfigError(key, f"must be {allowed} (and fit in 64 bits), got an integer of "
+                                   f"{len(str(abs(value)))} digits")
+        if not integer:
+            try:
+                value = float(value)
+            except OverflowError:
+                raise ConfigError(key, f"must be finite ({allowed}), got an integer of "
+                                       f"{len(str(abs(value)))} digits") from None
     if not math.isfinite(value):
         raise ConfigError(key, f"must be finite ({allowed}), got {value!r}")
     if ((gt is not None and not value > gt) or (ge is not None and not value >= ge)
             or (lt is not None and not value < lt) or (le is not None and not value <= le)):
-        raise ConfigError(key, f"must be {allowed}, got {value!r}")
-    return int(value) if integer else float(value)
+        raise ConfigError(key, f"must be {allowed}, got {_short(value)}")
+    return int(value) if integer else float(value) + 0.0
+
+
+def _short(value: Any) -> str:
+    """``repr(value)``, or its length for a very long one (a 400-digit integer)."""
+    text = repr(value)
+    return text if len(text) <= 40 else f"{text[:20]}... ({len(text)} characters)"
 
 
 def config_error(exc: ValidationError, prefix: str = "") -> ConfigError:

@@ -10,8 +10,10 @@ from __future__ import annotations
 
 from typing import Any
 
+import attrs
+
 from hedgehog import registry
-from hedgehog.config.reader import config_error, type_name
+from hedgehog.config.reader import check_number, config_error, type_name
 from hedgehog.errors import ConfigError, PluginError, ValidationError
 
 
@@ -40,10 +42,36 @@ def check_params(kind: str, name: str, params: dict[str, Any], prefix: str, *,
         if not isinstance(value, int | float | str | bool):
             raise ConfigError(f"{prefix}.{key}", f"must be a number, string or boolean, got "
                                                  f"{type_name(value)}")
+        _check_typed(cls, key, value, f"{prefix}.{key}")
     for key, required in names.items():
         if required and key not in params and key not in provided:
             raise ConfigError(f"{prefix}.{key}", f"is required by {kind} {name!r}; parameters: {describe()}")
     return cls
+
+
+def _field_type(cls: type, key: str) -> str:
+    """The annotation of the attrs field ``key`` of ``cls`` as text ("" when unknown)."""
+    if not attrs.has(cls):
+        return ""
+    for f in attrs.fields(cls):
+        if f.alias == key or f.name == key:
+            t = f.type
+            return t if isinstance(t, str) else getattr(t, "__name__", str(t))
+    return ""
+
+
+def _check_typed(cls: type, key: str, value: Any, where: str) -> None:
+    """A config value checked as what the field declares: numbers finite, integers whole and 64-bit."""
+    declared = _field_type(cls, key).replace(" ", "")
+    numeric = isinstance(value, int | float) and not isinstance(value, bool)
+    if declared == "int":
+        check_number(where, value, integer=True)
+    elif numeric or declared == "float":
+        check_number(where, value)
+    elif declared == "bool" and not isinstance(value, bool):
+        raise ConfigError(where, f"must be a boolean (true or false), got {type_name(value)} {value!r}")
+    elif declared == "str" and not isinstance(value, str):
+        raise ConfigError(where, f"must be a string, got {type_name(value)} {value!r}")
 
 
 def instantiate(kind: str, name: str, params: dict[str, Any], prefix: str) -> Any:

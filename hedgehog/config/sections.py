@@ -29,6 +29,10 @@ STAGE_KINDS = ("compact", "hold", "unload")
 DISTRIBUTIONS = ("uniform", "normal", "lognormal")
 #: Largest die side in particle radii (a sanity bound: 1e6 particles at packing 0.05 need ~8,000).
 MAX_DIE_RADII = 1e7
+#: Most spikes per particle (the paper uses 8-64; beyond this the arrays, not the physics, grow).
+MAX_SPIKES = 10_000
+#: Largest ``sigma`` of a lognormal size distribution (3 spreads nearly all radii over 5 decades).
+MAX_LOGNORMAL_SIGMA = 3.0
 
 
 def parse_radius(t: Table) -> float | SizeDistribution:
@@ -40,7 +44,7 @@ def parse_radius(t: Table) -> float | SizeDistribution:
     need = {"uniform": ("min", "max"), "normal": ("mean", "std"), "lognormal": ("median", "sigma")}[kind]
     params: dict[str, float] = {}
     for k in need:
-        params[k] = d.number(k, gt=0.0)
+        params[k] = d.number(k, gt=0.0, le=MAX_LOGNORMAL_SIGMA) if k == "sigma" else d.number(k, gt=0.0)
     for k in ("min", "max"):
         if k not in params and d.has(k):
             params[k] = d.number(k, gt=0.0)
@@ -48,11 +52,15 @@ def parse_radius(t: Table) -> float | SizeDistribution:
     d.done()
     if params.get("min", 0.0) >= params.get("max", math.inf):
         raise ConfigError(d.key("max"), f"must be > min = {params['min']:g}, got {params['max']:g}")
-    return SizeDistribution(kind, params)
+    dist = SizeDistribution(kind, params)
+    if not (math.isfinite(dist.mean) and math.isfinite(dist.upper)):
+        raise ConfigError(t.key("radius"), f"the {kind} distribution {dict(params)} has no finite mean or "
+                                           "upper radius; give smaller parameters or a max")
+    return dist
 
 
 def parse_particles(t: Table, n_materials: int) -> ParticlesConfig:
-    spikes = t.number("spikes", 24, ge=3, integer=True)
+    spikes = t.number("spikes", 24, ge=3, le=MAX_SPIKES, integer=True)
     radius = parse_radius(t)
     angle_jitter = t.number("angle_jitter", 0.3, ge=0.0, lt=1.0)
     length_jitter = t.number("length_jitter", 0.2, ge=0.0, lt=1.0)
@@ -77,7 +85,8 @@ def parse_particles(t: Table, n_materials: int) -> ParticlesConfig:
                       check_number(e.key("center") + "[1]", c[1]))
             mat = e.number("material", None, ge=0, lt=n_materials, integer=True)
             items.append(ExplicitParticle(center=center, radius=e.number("radius", None, gt=0.0),
-                                          spikes=e.number("spikes", None, ge=3, integer=True),
+                                          spikes=e.number("spikes", None, ge=3, le=MAX_SPIKES,
+                                                                 integer=True),
                                           rotation=e.number("rotation", None), material=mat))
             e.done()
         explicit = tuple(items)

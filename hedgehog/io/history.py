@@ -26,18 +26,28 @@ reproduces the simulation's doubles exactly); ``stage`` is CSV-quoted when neede
 
 Each line is built in full and written with one ``write`` call and flushed, so
 a kill leaves at most an incomplete last line, which reopening with
-``append=True`` removes (and which :func:`read_history` ignores).
+``append=True`` removes (and which :func:`read_history` ignores). A write that fails
+(a full disk) cuts the file back to where the line began before the error is raised, so
+the file never ends in a partial line.
+
+Before a resume, :func:`scan_history` reads the file back line by line and
+:func:`history_damage` says what keeps it from being continued after the checkpoint's
+step (a line that cannot be parsed, lines missing up to that step, another header);
+:func:`repair_history` keeps the intact lines up to the step and sets the original aside.
 """
 
 from __future__ import annotations
 
+import contextlib
 import csv
 import io
 import os
+import shutil
 from collections.abc import Sequence
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, BinaryIO
 
+import attrs
 import numpy as np
 
 from hedgehog import measures
@@ -179,13 +189,20 @@ class HistoryWriter:
         return fh
 
     def _write(self, fh: BinaryIO, line: bytes) -> None:
-        view = memoryview(line)
-        while view:
-            n = fh.write(view)
-            view = view[n or 0:]
-        fh.flush()
-        if self.fsync:
-            os.fsync(fh.fileno())
+        """Append ``line`` whole; on a failed write (a full disk) cut the file back and re-raise."""
+        start = fh.tell()
+        try:
+            view = memoryview(line)
+            while view:
+                n = fh.write(view)
+                view = view[n or 0:]
+            fh.flush()
+            if self.fsync:
+                os.fsync(fh.fileno())
+        except OSError:
+            with contextlib.suppress(OSError):
+                fh.truncate(start)
+            raise
 
     def __call__(self, sim: Simulation) -> None:
         self.write(sim)
@@ -209,19 +226,49 @@ class HistoryWriter:
         self.close()
 
 
+def _parse(row: list[str], columns: Sequence[str]) -> bool:
+    """Whether a CSV row is a complete history line for ``columns`` (every number parses)."""
+    if len(row) != len(columns):
+        return False
+    try:
+        for value, name in zip(row, columns, strict=True):
+            if name in INT_COLUMNS:
+                int(value)
+            elif name not in STR_COLUMNS:
+                float(value)
+    except ValueError:
+        return False
+    return True
+
+
+def _rows(path: Path) -> tuple[list[str], list[list[str]]]:
+    """Header and body rows of the complete lines of a history (undecodable lines skipped)."""
+    data = path.read_bytes()
+    lines = data[:data.rfind(b"\n") + 1].split(b"\n")[:-1]
+    text = []
+    for ln in lines:
+        try:
+            text.append(ln.decode("utf-8"))
+        except UnicodeDecodeError:
+            text.append("")
+    rows = list(csv.reader(text)) if text else []
+    rows = [r if r else [] for r in rows]
+    return (rows[0] if rows else []), rows[1:]
+
+
 def read_history(path: str | os.PathLike[str]) -> dict[str, np.ndarray]:
     """The columns of a ``history.csv`` as arrays (``stage`` as str, ``step``/``n_contacts`` as int).
 
-    Safe on a file still being written: an incomplete last line is ignored;
-    an empty or missing file gives an empty dict.
+    Safe on a file still being written and on a damaged one: an incomplete last line and lines
+    that do not parse are ignored; an empty or missing file gives an empty dict.
     """
     p = Path(path)
-    if not p.exists():
+    if not p.is_file():
         return {}
-    rows = list(csv.reader(_complete_lines(p)))
-    if not rows:
+    header, body = _rows(p)
+    if not header:
         return {}
-    header, body = rows[0], [r for r in rows[1:] if len(r) == len(rows[0])]
+    body = [r for r in body if _parse(r, header)]
     out: dict[str, np.ndarray] = {}
     for j, name in enumerate(header):
         col = [r[j] for r in body]
@@ -232,3 +279,105 @@ def read_history(path: str | os.PathLike[str]) -> dict[str, np.ndarray]:
         else:
             out[name] = np.array([float(v) for v in col], dtype=float)
     return out
+
+
+@attrs.frozen
+class HistoryScan:
+    """A ``history.csv`` read back before a resume at ``step`` (:func:`scan_history`).
+
+    ``kept`` are the intact lines (bytes, with their newline) of steps up to ``step`` in
+    increasing order; ``bad`` the 1-based numbers of the lines up to ``step`` that do not parse
+    or break the order; ``steps`` the steps of ``kept``.
+    """
+
+    exists: bool
+    header_ok: bool
+    found_header: list[str]
+    kept: list[bytes]
+    steps: list[int]
+    bad: list[int]
+
+
+def scan_history(path: str | os.PathLike[str], columns: Sequence[str], step: int) -> HistoryScan:
+    """Read ``path`` back: which lines up to ``step`` are intact (lines after it are not looked at)."""
+    p = Path(path)
+    if not p.is_file():
+        return HistoryScan(False, False, [], [], [], [])
+    data = p.read_bytes()
+    lines = data[:data.rfind(b"\n") + 1].split(b"\n")[:-1]
+    kept: list[bytes] = []
+    steps: list[int] = []
+    bad: list[int] = []
+    found: list[str] = []
+    header_ok = False
+    for k, raw in enumerate(lines):
+        try:
+            row = next(csv.reader([raw.decode("utf-8")]), [])
+        except (UnicodeDecodeError, csv.Error):
+            row = None
+        if k == 0:
+            found = row or []
+            header_ok = found == list(columns)
+            if header_ok or row is None or not _parse(row, columns):
+                continue
+        if row is None or not _parse(row, columns):
+            bad.append(k + 1)
+            continue
+        s = int(row[0])
+        if s > step:
+            break
+        if steps and s <= steps[-1]:
+            bad.append(k + 1)
+            continue
+        kept.append(raw + b"\n")
+        steps.append(s)
+    return HistoryScan(True, header_ok, found, kept, steps, bad)
+
+
+def _spans(missing: list[int]) -> str:
+    """``[10, 20, 30, 70]`` -> ``"10-30, 70"`` (steps of a period, runs joined)."""
+    if len(missing) > 4:
+        return f"{missing[0]}, {missing[1]}, ... {missing[-1]} ({len(missing)} lines)"
+    return ", ".join(str(m) for m in missing)
+
+
+def history_damage(scan: HistoryScan, period: int, step: int) -> list[tuple[str, str]]:
+    """``(problem, what repair does)`` for each thing that keeps the history from continuing after ``step``.
+
+    A history continues when it has the header of this run and an intact line at every
+    multiple of ``period`` up to ``step`` (0 included: a fresh run writes its initial state).
+    """
+    if not scan.exists:
+        return [("is missing (a resumable run has written its line of step 0)",
+                 f"starts it afresh with a header: the lines of steps 0-{step} are lost")]
+    out: list[tuple[str, str]] = []
+    if not scan.header_ok:
+        if not scan.found_header:
+            what = "is empty" if not scan.kept and not scan.bad else "has no header line"
+        else:
+            what = f"has the header {','.join(scan.found_header[:4])},..., not this run's columns"
+        out.append((what, "writes this run's header"))
+    if scan.bad:
+        out.append((f"line(s) {_spans(scan.bad)} cannot be parsed or break the step order",
+                    "drops them (the original is kept as history.csv.damaged)"))
+    have = set(scan.steps)
+    missing = [s for s in range(0, step + 1, period) if s not in have]
+    if missing:
+        out.append((f"has no line for step(s) {_spans(missing)} (the checkpoint is at step {step})",
+                    f"continues after step {step} without them"))
+    return out
+
+
+def repair_history(path: str | os.PathLike[str], columns: Sequence[str], step: int) -> None:
+    """Rewrite ``path`` as this run's header and its intact lines up to ``step``; the original is kept
+    as ``<name>.damaged``."""
+    p = Path(path)
+    scan = scan_history(p, columns, step)
+    if scan.exists:
+        aside = p.with_name(p.name + ".damaged")
+        aside.unlink(missing_ok=True)
+        try:
+            os.link(p, aside)
+        except OSError:
+            shutil.copyfile(p, aside)
+    atomic_write_bytes(p, _csv_line(list(columns)) + b"".join(scan.kept))

@@ -201,7 +201,8 @@ def check_pure_and_shapes(integrator: Integrator | IntegratorFactory, *, max_exa
         except ValueError as exc:
             if "read-only" not in str(exc):
                 raise
-            raise AssertionError(f"advance mutated its input (wrote into a read-only argument: {exc})") from None
+            raise AssertionError(f"advance mutated its input (wrote into a read-only argument: {exc})"
+                                 ) from None
         for name, a, b in zip(("center", "rotation", "force", "moment"), args,
                               (center, rotation, force, moment), strict=True):
             if not np.array_equal(a, b):

@@ -21,6 +21,16 @@ writer the same way:
 4. ``close()``, once, also after a failure; a writer that makes its files from other
    writers' files (figures from ``history.csv``) makes them here.
 
+Before ``resume(k)`` the runner asks every writer to ``check(k)`` the files it will
+continue and gets back a list of :class:`Damage` (empty when they can be continued): a
+file that cannot be parsed, a collection listing files that do not exist, lines or frames
+missing up to step ``k``. Resume refuses a damaged folder, saying what is damaged and what
+``hedgehog resume --repair`` would do; with ``--repair`` the runner calls ``repair(k)``,
+which makes the files continuable after step ``k`` (keeping everything intact up to ``k``,
+setting damaged files aside as ``<name>.damaged``, never deleting a finished record).
+:meth:`~Writer.files` names what the writer makes in a run folder, so that a new run
+replacing an earlier one (``hedgehog run --overwrite``) moves all of it aside first.
+
 Every file is written atomically or append-only (:mod:`hedgehog.io.atomic`), so a kill
 leaves only complete files. ``write`` reads the simulation and never changes it. A writer
 is also a callback of :meth:`hedgehog.simulation.Simulation.run` (``period`` and
@@ -43,10 +53,30 @@ import numbers
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, ClassVar
 
+import attrs
+
 from hedgehog.errors import ValidationError
 
 if TYPE_CHECKING:
     from hedgehog.simulation import Simulation
+
+
+@attrs.frozen
+class Damage:
+    """What is wrong with a file that a resumed run would continue, and what ``repair`` does about it.
+
+    Attributes:
+        path: the damaged file or folder.
+        problem: what is wrong, e.g. "line 57 cannot be parsed (3 fields, 22 expected)".
+        repair: what :meth:`Writer.repair` does about it, e.g. "drops line 57".
+    """
+
+    path: Path
+    problem: str
+    repair: str
+
+    def __str__(self) -> str:
+        return f"{self.path}: {self.problem}"
 
 
 class Writer(abc.ABC):
@@ -74,6 +104,29 @@ class Writer(abc.ABC):
     def close(self) -> None:  # noqa: B027 - optional hook
         """Finish the files (called once, also after a failure); default: nothing held open."""
 
+    def check(self, step: int) -> list[Damage]:
+        """What keeps this writer's files from being continued after a checkpoint at ``step``.
+
+        Called after :meth:`open`, before :meth:`resume`; reads only. Default: nothing to check
+        (a writer whose files are replaced whole at each write).
+        """
+        return []
+
+    def repair(self, step: int) -> None:  # noqa: B027 - optional hook
+        """Make the files :meth:`check` found damaged continuable after ``step`` (``--repair``).
+
+        Keep what is intact up to ``step``; set a damaged file aside as ``<name>.damaged``
+        rather than delete it. Default: nothing to repair.
+        """
+
+    def files(self) -> tuple[str, ...]:
+        """Names, relative to the run folder, of the files and folders this writer makes there.
+
+        A new run that replaces an earlier one (``hedgehog run --overwrite``) moves them aside
+        before it writes. Default: none (the first write replaces what an earlier run left).
+        """
+        return ()
+
     def outputs(self) -> list[Path]:
         """The files to point the user to in the end-of-run summary (those that exist)."""
         return []
@@ -95,4 +148,4 @@ def check_period(value: Any, *, allow_zero: bool = False) -> int:
     return int(value)
 
 
-__all__ = ["Writer", "check_period", "not_open"]
+__all__ = ["Damage", "Writer", "check_period", "not_open"]
