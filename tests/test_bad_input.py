@@ -54,7 +54,7 @@ def test_bad_config_gives_a_clear_error(path: Path, capsys: pytest.CaptureFixtur
     field = exc.value.field
     assert str(exc.value).startswith(f"{field}: ")
     assert field in (str(path), "colour") or field.split("[")[0].split(".")[0] in TOP_LEVEL, field
-    assert main(["check", str(path)]) == 2
+    assert main(["check", str(path)]) == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and err[0].startswith("hedgehog: error: ") and want in err[0]
 
@@ -122,9 +122,7 @@ def test_bad_run_calls(tmp_path: Path) -> None:
     for bad in (-1, 2.5, True, "10"):
         with pytest.raises(ValidationError, match="max_steps"):
             run(cfg, tmp_path, progress=False, max_steps=bad)
-    with pytest.raises(SystemExit) as exc:
-        main(["run", "nowhere.toml", "--steps", "-3"])
-    assert exc.value.code == 2
+    assert main(["run", "nowhere.toml", "--steps", "-3"]) == 1
 
 
 def test_bad_resume_calls(tmp_path: Path) -> None:
@@ -134,7 +132,7 @@ def test_bad_resume_calls(tmp_path: Path) -> None:
         resume(tmp_path)
     with pytest.raises(ValidationError, match="steps"):
         resume(tmp_path, steps=-1)
-    assert main(["resume", str(tmp_path)]) == 2
+    assert main(["resume", str(tmp_path)]) == 1
 
 
 # -- fuzzing -------------------------------------------------------------------------------------------

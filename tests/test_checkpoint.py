@@ -123,9 +123,9 @@ def test_truncated_checkpoint_is_refused_and_previous_offered(tmp_path: Path) ->
     with pytest.raises(CheckpointError) as exc:
         resume(tmp_path, progress=False)
     msg = str(exc.value)
-    assert str(path) in msg and "truncated" in msg and "checkpoint.prev.npz (step 200)" in msg
-    assert "--previous" in msg
-    assert main(["resume", str(tmp_path), "--no-progress", "--steps", "1"]) == 2
+    assert str(path) in msg and "truncated" in msg
+    assert "checkpoint.prev.npz (step 200)" in exc.value.suggestion and "--previous" in exc.value.suggestion
+    assert main(["resume", str(tmp_path), "--no-progress", "--steps", "1"]) == 1
     assert main(["resume", str(tmp_path), "--no-progress", "--previous", "--steps", "1"]) == 0
     assert (tmp_path / "checkpoint.skipped.npz").read_bytes() == data[: len(data) // 2]
     assert ckpt.load(tmp_path / ckpt.CHECKPOINT).step == 201

@@ -75,8 +75,13 @@ def test_run_writes_the_output_folder_and_prints_the_summary(tiny: Path, tmp_pat
     assert "forces.png" in capsys.readouterr().out
     stale = out / "frames" / "frame_99999999.vtu"
     stale.write_text("from an older run")
-    assert main(["run", str(tiny), "--out", str(out), "--no-progress"]) == 0
-    assert not stale.exists()
+    capsys.readouterr()
+    assert main(["run", str(tiny), "--out", str(out), "--no-progress"]) == 1
+    err = capsys.readouterr().err.splitlines()
+    assert "holds the outputs of an earlier run (status finished" in err[0] and "--overwrite" in err[1]
+    assert stale.exists()
+    assert main(["run", str(tiny), "--out", str(out), "--no-progress", "--overwrite"]) == 0
+    assert not stale.exists() and not list(out.glob(".hedgehog-replaced-*"))
     assert sorted((out / "frames").glob("*.vtu")) == sorted(f for _, f in read_pvd(out / "frames.pvd"))
 
 
@@ -91,13 +96,13 @@ def test_config_error_is_one_line_on_stderr_with_exit_2(tmp_path: Path,
                                                         capsys: pytest.CaptureFixture[str]) -> None:
     bad = tmp_path / "bad.toml"
     bad.write_text(TINY.replace("count = 4", "count = -4"))
-    assert main(["check", str(bad)]) == 2
+    assert main(["check", str(bad)]) == 1
     err = capsys.readouterr().err
     assert err.count("\n") == 1 and "Traceback" not in err
     assert err.startswith("hedgehog: error: particles.count: must be an integer >= 1")
-    assert main(["run", str(tmp_path / "missing.toml")]) == 2
+    assert main(["run", str(tmp_path / "missing.toml")]) == 1
     assert "cannot be read" in capsys.readouterr().err
-    assert main(["plot", str(tmp_path / "nowhere")]) == 2
+    assert main(["plot", str(tmp_path / "nowhere")]) == 1
     assert "is not a directory" in capsys.readouterr().err
 
 
@@ -114,7 +119,7 @@ def test_version_and_help_on_every_subcommand(capsys: pytest.CaptureFixture[str]
             main([*sub, "--help"])
         assert info.value.code == 0
         assert "usage: hedgehog" in capsys.readouterr().out
-    assert main([]) == 2
+    assert main([]) == 1
 
 
 def test_plugins_lists_builtin_implementations(capsys: pytest.CaptureFixture[str]) -> None:

@@ -128,7 +128,7 @@ def test_cli_prints_error_and_suggestion_without_traceback(tmp_path: Path,
     text = TINY + "\n[guards]\nmax_indentation = 0.002\n"
     cfg = tmp_path / "g.toml"
     cfg.write_text(text.replace('formats = ["vtk", "history"]', 'formats = ["history"]'))
-    assert main(["run", str(cfg), "--out", str(tmp_path / "o"), "--no-progress"]) == 2
+    assert main(["run", str(cfg), "--out", str(tmp_path / "o"), "--no-progress"]) == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 2 and "Traceback" not in "".join(err)
     assert err[0].startswith("hedgehog: error: step ") and "strain increment" in err[0]

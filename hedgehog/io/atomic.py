@@ -12,6 +12,7 @@ from __future__ import annotations
 
 import contextlib
 import os
+import re
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
@@ -49,6 +50,21 @@ def fsync_path(path: str | os.PathLike[str]) -> None:
         os.fsync(fd)
     finally:
         os.close(fd)
+
+
+_TEMP = re.compile(r"^\.(?P<name>.+)\.[A-Za-z0-9_]{8}\.tmp$")
+
+
+def target_of(path: str | os.PathLike[str]) -> Path:
+    """The file a temporary file of :func:`atomic_path` stands in for (``path`` itself for any other name)."""
+    p = Path(os.fsdecode(path))
+    m = _TEMP.match(p.name)
+    return p.with_name(m.group("name")) if m else p
+
+
+def is_temporary(name: str) -> bool:
+    """Whether ``name`` is that of a temporary file :func:`atomic_path` makes (``.<name>.XXXXXXXX.tmp``)."""
+    return _TEMP.match(name) is not None
 
 
 def _temp_name(target: Path) -> Path:

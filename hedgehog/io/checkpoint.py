@@ -159,11 +159,11 @@ def capture(sim: Simulation, controller: StageController | None = None, monitor:
         arrays[f"walls.{name}"] = np.array(getattr(w, name), dtype=float, copy=True)
     arrays["sim.initial_area"] = np.array(sim.initial_area, copy=True)
     groups = []
-    for i, (g, extra) in enumerate(zip(sim.groups, s.law_state, strict=True)):
+    for i, (g, law_extra) in enumerate(zip(sim.groups, s.law_state, strict=True)):
         arrays[f"group{i}.index"] = np.array(g.index, copy=True)
-        for k, v in extra.items():
+        for k, v in law_extra.items():
             arrays[f"group{i}.extra.{k}"] = np.array(v, copy=True)
-        groups.append({"law": type(g.law).__name__, "extra": sorted(extra)})
+        groups.append({"law": type(g.law).__name__, "extra": sorted(law_extra)})
     meta: dict[str, Any] = {
         "groups": groups, "wall_names": list(w.names), "background": w.background,
         "metadata": to_jsonable(dict(sim.metadata)),
@@ -274,16 +274,47 @@ class Checkpoint:
 
 
 def _refuse(path: Path, why: str) -> CheckpointError:
+    """The refusal of a damaged checkpoint; the suggestion offers ``checkpoint.prev.npz`` when it is intact."""
     prev = previous_path(path)
-    hint = ""
+    hint, note = "", ""
     if path.name != prev.name and prev.exists():
         try:
             ok = load(prev, _check_previous=False)
-            hint = (f"; the previous checkpoint {prev} (step {ok.step}) is intact: resume from it with "
-                    "`hedgehog resume DIR --previous`")
+            hint = (f"the previous checkpoint {prev} (step {ok.step}) is intact: resume from it with "
+                    f"`hedgehog resume {path.parent} --previous`")
         except CheckpointError:
-            hint = f"; the previous checkpoint {prev} is unusable too"
-    return CheckpointError(str(path), f"{why}; refusing to resume from it{hint}")
+            note = f"; the previous checkpoint {prev} is unusable too"
+    return CheckpointError(str(path), f"{why}; refusing to resume from it{note}", suggestion=hint)
+
+
+def _read_arrays(p: Path) -> dict[str, np.ndarray]:
+    """Every array of the ``.npz`` ``p``, each member's CRC-32 verified before its header is parsed.
+
+    A damaged zip directory or ``.npy`` header raises (anything: BadZipFile, ValueError,
+    NotImplementedError, tokenize errors); a member that claims more bytes than the file has,
+    or an array larger than its member, is refused before anything is allocated.
+    """
+    size = p.stat().st_size
+    arrays: dict[str, np.ndarray] = {}
+    with zipfile.ZipFile(p) as z:
+        for info in z.infolist():
+            if info.file_size > size or info.compress_size > size:
+                raise ValueError(f"member {info.filename!r} claims {info.file_size} bytes in a file of {size}")
+            data = z.read(info)  # verifies the CRC-32
+            buf = io.BytesIO(data)
+            version = np.lib.format.read_magic(buf)
+            read_header = (np.lib.format.read_array_header_1_0 if version == (1, 0)
+                           else np.lib.format.read_array_header_2_0)
+            shape, _, dtype = read_header(buf, max_header_size=10_000)
+            if dtype.hasobject:
+                raise ValueError(f"member {info.filename!r} holds Python objects")
+            count = int(np.prod(shape, dtype=object))
+            if count * dtype.itemsize > len(data):
+                raise ValueError(f"member {info.filename!r}: shape {shape} does not fit its {len(data)} bytes")
+            buf.seek(0)
+            name = info.filename[:-4] if info.filename.endswith(".npy") else info.filename
+            arrays[name] = np.lib.format.read_array(buf, allow_pickle=False)
+    return arrays
 
 
 def load(path: str | os.PathLike[str], *, _check_previous: bool = True) -> Checkpoint:
@@ -299,10 +330,11 @@ def load(path: str | os.PathLike[str], *, _check_previous: bool = True) -> Check
     if not p.is_file():
         raise refuse("no such checkpoint file")
     try:
-        with np.load(p, allow_pickle=False) as z:
-            arrays = {k: z[k] for k in z.files}
-    except (OSError, ValueError, EOFError, zipfile.BadZipFile, KeyError) as exc:
-        raise refuse(f"truncated or corrupted (cannot be read: {exc})") from None
+        arrays = _read_arrays(p)
+    except OSError as exc:
+        raise refuse(f"cannot be read: {exc.strerror or exc}") from None
+    except Exception as exc:  # noqa: BLE001 - any failure to parse a damaged file means "corrupted"
+        raise refuse(f"truncated or corrupted (cannot be read: {type(exc).__name__}: {str(exc)[:120]})") from None
     try:
         header = json.loads(arrays.pop("header").tobytes().decode())
     except (KeyError, ValueError, UnicodeDecodeError):

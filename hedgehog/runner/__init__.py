@@ -10,14 +10,18 @@ what ``hedgehog run`` prints; :func:`resume` continues a run from its checkpoint
 
 One job per module: :mod:`.build` (config -> simulation, folder and writers), :mod:`.loop`
 (the run loop, failures, signals), :mod:`.callbacks` (the loop's own callbacks: progress
-bar, stopper, stage-end checkpoints, snapshots) and :mod:`.report` (``run.json`` and
-:class:`RunResult`).
+bar, stopper, stage-end checkpoints, snapshots), :mod:`.folder` (the run folder's checks,
+lock, cleaning and identity), :mod:`.estimate` (memory and time before any allocation) and
+:mod:`.report` (``run.json`` and :class:`RunResult`).
 """
 
 from hedgehog.runner.build import build_simulation, default_out_dir, make_writers
 from hedgehog.runner.callbacks import Interrupted
+from hedgehog.runner.estimate import Estimate, available_memory, check_memory, estimate
+from hedgehog.runner.folder import RunFolder, check_out_dir, fingerprint
 from hedgehog.runner.loop import SKIPPED, resume, run
 from hedgehog.runner.report import RunResult
 
-__all__ = ["SKIPPED", "Interrupted", "RunResult", "build_simulation", "default_out_dir", "make_writers",
-           "resume", "run"]
+__all__ = ["SKIPPED", "Estimate", "Interrupted", "RunFolder", "RunResult", "available_memory",
+           "build_simulation", "check_memory", "check_out_dir", "default_out_dir", "estimate",
+           "fingerprint", "make_writers", "resume", "run"]

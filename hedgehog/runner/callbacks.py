@@ -7,6 +7,7 @@ Each is a :class:`~hedgehog.callbacks.Callback` (``period`` and ``__call__``) th
 
 from __future__ import annotations
 
+import math
 import signal
 import threading
 from collections.abc import Callable
@@ -19,6 +20,19 @@ if TYPE_CHECKING:
     from hedgehog.simulation import Simulation
     from hedgehog.stages import StageController
     from hedgehog.writers.checkpoint import Checkpoints
+
+
+def _stage_steps(n: float, done: int, max_steps: int) -> int:
+    """Steps left in a stage of about ``n`` steps with ``done`` done, at most ``max_steps``; NaN and inf
+    (a punch speed of 1e308 m/s, a hold of 1e308 s) count as ``max_steps``."""
+    if not math.isfinite(n):
+        n = float(max_steps)
+    return max(0, int(min(n, float(max_steps))) - done)
+
+
+def _div(a: float, b: float) -> float:
+    """``a / b``, inf when ``b`` underflowed to 0 or overflowed."""
+    return a / b if math.isfinite(b) and b > 0.0 else math.inf
 
 
 def estimate_steps(sim: Simulation, cfg: Config, controller: StageController) -> int | None:
@@ -35,16 +49,14 @@ def estimate_steps(sim: Simulation, cfg: Config, controller: StageController) ->
             if st.until_density is None:
                 return None
             target = area / (st.until_density * width)
-            n = max(0.0, height - target) / (float(st.velocity) * dt)  # type: ignore[arg-type]
+            n = _div(max(0.0, height - target), float(st.velocity) * dt)  # type: ignore[arg-type]
             height = min(height, target)
-            total += int(min(n + done, st.max_steps) - done)
         elif st.kind == "hold":
-            n = st.steps if st.steps is not None else float(st.duration) / dt  # type: ignore[arg-type]
-            total += max(0, int(n) - done)
+            n = st.steps if st.steps is not None else _div(float(st.duration), dt)  # type: ignore[arg-type]
         else:
             eps_y = regime.law_bounds(g.law for g in sim.groups)[2]
-            n = 2.0 * eps_y * height / (float(st.velocity) * dt) + st.settle_steps  # type: ignore[arg-type]
-            total += max(0, int(n) - done)
+            n = _div(2.0 * eps_y * height, float(st.velocity) * dt) + st.settle_steps  # type: ignore[arg-type]
+        total += _stage_steps(float(n) + done if st.kind == "compact" else float(n), done, st.max_steps)
     return sim.timestep + total
 
 

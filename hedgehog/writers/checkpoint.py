@@ -63,6 +63,9 @@ class Checkpoints(Writer):
         self._fresh = True
         self.last_saved = -1
 
+    def files(self) -> tuple[str, ...]:
+        return (ckpt.CHECKPOINT, ckpt.PREVIOUS, "checkpoint.skipped.npz")
+
     def resume(self, step: int) -> None:
         """Continue after the checkpoint of ``step``: it stays, and becomes the previous one next."""
         self._fresh = False

@@ -44,6 +44,9 @@ class Figures(Writer):
         self._out = Path(out_dir)
         self._made = []
 
+    def files(self) -> tuple[str, ...]:
+        return ("figures",)
+
     def write(self, sim: Simulation) -> None:
         """Nothing: the figures are drawn from the other writers' files at :meth:`close`."""
 

@@ -12,8 +12,8 @@ from typing import TYPE_CHECKING
 
 import attrs
 
-from hedgehog.io.history import HistoryWriter
-from hedgehog.writers import Writer, check_period, not_open
+from hedgehog.io.history import HistoryWriter, columns_for, history_damage, repair_history, scan_history
+from hedgehog.writers import Damage, Writer, check_period, not_open
 
 if TYPE_CHECKING:
     from hedgehog.simulation import Simulation
@@ -45,6 +45,22 @@ class HistoryCSV(Writer):
         if self._path is None:
             raise not_open("output.history")
         return HistoryWriter(self._path, self.period, fsync=self.fsync, **kwargs)  # type: ignore[arg-type]
+
+    def files(self) -> tuple[str, ...]:
+        return (FILE,)
+
+    def check(self, step: int) -> list[Damage]:
+        """Damage of ``history.csv`` up to ``step``: unparsable lines, missing lines, another header."""
+        if self._path is None:
+            raise not_open("output.history")
+        scan = scan_history(self._path, columns_for(self._walls), step)
+        return [Damage(self._path, problem, repair) for problem, repair in history_damage(scan, self.period, step)]
+
+    def repair(self, step: int) -> None:
+        """Keep this run's header and the intact lines up to ``step`` (the original as ``history.csv.damaged``)."""
+        if self._path is None:
+            raise not_open("output.history")
+        repair_history(self._path, columns_for(self._walls), step)
 
     def resume(self, step: int) -> None:
         """Keep the lines up to ``step`` (the line at ``step`` only if it is in the period)."""

@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING
 import attrs
 
 from hedgehog.errors import ValidationError
-from hedgehog.writers import Writer, check_period, not_open
+from hedgehog.writers import Damage, Writer, check_period, not_open
 
 if TYPE_CHECKING:
     from hedgehog.io.vtk import VTKWriter
@@ -43,10 +43,30 @@ class VTKFrames(Writer):
     compression: str = attrs.field(default="none", converter=_compression)
     _out: Path | None = attrs.field(default=None, init=False)
     _file: VTKWriter | None = attrs.field(default=None, init=False)
+    _dt: float = attrs.field(default=0.0, init=False)
 
     def open(self, sim: Simulation, out_dir: Path) -> None:
         self._out = Path(out_dir)
         self._file = None
+        self._dt = float(sim.dt)
+
+    def files(self) -> tuple[str, ...]:
+        return ("frames.pvd", "frames")
+
+    def check(self, step: int) -> list[Damage]:
+        """Damage of ``frames.pvd`` and ``frames/`` up to ``step`` (:mod:`hedgehog.writers.frames_damage`)."""
+        from hedgehog.writers.frames_damage import frames_damage
+
+        if self._out is None:
+            raise not_open("output.vtk")
+        return frames_damage(self._out, self.period, step)
+
+    def repair(self, step: int) -> None:
+        from hedgehog.writers.frames_damage import repair_frames
+
+        if self._out is None:
+            raise not_open("output.vtk")
+        repair_frames(self._out, self.period, step, self._dt)
 
     def _writer(self, *, append: bool) -> VTKWriter:
         from hedgehog.io.vtk import VTKWriter  # meshio: imported when frames are written, not to parse
