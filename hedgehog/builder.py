@@ -5,9 +5,11 @@ from __future__ import annotations
 from collections.abc import Iterable
 from typing import Any
 
+import attrs
 import numpy as np
 
 from hedgehog import registry
+from hedgehog._validate import numeric_array
 from hedgehog.boundary import Boundary, DieRoles, die_roles_from_names
 from hedgehog.broadphase import BroadPhase
 from hedgehog.constraints import Constraint
@@ -22,6 +24,12 @@ from hedgehog.topology import Topology
 from hedgehog.walls import Die, Wall
 
 TWO_PI = 2.0 * np.pi
+
+
+def _flag(field: str, value: Any) -> bool:
+    if not isinstance(value, bool):
+        raise ValidationError(field, f"must be True or False, got {value!r}")
+    return value
 
 
 def _check_particle(i: int, p: Particle, law: SpikeLaw | None) -> None:
@@ -73,6 +81,32 @@ def _check_particle(i: int, p: Particle, law: SpikeLaw | None) -> None:
             raise ValidationError(f"{pre}.lengths", f"must be {n} finite values > 0, got {ln!r}")
 
 
+def _check_operation(kind: str, interface: type, obj: Any, params: dict[str, Any], field: str) -> None:
+    """An operation is an instance of ``interface`` (no parameters) or a registered name with parameters.
+
+    Parameters of a named class are checked against its attrs fields' declared types: a
+    string where a number is declared (``dt="0.1"``) is refused, not converted.
+    """
+    if isinstance(obj, interface):
+        if params:
+            raise ValidationError(field, f"parameters {sorted(params)} given with a {interface.__name__} "
+                                         "instance; give the instance alone or a registered name with parameters")
+        return
+    if not isinstance(obj, str):
+        raise ValidationError(field, f"must be a {interface.__name__} instance or a registered name (a string), "
+                                     f"got {type(obj).__name__} {obj!r}")
+    cls = registry.load_class(kind, obj)
+    if not attrs.has(cls):
+        return
+    declared = {f.alias or f.name: (f.type if isinstance(f.type, str) else getattr(f.type, "__name__", ""))
+                for f in attrs.fields(cls)}
+    for key, value in params.items():
+        t = str(declared.get(key, "")).replace(" ", "")
+        if t in ("float", "int") or key in getattr(cls, "parameters", ()):
+            if isinstance(value, str | bytes | bool) or value is None:
+                raise ValidationError(f"{field}.{key}", f"must be a number, got {type(value).__name__} {value!r}")
+
+
 class SimulationBuilder:
     """Collects particles, walls and operations, validates everything, builds a Simulation.
 
@@ -97,19 +131,36 @@ class SimulationBuilder:
 
     # -- content -----------------------------------------------------------------------
     def add_particle(self, particle: Particle) -> SimulationBuilder:
+        if not isinstance(particle, Particle):
+            raise ValidationError(f"particle[{len(self._particles)}]", f"must be a hedgehog.Particle, got "
+                                                                       f"{type(particle).__name__} {particle!r}")
         self._particles.append(particle)
         return self
 
     def add_particles(self, particles: Iterable[Particle]) -> SimulationBuilder:
-        self._particles.extend(particles)
+        if isinstance(particles, Particle):
+            particles = [particles]
+        try:
+            items = list(particles)
+        except TypeError:
+            raise ValidationError("particles", f"must be an iterable of hedgehog.Particle, got "
+                                               f"{type(particles).__name__} {particles!r}") from None
+        for p in items:
+            self.add_particle(p)
         return self
 
     def add_wall(self, wall: Wall) -> SimulationBuilder:
+        if not isinstance(wall, Wall):
+            raise ValidationError(f"wall[{len(self._walls)}]", f"must be a hedgehog.Wall, got "
+                                                               f"{type(wall).__name__} {wall!r}")
         self._walls.append(wall)
         return self
 
     def add_die(self, die: Die) -> SimulationBuilder:
         """The four walls of a rectangular die (bottom, right, top = punch, left), with these roles."""
+        if not isinstance(die, Die):
+            raise ValidationError("die", f"must be a hedgehog.Die, got {type(die).__name__} {die!r}",
+                                  suggestion="give e.g. hedgehog.Die(width=5.0, height=5.0)")
         k = len(self._walls)
         self._walls.extend(die.walls())
         self._die = DieRoles(bottom=k, right=k + 1, top=k + 2, left=k + 3)
@@ -118,34 +169,41 @@ class SimulationBuilder:
     # -- operations --------------------------------------------------------------------
     def spike_law(self, law: SpikeLaw | str, **params: Any) -> SimulationBuilder:
         """Default law of particles built without one."""
+        _check_operation("spike_law", SpikeLaw, law, params, "spike_law")
         self._law = registry.create("spike_law", law, **params)
         return self
 
     def broad_phase(self, bp: BroadPhase | str, **params: Any) -> SimulationBuilder:
+        _check_operation("broad_phase", BroadPhase, bp, params, "broad_phase")
         self._broad_phase = (bp, params)
         return self
 
     def integrator(self, integ: Integrator | str, **params: Any) -> SimulationBuilder:
+        _check_operation("integrator", Integrator, integ, params, "integrator")
         self._integrator = (integ, params)
         return self
 
     def constraint(self, c: Constraint | str, **params: Any) -> SimulationBuilder:
+        _check_operation("constraint", Constraint, c, params, "constraint")
         self._constraint = (c, params)
         return self
 
     def allow_overlaps(self, allow: bool = True) -> SimulationBuilder:
         """Accept initial overlaps between particles or with walls (rejected by default)."""
-        self._allow_overlaps = allow
+        self._allow_overlaps = _flag("allow_overlaps", allow)
         return self
 
     def external_force(self, force: np.ndarray) -> SimulationBuilder:
         """A constant per-particle force (N/m), shape (N, 2) or (2,), added before motion."""
-        self._external = np.asarray(force, dtype=float)
+        arr = numeric_array("external_force", force)
+        if not (arr.shape == (2,) or (arr.ndim == 2 and arr.shape[1] == 2)):
+            raise ValidationError("external_force", f"must have shape (N, 2) or (2,) (N/m), got {arr.shape}")
+        self._external = arr
         return self
 
     def sector_pruning(self, on: bool = True) -> SimulationBuilder:
         """Test only the edges in the spike's angular sector (default; off is the reference path)."""
-        self._sector = on
+        self._sector = _flag("sector_pruning", on)
         return self
 
     def narrow_phase(self, kind: str = "numba") -> SimulationBuilder:
@@ -184,6 +242,9 @@ class SimulationBuilder:
         state = self._state(topology, law_state)
         ext = None
         if self._external is not None:
+            if self._external.ndim == 2 and self._external.shape[0] != state.n_particles:
+                raise ValidationError("external_force", f"has {self._external.shape[0]} rows for "
+                                                        f"{state.n_particles} particles (shape (N, 2) or (2,))")
             ext = np.broadcast_to(self._external, (state.n_particles, 2)).copy()
             if not np.all(np.isfinite(ext)):
                 raise ValidationError("external_force", "must be finite")

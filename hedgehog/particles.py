@@ -3,19 +3,56 @@
 from __future__ import annotations
 
 import math
+from typing import Any
 
 import attrs
 import numpy as np
 
+from hedgehog._validate import integer_at_least, number, vector
+from hedgehog.errors import ValidationError
 from hedgehog.laws import SpikeLaw
 
 
-def _vec(value: object) -> np.ndarray:
-    return np.array(value, dtype=float).reshape(-1)
+def _vec(value: object, field: attrs.Attribute) -> np.ndarray:
+    return vector(f"particle.{field.name}", value)
 
 
-def _opt_vec(value: object) -> np.ndarray | None:
-    return None if value is None else _vec(value)
+def _opt_vec(value: object, field: attrs.Attribute) -> np.ndarray | None:
+    return None if value is None else _vec(value, field)
+
+
+def _rotation(value: object) -> float:
+    return number("particle.rotation", value)
+
+
+def _law(instance: Any, attribute: attrs.Attribute, value: object) -> None:
+    if value is not None and not isinstance(value, SpikeLaw):
+        raise ValidationError("particle.law", f"must be a SpikeLaw instance (or None for the builder's), got "
+                                              f"{type(value).__name__} {value!r}",
+                              suggestion="give e.g. hedgehog.Prandtl(E=..., yield_stress=...), or name the "
+                                         "law in builder.spike_law(\"prandtl\", ...)")
+
+
+def _positive(field: str, value: object) -> float:
+    x = number(field, value)
+    if not (math.isfinite(x) and x > 0.0):
+        raise ValidationError(field, f"must be a finite number > 0, got {x!r}")
+    return x
+
+
+def _jitter(field: str, value: object) -> float:
+    x = number(field, value)
+    if not 0.0 <= x < 1.0:
+        raise ValidationError(field, f"must be in [0, 1), got {x!r}")
+    return x
+
+
+def _seed(value: object) -> object:
+    if value is None or isinstance(value, np.random.Generator):
+        return value
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 0:
+        raise ValidationError("seed", f"must be None, an integer >= 0 or a numpy Generator, got {value!r}")
+    return int(value)
 
 
 @attrs.frozen(eq=False)
@@ -34,14 +71,15 @@ class Particle:
         lengths: optional initial current lengths ``l_i`` (m); default ``L_i (1 - eps_p_i)``.
     """
 
-    center: np.ndarray = attrs.field(converter=_vec)
-    angles: np.ndarray = attrs.field(converter=_vec)
-    ref_lengths: np.ndarray = attrs.field(converter=_vec)
-    cross_sections: np.ndarray = attrs.field(converter=_vec)
-    law: SpikeLaw
-    rotation: float = attrs.field(default=0.0, converter=float)
-    plastic_strain: np.ndarray | None = attrs.field(default=None, converter=_opt_vec)
-    lengths: np.ndarray | None = attrs.field(default=None, converter=_opt_vec)
+    center: np.ndarray = attrs.field(converter=attrs.Converter(_vec, takes_field=True))
+    angles: np.ndarray = attrs.field(converter=attrs.Converter(_vec, takes_field=True))
+    ref_lengths: np.ndarray = attrs.field(converter=attrs.Converter(_vec, takes_field=True))
+    cross_sections: np.ndarray = attrs.field(converter=attrs.Converter(_vec, takes_field=True))
+    law: SpikeLaw = attrs.field(validator=_law)
+    rotation: float = attrs.field(default=0.0, converter=_rotation)
+    plastic_strain: np.ndarray | None = attrs.field(default=None,
+                                                    converter=attrs.Converter(_opt_vec, takes_field=True))
+    lengths: np.ndarray | None = attrs.field(default=None, converter=attrs.Converter(_opt_vec, takes_field=True))
 
     @property
     def n_spikes(self) -> int:
@@ -55,9 +93,10 @@ class Particle:
         The default cross-section ``A = 2 pi r / n`` (m) is the particle's perimeter share
         of one spike, the unit of MODEL.md section 5.
         """
-        n = int(n)
-        area = 2.0 * math.pi * radius / n if cross_section is None else cross_section
-        return cls(center=center, angles=2.0 * np.pi * np.arange(n) / max(n, 1),
+        n = integer_at_least("n", n, 3)
+        radius = _positive("radius", radius)
+        area = 2.0 * math.pi * radius / n if cross_section is None else _positive("cross_section", cross_section)
+        return cls(center=center, angles=2.0 * np.pi * np.arange(n) / n,
                    ref_lengths=np.full(n, float(radius)), cross_sections=np.full(n, float(area)),
                    law=law, rotation=rotation)
 
@@ -74,16 +113,17 @@ class Particle:
         (``length_jitter`` in [0, 1)). Draws are repeated until every gap is ``< pi``.
         The rotation is uniform in ``[0, 2 pi)`` unless given.
         """
-        from hedgehog.errors import ValidationError
-
-        if not 0.0 <= angle_jitter < 1.0:
-            raise ValidationError("angle_jitter", f"must be in [0, 1), got {angle_jitter!r}")
-        if not 0.0 <= length_jitter < 1.0:
-            raise ValidationError("length_jitter", f"must be in [0, 1), got {length_jitter!r}")
+        angle_jitter = _jitter("angle_jitter", angle_jitter)
+        length_jitter = _jitter("length_jitter", length_jitter)
+        if isinstance(n, bool) or not isinstance(n, int | np.integer) or n < 3:
+            raise ValidationError("n_spikes", f"must be an integer >= 3, got {n!r}")
         n = int(n)
-        if n < 3:
-            raise ValidationError("n_spikes", f"must be >= 3, got {n}")
-        rng = np.random.default_rng(seed)
+        radius = _positive("radius", radius)
+        if rotation is not None:
+            rotation = number("rotation", rotation)
+        if cross_section is not None:
+            cross_section = _positive("cross_section", cross_section)
+        rng = np.random.default_rng(_seed(seed))
         for _ in range(1000):
             delta = rng.uniform(-0.5 * angle_jitter, 0.5 * angle_jitter, n)
             angles = np.sort(np.mod(2.0 * np.pi * (np.arange(n) + delta) / n, 2.0 * np.pi))

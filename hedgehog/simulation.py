@@ -25,7 +25,7 @@ import numpy as np
 from hedgehog.assembly import make_assembly
 from hedgehog.boundary import Boundary
 from hedgehog.broadphase import BroadPhase
-from hedgehog.callbacks import Callback, as_callback
+from hedgehog.callbacks import Callback, as_callbacks
 from hedgehog.constraints import Constraint, ConstraintInput
 from hedgehog.errors import ValidationError
 from hedgehog.geometry.detection import BACKENDS, Detected, make_detection
@@ -291,9 +291,13 @@ class Simulation:
         """Advance ``n_steps`` steps, calling each callback on its period (after the step).
 
         A callback returning ``True`` (or raising :class:`StopIteration`) ends the run early.
+        ``n_steps`` must be an integer >= 0 (:class:`~hedgehog.errors.ValidationError` otherwise).
         """
-        cbs = [as_callback(c) for c in callbacks]
-        for _ in range(int(n_steps)):
+        from hedgehog._validate import integer_at_least
+
+        n_steps = integer_at_least("n_steps", n_steps, 0)
+        cbs = as_callbacks(callbacks)
+        for _ in range(n_steps):
             self.step()
             stop = False
             for cb in cbs:

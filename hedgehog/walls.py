@@ -5,9 +5,26 @@ from __future__ import annotations
 import attrs
 import numpy as np
 
+from hedgehog._validate import number, vector
+from hedgehog.errors import ValidationError
 
-def _point(value: object) -> np.ndarray:
-    return np.array(value, dtype=float).reshape(2)
+
+def _point(value: object, field: attrs.Attribute) -> np.ndarray:
+    return vector(f"wall.{field.name}", value, 2)
+
+
+def _name(instance: object, attribute: attrs.Attribute, value: object) -> None:
+    if not isinstance(value, str):
+        raise ValidationError("wall.name", f"must be a string, got {type(value).__name__} {value!r}")
+
+
+def _die_number(value: object, field: attrs.Attribute) -> float:
+    return number(f"die.{field.name}", value)
+
+
+def _origin(value: object) -> tuple[float, float]:
+    x, y = vector("die.origin", value, 2)
+    return (float(x), float(y))
 
 
 @attrs.frozen(eq=False)
@@ -18,10 +35,11 @@ class Wall:
     records the force the particles exert on it (MODEL.md section 2, step 4).
     """
 
-    p0: np.ndarray = attrs.field(converter=_point)
-    p1: np.ndarray = attrs.field(converter=_point)
-    velocity: np.ndarray = attrs.field(factory=lambda: np.zeros(2), converter=_point)
-    name: str = ""
+    p0: np.ndarray = attrs.field(converter=attrs.Converter(_point, takes_field=True))
+    p1: np.ndarray = attrs.field(converter=attrs.Converter(_point, takes_field=True))
+    velocity: np.ndarray = attrs.field(factory=lambda: np.zeros(2),
+                                       converter=attrs.Converter(_point, takes_field=True))
+    name: str = attrs.field(default="", validator=_name)
 
 
 @attrs.frozen
@@ -34,18 +52,23 @@ class Die:
     times the height above the die so that a rising punch still meets them.
     """
 
-    width: float = attrs.field(converter=float)
-    height: float = attrs.field(converter=float)
-    punch_velocity: float = attrs.field(default=0.0, converter=float)
-    origin: tuple[float, float] = (0.0, 0.0)
-    overhang: float = 0.0
+    width: float = attrs.field(converter=attrs.Converter(_die_number, takes_field=True))
+    height: float = attrs.field(converter=attrs.Converter(_die_number, takes_field=True))
+    punch_velocity: float = attrs.field(default=0.0, converter=attrs.Converter(_die_number, takes_field=True))
+    origin: tuple[float, float] = attrs.field(default=(0.0, 0.0), converter=_origin)
+    overhang: float = attrs.field(default=0.0, converter=attrs.Converter(_die_number, takes_field=True))
 
     def walls(self) -> list[Wall]:
         """The four walls: bottom, right, top (punch), left."""
         from hedgehog._validate import positive_finite
 
+        from hedgehog._validate import finite, nonnegative_finite
+
         positive_finite("die.width", self.width)
         positive_finite("die.height", self.height)
+        finite("die.punch_velocity", self.punch_velocity)
+        finite("die.origin", self.origin)
+        nonnegative_finite("die.overhang", self.overhang)
         x0, y0 = map(float, self.origin)
         x1, y1 = x0 + self.width, y0 + self.height
         ytop = y1 + self.overhang * self.height

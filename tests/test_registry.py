@@ -146,7 +146,7 @@ def test_missing_parameter_is_named() -> None:
 def test_wrong_values_are_named() -> None:
     with pytest.raises(ValidationError) as info:
         registry.create("spike_law", "prandtl", E="stiff", yield_stress=1.0)
-    assert info.value.field == "spike_law.E"
+    assert info.value.field == "Prandtl.E" and "must be a number, got str 'stiff'" in str(info.value)
     with pytest.raises(ValidationError) as info:
         registry.create("spike_law", "prandtl", E=-5.0, yield_stress=1.0)
     assert info.value.field == "spike_law.E" and "> 0" in str(info.value)

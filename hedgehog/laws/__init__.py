@@ -140,11 +140,22 @@ class SpikeLaw(abc.ABC):
         return attrs.evolve(self, **changes) if changes else self
 
 
-def parameter_field(unit: str, doc: str, default: Any = attrs.NOTHING) -> Any:
-    """An attrs field for a per-spike law parameter with its unit in the metadata."""
+def _convert_parameter(value: Any, instance: Any, field: attrs.Attribute) -> float | np.ndarray:
     from hedgehog._validate import param_array
 
-    return attrs.field(default=default, converter=param_array, metadata={"unit": unit, "doc": doc})
+    return param_array(value, f"{type(instance).__name__}.{field.name}")
+
+
+def parameter_field(unit: str, doc: str, default: Any = attrs.NOTHING) -> Any:
+    """An attrs field for a per-spike law parameter with its unit in the metadata.
+
+    The converter takes a number or a 1-D array of numbers and refuses anything else (a
+    string such as ``"100"``, a boolean) with a :class:`~hedgehog.errors.ValidationError`
+    naming the parameter.
+    """
+    return attrs.field(default=default, converter=attrs.Converter(_convert_parameter, takes_self=True,
+                                                                        takes_field=True),
+                       metadata={"unit": unit, "doc": doc})
 
 
 from hedgehog.laws.prandtl import Prandtl  # noqa: E402
