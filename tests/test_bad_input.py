@@ -31,22 +31,37 @@ CASES = sorted(CORPUS.glob("*.toml"))
 
 
 def expected(path: Path) -> str:
-    first = path.read_text().splitlines()[0]
+    """The expected message part: ``<name>.expect`` beside the file, else its first line ``# expect: ...``."""
+    sidecar = path.with_suffix(".expect")
+    if sidecar.exists():
+        return sidecar.read_text().strip()
+    first = path.read_bytes().split(b"\n", 1)[0].decode("latin-1")
     assert first.startswith("# expect: "), f"{path.name}: first line must be '# expect: <message part>'"
     return first[len("# expect: "):].strip()
+
+
+def assert_one_line(err: str, want: str = "") -> list[str]:
+    """stderr of a refused command: one error line (containing ``want``), at most one suggestion line."""
+    lines = err.strip().splitlines()
+    assert 1 <= len(lines) <= 2, lines
+    assert lines[0].startswith("hedgehog: error: ") and want in lines[0], lines
+    assert len(lines) == 1 or lines[1].startswith("hedgehog: suggestion: "), lines
+    assert "Traceback" not in err
+    return lines
 
 
 def test_corpus_covers_the_issue() -> None:
     names = {p.stem for p in CASES}
     for part in ("missing", "wrong_type", "nan", "inf", "negative", "zero", "spikes", "overlapping",
-                 "die_smaller", "unknown_law", "law_parameter"):
+                 "die_smaller", "unknown_law", "law_parameter", "huge_int", "derived", "encoding", "string_",
+                 "lognormal", "count_one"):
         assert any(part in n for n in names), part
-    assert len(CASES) >= 40
+    assert len(CASES) >= 110
 
 
 @pytest.mark.parametrize("path", CASES, ids=[p.stem for p in CASES])
 def test_bad_config_gives_a_clear_error(path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    """`hedgehog check` exits 2 with one line naming the key; the Python API raises a ConfigError."""
+    """`hedgehog check` exits 1 with one line naming the key; the Python API raises a ConfigError."""
     want = expected(path)
     with pytest.raises(ConfigError) as exc:
         build_simulation(load_config(path))
@@ -55,8 +70,7 @@ def test_bad_config_gives_a_clear_error(path: Path, capsys: pytest.CaptureFixtur
     assert str(exc.value).startswith(f"{field}: ")
     assert field in (str(path), "colour") or field.split("[")[0].split(".")[0] in TOP_LEVEL, field
     assert main(["check", str(path)]) == 1
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and err[0].startswith("hedgehog: error: ") and want in err[0]
+    assert_one_line(capsys.readouterr().err, want)
 
 
 # -- bad API calls -------------------------------------------------------------------------------------

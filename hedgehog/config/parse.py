@@ -100,7 +100,9 @@ def parse_config(data: Mapping[str, Any], source: str | None = None) -> Config:
 
 def _decode(p: Path, data: bytes) -> str:
     """The text of a config file: UTF-8 (a byte-order mark is allowed); ConfigError otherwise."""
-    for bom, name in ((b"\xff\xfe", "UTF-16"), (b"\xfe\xff", "UTF-16"), (b"\x00\x00\xfe\xff", "UTF-32")):
+    boms = ((b"\xff\xfe\x00\x00", "UTF-32"), (b"\x00\x00\xfe\xff", "UTF-32"), (b"\xff\xfe", "UTF-16"),
+            (b"\xfe\xff", "UTF-16"))
+    for bom, name in boms:
         if data.startswith(bom):
             raise ConfigError(str(p), f"is {name} text; a config must be UTF-8",
                               suggestion="save the file as UTF-8")

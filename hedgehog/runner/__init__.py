@@ -17,7 +17,7 @@ lock, cleaning and identity), :mod:`.estimate` (memory and time before any alloc
 
 from hedgehog.runner.build import build_simulation, default_out_dir, make_writers
 from hedgehog.runner.callbacks import Interrupted
-from hedgehog.runner.estimate import Estimate, available_memory, check_memory, estimate
+from hedgehog.runner.resources import Estimate, available_memory, check_memory, estimate
 from hedgehog.runner.folder import RunFolder, check_out_dir, fingerprint
 from hedgehog.runner.loop import SKIPPED, resume, run
 from hedgehog.runner.report import RunResult

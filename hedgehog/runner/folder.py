@@ -56,6 +56,15 @@ def _limit(path: Path, name: str, default: int) -> int:
         return default
 
 
+def _exists(path: Path) -> bool:
+    """Whether ``path`` exists; False for a name the file system refuses (too long, ...)."""
+    try:
+        os.lstat(path)
+    except OSError:
+        return False
+    return True
+
+
 def check_out_dir(path: str | os.PathLike[str], label: str) -> Path:
     """``path`` as a folder a run can use, or :class:`OutputError` naming ``label`` (``--out``, ``output.dir``).
 
@@ -71,9 +80,9 @@ def check_out_dir(path: str | os.PathLike[str], label: str) -> Path:
     where = f"{label} {p}"
     absolute = Path(os.path.abspath(p))
     anchor = absolute
-    while not anchor.exists() and anchor != anchor.parent:
+    while anchor != anchor.parent and not _exists(anchor):
         anchor = anchor.parent
-    if anchor.exists() and not anchor.is_dir():
+    if _exists(anchor) and not anchor.is_dir():
         if anchor == absolute:
             raise OutputError(where, "is a file, not a folder", suggestion="give a folder for the outputs")
         raise OutputError(where, f"lies under {anchor}, which is a file, not a folder")

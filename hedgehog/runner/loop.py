@@ -49,7 +49,7 @@ from hedgehog.io.atomic import target_of
 from hedgehog.io.runinfo import read_run_json, write_run_json
 from hedgehog.runner.build import build_simulation, default_out_dir, make_writers
 from hedgehog.runner.callbacks import Interrupted, Progress, Snapshots, StageEnds, StopFlag, Stopper
-from hedgehog.runner.estimate import check_memory
+from hedgehog.runner.resources import check_memory
 from hedgehog.runner.folder import RUN_JSON, RunFolder, fingerprint
 from hedgehog.runner.report import RunResult, end_info, now, start_info
 from hedgehog.simulation import Simulation
@@ -134,7 +134,7 @@ def run(cfg: Config, out_dir: str | Path | None = None, *, progress: bool = True
     holds it). A folder that holds an earlier run's outputs is refused unless ``overwrite``,
     which moves them aside (and deletes them) before the first write. ``force`` runs a
     config whose memory estimate exceeds the memory available
-    (:func:`~hedgehog.runner.estimate.check_memory`). A write that fails (a full disk)
+    (:func:`~hedgehog.runner.resources.check_memory`). A write that fails (a full disk)
     raises :class:`~hedgehog.errors.OutputError` after the outputs are completed as far as
     they can be. ``out_key`` names the folder in messages (``--out``, ``output.dir``).
     """
@@ -144,6 +144,9 @@ def run(cfg: Config, out_dir: str | Path | None = None, *, progress: bool = True
     _check_steps("max_steps", max_steps)
     _check_flag("overwrite", overwrite)
     _check_flag("force", force)
+    if out_dir is not None and (isinstance(out_dir, bytes) or not isinstance(out_dir, str | os.PathLike)):
+        raise OutputError(out_key or "out_dir", f"must be a folder path (a str or pathlib.Path), got "
+                                                f"{type(out_dir).__name__}")
     out = Path(out_dir) if out_dir is not None else default_out_dir(cfg)
     label = out_key or ("out_dir" if out_dir is not None else ("output.dir" if cfg.output.dir else "output"))
     started = now()
