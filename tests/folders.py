@@ -6,11 +6,11 @@ from pathlib import Path
 
 from tests.configs import die_config
 
-#: A short run: 4 particles compacted to 0.33, held 6 steps, unloaded (about 110 steps).
-SHORT = die_config(description="folder test", until_density=0.33, hold_steps=6, output="""frame_period = 10
+#: A short run: 4 particles compacted to 0.31, held 6 steps, unloaded (97 steps).
+SHORT = die_config(description="folder test", until_density=0.31, hold_steps=6, output="""frame_period = 10
 history_period = 3
 checkpoint_period = 20
-formats = ["vtk", "history"]""")
+formats = ["vtk", "history"]""").replace('kind = "unload"', 'kind = "unload"\nvelocity = 0.1')
 
 
 def write_config(folder: Path, text: str = SHORT, name: str = "short.toml") -> Path:

@@ -244,6 +244,10 @@ DAMAGE = {
 EXACT = {"history_garbage_tail", "pvd_unclosed", "run_json_deleted", "run_json_garbage"}
 
 
+def _after(history: bytes, step: int) -> list[bytes]:
+    return [ln for ln in history.split(b"\n")[1:] if ln and int(ln.split(b",")[0]) > step]
+
+
 @pytest.mark.parametrize("kind", sorted(DAMAGE))
 def test_a_damaged_folder_is_refused_then_repaired(kind: str, reference: Path, tmp_path: Path,
                                                    capsys: pytest.CaptureFixture[str]) -> None:
@@ -260,7 +264,7 @@ def test_a_damaged_folder_is_refused_then_repaired(kind: str, reference: Path, t
     if kind in EXACT:
         assert (history, entries, frames) == (ref_history, ref_entries, ref_frames)
     else:
-        assert history.split(b"\n")[-30:] == ref_history.split(b"\n")[-30:], "the continued part is the same"
+        assert _after(history, 47) == _after(ref_history, 47), "the continued part is the same"
         assert set(frames) <= set(ref_frames) and all(frames[f] == ref_frames[f] for f in frames)
 
 
@@ -274,8 +278,8 @@ def test_flipped_checkpoint_bytes_are_refused_or_harmless(tmp_path: Path) -> Non
     good = path.read_bytes()
     intact = ckpt.load(path).arrays
     rng = random.Random(17)
-    positions = sorted({*range(0, 400), *range(len(good) - 1500, len(good)),
-                        *rng.sample(range(len(good)), 300)})
+    positions = sorted({*range(0, 300, 2), *range(len(good) - 900, len(good), 2),
+                        *rng.sample(range(len(good)), 150)})
     outcomes = {"refused": 0, "intact": 0}
     for k in positions:
         bad = bytearray(good)

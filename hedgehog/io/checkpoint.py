@@ -328,7 +328,11 @@ def load(path: str | os.PathLike[str], *, _check_previous: bool = True) -> Check
         return _refuse(p, why) if _check_previous else CheckpointError(str(p), why)
 
     if not p.is_file():
-        raise refuse("no such checkpoint file")
+        err = refuse("no such checkpoint file")
+        if not err.suggestion and p.name == CHECKPOINT:
+            err.suggestion = ("a run stopped before its first checkpoint has nothing to resume: start it again "
+                              f"with `hedgehog run CONFIG --out {p.parent} --overwrite`")
+        raise err
     try:
         arrays = _read_arrays(p)
     except OSError as exc:

@@ -137,7 +137,11 @@ class Stopper:
 
 
 class StageEnds:
-    """Writes a checkpoint at the step a stage ends (after the stage controller has seen it)."""
+    """Writes a checkpoint at the step a stage ends (after the stage controller has seen it).
+
+    Not at the end of the last stage: the run's final checkpoint follows the final writes of
+    the other writers, so that a checkpoint of a finished run means its files are complete.
+    """
 
     period: int = 1
 
@@ -153,6 +157,21 @@ class StageEnds:
         mark = self._stage_mark()
         if mark != self._mark:
             self._mark = mark
+            if not self.controller.finished:
+                self.checkpoint.write(sim)
+
+
+class PeriodicCheckpoint:
+    """The checkpoint every ``checkpoint.period`` steps, except at the step the last stage ends (see
+    :class:`StageEnds`)."""
+
+    def __init__(self, controller: StageController, checkpoint: Checkpoints) -> None:
+        self.period = checkpoint.period
+        self.controller = controller
+        self.checkpoint = checkpoint
+
+    def __call__(self, sim: Simulation) -> None:
+        if not self.controller.finished:
             self.checkpoint.write(sim)
 
 

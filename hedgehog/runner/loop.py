@@ -48,7 +48,15 @@ from hedgehog.io import checkpoint as ckpt
 from hedgehog.io.atomic import target_of
 from hedgehog.io.runinfo import read_run_json, write_run_json
 from hedgehog.runner.build import build_simulation, default_out_dir, make_writers
-from hedgehog.runner.callbacks import Interrupted, Progress, Snapshots, StageEnds, StopFlag, Stopper
+from hedgehog.runner.callbacks import (
+    Interrupted,
+    PeriodicCheckpoint,
+    Progress,
+    Snapshots,
+    StageEnds,
+    StopFlag,
+    Stopper,
+)
 from hedgehog.runner.resources import check_memory
 from hedgehog.runner.folder import RUN_JSON, RunFolder, fingerprint
 from hedgehog.runner.report import RunResult, end_info, now, start_info
@@ -334,9 +342,11 @@ def _execute(cfg: Config, sim: Simulation, controller: StageController, monitor:
              echo: Callable[[str], None] | None, fresh: bool) -> RunResult:
     """The step loop with signal handling: SIGINT and SIGTERM set a flag until the outputs are complete.
 
-    A ``fresh`` run first writes its initial state with every writer (the checkpoint first).
-    In the loop the run stops after the current step (and writes a checkpoint); later the
-    outputs are finished first. A second signal stops at once.
+    A ``fresh`` run first writes its initial state with every writer (the checkpoint last, as
+    after every step, so that a checkpoint at step ``k`` means every writer has recorded
+    step ``k``; the final out-of-period lines and frames, too, come before the final
+    checkpoint). In the loop the run stops after the current step (and writes a checkpoint);
+    later the outputs are finished first. A second signal stops at once.
     """
     checkpoint = _checkpoint_of(writers, cfg, controller, monitor, initial_height, ident)
     flag = StopFlag()
@@ -364,20 +374,24 @@ def _execute_steps(cfg: Config, sim: Simulation, controller: StageController, mo
     guard = [Guard(cfg.guards.max_indentation)] if cfg.guards.enabled else []
     bar = Progress(sim, cfg, controller, progress)
     callbacks = [*guard, *(w for w in others if w.period), monitor, controller,
-                 StageEnds(controller, checkpoint), *([checkpoint] if checkpoint.period else []), snapshots,
+                 StageEnds(controller, checkpoint),
+                 *([PeriodicCheckpoint(controller, checkpoint)] if checkpoint.period else []), snapshots,
                  *([bar] if progress else []), stopper]
     error: str | None = None
     failure: HedgehogError | None = None
     interrupted: int | None = None
     try:
         if fresh:
-            for w in (checkpoint, *others):
+            for w in (*others, checkpoint):
                 w.write(sim)
         remaining = controller.max_steps if not controller.finished else 0
         if stop_at is not None:
             remaining = max(0, min(remaining, stop_at - sim.timestep))
         if not controller.finished and remaining:
             sim.run(remaining, callbacks)
+        for w in others:
+            if w.period == 0 or sim.timestep % w.period != 0:
+                w.write(sim)
         checkpoint.write(sim)
         if flag.signum is not None:
             interrupted = flag.signum
@@ -386,9 +400,6 @@ def _execute_steps(cfg: Config, sim: Simulation, controller: StageController, mo
             controller.abort(sim, "interrupted")
         elif not controller.finished:
             controller.abort(sim, "particle left the die" if len(monitor.escaped) else "stopped")
-        for w in others:
-            if w.period == 0 or sim.timestep % w.period != 0:
-                w.write(sim)
     except (HedgehogError, OSError, MemoryError) as exc:
         failure = _as_failure(exc, out, sim.timestep)
         error = str(failure)

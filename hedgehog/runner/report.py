@@ -9,6 +9,7 @@ times, the stages with their wall-clock times, the diagnostics and the final sta
 from __future__ import annotations
 
 import datetime as _dt
+import functools
 import platform
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -50,14 +51,21 @@ def provenance(sim: Simulation, writers: dict[str, Writer]) -> dict[str, Any]:
     return out
 
 
+@functools.cache
+def _installed_packages() -> Any:
+    """The installed hedgehog distributions (read once per process: a scan of every distribution's files)."""
+    from hedgehog.plugin_info import installed_packages
+
+    return installed_packages()
+
+
 def start_info(cfg: Config, sim: Simulation, writers: dict[str, Writer], started: str) -> dict[str, Any]:
     """The ``run.json`` of a run that starts: what it is (status ``running``)."""
     import hedgehog
-    from hedgehog.plugin_info import installed_packages
 
     return {
         "status": "running", "hedgehog_version": hedgehog.__version__, "python": platform.python_version(),
-        "numpy": np.__version__, "packages": installed_packages(), "config_file": cfg.source,
+        "numpy": np.__version__, "packages": _installed_packages(), "config_file": cfg.source,
         "config": cfg.to_dict(), "seed": cfg.particles.seed, "n_particles": sim.n_particles,
         "n_spikes": sim.state.n_spikes,
         "die": {"width": cfg.die.width, "height": measures.punch_position(sim)},
