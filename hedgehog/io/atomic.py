@@ -5,7 +5,8 @@ The new content goes to a temporary file in the same directory, is flushed and
 POSIX and Windows for paths on one file system). The directory is then
 ``fsync``-ed where the platform allows it, so the rename itself survives a
 power cut. A failure at any point removes the temporary file and leaves the
-old target untouched.
+old target untouched. An ``OSError`` that names no file (a ``write`` on a full disk) is
+raised again naming the target, so that the message says which file could not be written.
 """
 
 from __future__ import annotations
@@ -90,9 +91,11 @@ def atomic_path(path: str | os.PathLike[str], *, fsync: bool = True) -> Iterator
         if fsync:
             fsync_path(tmp)
         os.replace(tmp, target)
-    except BaseException:
+    except BaseException as exc:
         with contextlib.suppress(OSError):
             tmp.unlink()
+        if isinstance(exc, OSError) and exc.filename is None and exc.errno is not None:
+            raise OSError(exc.errno, exc.strerror, str(target)) from exc
         raise
     if fsync:
         _fsync_dir(target.parent)

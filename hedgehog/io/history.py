@@ -199,9 +199,11 @@ class HistoryWriter:
             fh.flush()
             if self.fsync:
                 os.fsync(fh.fileno())
-        except OSError:
+        except OSError as exc:
             with contextlib.suppress(OSError):
                 fh.truncate(start)
+            if exc.filename is None and exc.errno is not None:
+                raise OSError(exc.errno, exc.strerror, str(self.path)) from exc
             raise
 
     def __call__(self, sim: Simulation) -> None:
