@@ -37,7 +37,8 @@ def numeric_array(field: str, value: Any) -> np.ndarray:
                 raise TypeError
             return np.array([float(x) for x in flat], dtype=float).reshape(arr.shape)
         except OverflowError:
-            raise ValidationError(field, "must be finite numbers, got an integer too large for a float") from None
+            raise ValidationError(field, "must be finite numbers, got an integer too large for a "
+                                         "float") from None
         except (TypeError, ValueError):
             pass
     raise ValidationError(field, f"must be a number or numbers, got {_describe(value)}")
@@ -55,7 +56,8 @@ def number(field: str, value: Any, *, integer: bool = False) -> Any:
     try:
         return float(value) + 0.0
     except OverflowError:
-        raise ValidationError(field, "must be a finite number, got an integer too large for a float") from None
+        raise ValidationError(field, "must be a finite number, got an integer too large for a "
+                                     "float") from None
 
 
 def integer_at_least(field: str, value: Any, low: int) -> int:

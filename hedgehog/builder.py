@@ -90,10 +90,12 @@ def _check_operation(kind: str, interface: type, obj: Any, params: dict[str, Any
     if isinstance(obj, interface):
         if params:
             raise ValidationError(field, f"parameters {sorted(params)} given with a {interface.__name__} "
-                                         "instance; give the instance alone or a registered name with parameters")
+                                         "instance; give the instance alone or a registered name "
+                                         "with parameters")
         return
     if not isinstance(obj, str):
-        raise ValidationError(field, f"must be a {interface.__name__} instance or a registered name (a string), "
+        raise ValidationError(field, f"must be a {interface.__name__} instance or a registered name "
+                                     "(a string), "
                                      f"got {type(obj).__name__} {obj!r}")
     cls = registry.load_class(kind, obj)
     if not attrs.has(cls):
@@ -104,7 +106,8 @@ def _check_operation(kind: str, interface: type, obj: Any, params: dict[str, Any
         t = str(declared.get(key, "")).replace(" ", "")
         if t in ("float", "int") or key in getattr(cls, "parameters", ()):
             if isinstance(value, str | bytes | bool) or value is None:
-                raise ValidationError(f"{field}.{key}", f"must be a number, got {type(value).__name__} {value!r}")
+                raise ValidationError(f"{field}.{key}", "must be a number, got "
+                                                        f"{type(value).__name__} {value!r}")
 
 
 class SimulationBuilder:
@@ -133,7 +136,8 @@ class SimulationBuilder:
     def add_particle(self, particle: Particle) -> SimulationBuilder:
         if not isinstance(particle, Particle):
             raise ValidationError(f"particle[{len(self._particles)}]", f"must be a hedgehog.Particle, got "
-                                                                       f"{type(particle).__name__} {particle!r}")
+                                                                       f"{type(particle).__name__} "
+                                                                       f"{particle!r}")
         self._particles.append(particle)
         return self
 
@@ -244,7 +248,8 @@ class SimulationBuilder:
         if self._external is not None:
             if self._external.ndim == 2 and self._external.shape[0] != state.n_particles:
                 raise ValidationError("external_force", f"has {self._external.shape[0]} rows for "
-                                                        f"{state.n_particles} particles (shape (N, 2) or (2,))")
+                                                        f"{state.n_particles} particles (shape (N, "
+                                                        "2) or (2,))")
             ext = np.broadcast_to(self._external, (state.n_particles, 2)).copy()
             if not np.all(np.isfinite(ext)):
                 raise ValidationError("external_force", "must be finite")

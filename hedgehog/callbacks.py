@@ -29,7 +29,8 @@ def _period(instance: Any, attribute: attrs.Attribute, value: object) -> None:
 
 def _callable(instance: Any, attribute: attrs.Attribute, value: object) -> None:
     if not callable(value):
-        raise ValidationError("Every.fn", f"must be callable as fn(sim), got {type(value).__name__} {value!r}")
+        raise ValidationError("Every.fn", f"must be callable as fn(sim), got {type(value).__name__} "
+                                          f"{value!r}")
 
 
 @attrs.frozen
@@ -67,6 +68,7 @@ def as_callbacks(callbacks: Any) -> list[Callback]:
     try:
         items = list(callbacks)
     except TypeError:
-        raise ValidationError("callbacks", f"must be an iterable of callbacks, got {type(callbacks).__name__} "
+        raise ValidationError("callbacks", "must be an iterable of callbacks, got "
+                                           f"{type(callbacks).__name__} "
                                            f"{callbacks!r}") from None
     return [as_callback(c, f"callbacks[{k}]") for k, c in enumerate(items)]

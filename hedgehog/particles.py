@@ -79,7 +79,8 @@ class Particle:
     rotation: float = attrs.field(default=0.0, converter=_rotation)
     plastic_strain: np.ndarray | None = attrs.field(default=None,
                                                     converter=attrs.Converter(_opt_vec, takes_field=True))
-    lengths: np.ndarray | None = attrs.field(default=None, converter=attrs.Converter(_opt_vec, takes_field=True))
+    lengths: np.ndarray | None = attrs.field(default=None,
+                                             converter=attrs.Converter(_opt_vec, takes_field=True))
 
     @property
     def n_spikes(self) -> int:
@@ -95,7 +96,8 @@ class Particle:
         """
         n = integer_at_least("n", n, 3)
         radius = _positive("radius", radius)
-        area = 2.0 * math.pi * radius / n if cross_section is None else _positive("cross_section", cross_section)
+        area = (2.0 * math.pi * radius / n if cross_section is None
+                else _positive("cross_section", cross_section))
         return cls(center=center, angles=2.0 * np.pi * np.arange(n) / n,
                    ref_lengths=np.full(n, float(radius)), cross_sections=np.full(n, float(area)),
                    law=law, rotation=rotation)

@@ -60,9 +60,7 @@ class Die:
 
     def walls(self) -> list[Wall]:
         """The four walls: bottom, right, top (punch), left."""
-        from hedgehog._validate import positive_finite
-
-        from hedgehog._validate import finite, nonnegative_finite
+        from hedgehog._validate import finite, nonnegative_finite, positive_finite
 
         positive_finite("die.width", self.width)
         positive_finite("die.height", self.height)

@@ -7,10 +7,15 @@ from pathlib import Path
 from tests.configs import die_config
 
 #: A short run: 4 particles compacted to 0.31, held 6 steps, unloaded (97 steps).
-SHORT = die_config(description="folder test", until_density=0.31, hold_steps=6, output="""frame_period = 10
+SHORT = die_config(
+    description="folder test",
+    until_density=0.31,
+    hold_steps=6,
+    output="""frame_period = 10
 history_period = 3
 checkpoint_period = 20
-formats = ["vtk", "history"]""").replace('kind = "unload"', 'kind = "unload"\nvelocity = 0.1')
+formats = ["vtk", "history"]""",
+).replace('kind = "unload"', 'kind = "unload"\nvelocity = 0.1')
 
 
 def write_config(folder: Path, text: str = SHORT, name: str = "short.toml") -> Path:
@@ -22,8 +27,11 @@ def write_config(folder: Path, text: str = SHORT, name: str = "short.toml") -> P
 def files(out: Path) -> dict[str, bytes]:
     """Every file of a run folder (``run.json`` and the lock and reserve left out) and its bytes."""
     skip = {"run.json", ".hedgehog.lock", ".hedgehog.reserve"}
-    return {p.relative_to(out).as_posix(): p.read_bytes() for p in sorted(out.rglob("*"))
-            if p.is_file() and p.name not in skip}
+    return {
+        p.relative_to(out).as_posix(): p.read_bytes()
+        for p in sorted(out.rglob("*"))
+        if p.is_file() and p.name not in skip
+    }
 
 
 def history_and_frames(out: Path) -> tuple[bytes, list[str], dict[str, bytes]]:

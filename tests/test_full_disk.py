@@ -51,10 +51,13 @@ def assert_failed_cleanly(out: Path, err: str, want: str) -> dict:
 
 def _mount(where: Path, size: int) -> None:
     where.mkdir()
-    done = subprocess.run(["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(where)],
-                          capture_output=True, text=True)
+    done = subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", f"size={size}", "tmpfs", str(where)], capture_output=True, text=True
+    )
     if done.returncode != 0:
-        pytest.skip(f"cannot mount a tmpfs here (needs root and a sandbox that allows it): {done.stderr.strip()}")
+        pytest.skip(
+            f"cannot mount a tmpfs here (needs root and a sandbox that allows it): {done.stderr.strip()}"
+        )
 
 
 @pytest.fixture
@@ -62,7 +65,9 @@ def small_disk(tmp_path: Path, reference: Path) -> Iterator[Path]:
     """A tmpfs that holds the reserve and about half of the reference run's files."""
     if os.geteuid() != 0:
         pytest.skip("mounting a tmpfs needs root")
-    used = sum(p.stat().st_size for p in reference.rglob("*") if p.is_file() and p.name != ".hedgehog.reserve")
+    used = sum(
+        p.stat().st_size for p in reference.rglob("*") if p.is_file() and p.name != ".hedgehog.reserve"
+    )
     disk = tmp_path / "disk"
     _mount(disk, RESERVE_BYTES + used // 2)
     try:
@@ -71,8 +76,9 @@ def small_disk(tmp_path: Path, reference: Path) -> Iterator[Path]:
         subprocess.run(["umount", "-l", str(disk)], check=False)
 
 
-def test_a_full_tmpfs(small_disk: Path, reference: Path, tmp_path: Path,
-                      capsys: pytest.CaptureFixture[str]) -> None:
+def test_a_full_tmpfs(
+    small_disk: Path, reference: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     out = small_disk / "out"
     cfg = write_config(tmp_path)
     capsys.readouterr()
@@ -110,8 +116,9 @@ class _FillingFile:
         return getattr(self._fh, name)
 
 
-def test_enospc_in_the_history(reference: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
-                               capsys: pytest.CaptureFixture[str]) -> None:
+def test_enospc_in_the_history(
+    reference: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
     import builtins
 
     import hedgehog.io.history as history
@@ -133,8 +140,9 @@ def test_enospc_in_the_history(reference: Path, tmp_path: Path, monkeypatch: pyt
     assert history_and_frames(out) == history_and_frames(reference)
 
 
-def test_enospc_in_a_frame(reference: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
-                           capsys: pytest.CaptureFixture[str]) -> None:
+def test_enospc_in_a_frame(
+    reference: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
     import meshio
 
     real, calls = meshio.write, [0]
@@ -158,9 +166,9 @@ def test_enospc_in_a_frame(reference: Path, tmp_path: Path, monkeypatch: pytest.
     assert history_and_frames(out) == history_and_frames(reference)
 
 
-def test_enospc_in_every_checkpoint_after_the_first(reference: Path, tmp_path: Path,
-                                                    monkeypatch: pytest.MonkeyPatch,
-                                                    capsys: pytest.CaptureFixture[str]) -> None:
+def test_enospc_in_every_checkpoint_after_the_first(
+    reference: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
     real, calls = ckpt.write, [0]
 
     def failing(path, *args, **kwargs):
@@ -180,8 +188,9 @@ def test_enospc_in_every_checkpoint_after_the_first(reference: Path, tmp_path: P
     assert history_and_frames(out) == history_and_frames(reference)
 
 
-def test_the_reserve_makes_room_for_the_last_run_json(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
-                                                      capsys: pytest.CaptureFixture[str]) -> None:
+def test_the_reserve_makes_room_for_the_last_run_json(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
     """When the disk is full at the end, the reserve is deleted and run.json is still marked failed."""
     import hedgehog.io.history as history
     import hedgehog.runner.loop as loop

@@ -42,8 +42,16 @@ pytestmark = pytest.mark.skipif(not hasattr(os, "fork"), reason="the kill tests 
 
 SEED = 17
 _WRITE_FLAGS = os.O_WRONLY | os.O_RDWR | os.O_CREAT | os.O_TRUNC | os.O_APPEND
-_EVENTS = {"os.rename", "os.remove", "os.link", "os.truncate", "shutil.rmtree", "os.mkdir",
-           "tempfile.mkstemp", "tempfile.mkdtemp"}
+_EVENTS = {
+    "os.rename",
+    "os.remove",
+    "os.link",
+    "os.truncate",
+    "shutil.rmtree",
+    "os.mkdir",
+    "tempfile.mkstemp",
+    "tempfile.mkdtemp",
+}
 
 
 def _is_write(event: str, args: tuple) -> bool:
@@ -68,8 +76,10 @@ def _child(argv: list[str], kill_at: int | None, log: Path | None, out: Path) ->
         target = str(args[0]) if args else ""
         if root not in target:
             return
-        seen.append(f"{event} {target[len(root):]}" + (f" -> {str(args[1])[len(root):]}" if event in
-                                                     ("os.rename", "os.link") else ""))
+        seen.append(
+            f"{event} {target[len(root) :]}"
+            + (f" -> {str(args[1])[len(root) :]}" if event in ("os.rename", "os.link") else "")
+        )
         if kill_at is not None and len(seen) == kill_at:
             os.kill(os.getpid(), signal.SIGKILL)
 
@@ -80,8 +90,14 @@ def _child(argv: list[str], kill_at: int | None, log: Path | None, out: Path) ->
     return code
 
 
-def fork_run(argv: list[str], out: Path, *, kill_at: int | None = None, log: Path | None = None,
-             delay: float | None = None) -> int | str:
+def fork_run(
+    argv: list[str],
+    out: Path,
+    *,
+    kill_at: int | None = None,
+    log: Path | None = None,
+    delay: float | None = None,
+) -> int | str:
     """Run ``hedgehog argv`` in a forked child; the exit status, or "killed"."""
     pid = os.fork()
     if pid == 0:
@@ -141,15 +157,18 @@ def recover(out: Path, cfg: Path, reference: Path, outcomes: dict[str, int]) -> 
 def setting(tmp_path_factory: pytest.TempPathFactory) -> dict[str, Path]:
     base = tmp_path_factory.mktemp("kill")
     cfg = write_config(base)
-    old_cfg = write_config(base, SHORT.replace("seed = 2", "seed = 9").replace("count = 4", "count = 3"),
-                           name="old.toml")
+    old_cfg = write_config(
+        base, SHORT.replace("seed = 2", "seed = 9").replace("count = 4", "count = 3"), name="old.toml"
+    )
     ref, old = base / "reference", base / "old"
     assert main(["run", str(cfg), "--out", str(ref), "--no-progress"]) == 0
     assert main(["run", str(old_cfg), "--out", str(old), "--no-progress"]) == 0
     return {"base": base, "cfg": cfg, "reference": ref, "old": old}
 
 
-def _trials(events: list[str], targeted: Callable[[str], bool], n_random: int, rng: random.Random) -> list[int]:
+def _trials(
+    events: list[str], targeted: Callable[[str], bool], n_random: int, rng: random.Random
+) -> list[int]:
     """1-based call numbers: every targeted call, and ``n_random`` others drawn with ``rng``."""
     chosen = {k + 1 for k, e in enumerate(events) if targeted(e)}
     others = [k + 1 for k in range(len(events)) if k + 1 not in chosen]
@@ -184,7 +203,9 @@ def test_kill_while_a_new_run_replaces_a_finished_one(setting: dict[str, Path], 
     shutil.copytree(old, dry)
     argv = ["run", str(cfg), "--out", str(dry), "--no-progress", "--overwrite"]
     events = calls(argv, dry, tmp_path / "dry.log")
-    first_write = next(k for k, e in enumerate(events) if e.startswith("open /run.json") or "/.run.json." in e)
+    first_write = next(
+        k for k, e in enumerate(events) if e.startswith("open /run.json") or "/.run.json." in e
+    )
     replacing = set(range(1, first_write + 1))
     assert any("hedgehog-replaced" in events[k - 1] for k in replacing)
     picks = _trials(events, lambda e: False, 3, random.Random(SEED + 1)) + sorted(replacing)
@@ -203,14 +224,17 @@ def test_kill_while_a_new_run_replaces_a_finished_one(setting: dict[str, Path], 
         else:
             recover(out, cfg, ref, outcomes)
         shutil.rmtree(out)
-    print(f"replacing a finished run: {len(events)} write calls ({len(replacing)} while replacing), {outcomes}")
+    print(
+        f"replacing a finished run: {len(events)} write calls ({len(replacing)} while replacing), {outcomes}"
+    )
     assert outcomes["old run untouched"] + outcomes["resumed"] + outcomes["refused"] == len(set(picks))
 
 
 def _is_old(out: Path, old: Path) -> bool:
     try:
-        return ckpt.load(out / ckpt.CHECKPOINT).meta.get("run_id") == \
-            ckpt.load(old / ckpt.CHECKPOINT).meta.get("run_id")
+        return ckpt.load(out / ckpt.CHECKPOINT).meta.get("run_id") == ckpt.load(
+            old / ckpt.CHECKPOINT
+        ).meta.get("run_id")
     except CheckpointError:
         return False
 
@@ -222,7 +246,9 @@ def test_kill_from_outside_after_seeded_delays(setting: dict[str, Path], tmp_pat
     outcomes = {"resumed": 0, "refused": 0, "finished first": 0}
     for trial in range(3):
         out = tmp_path / f"t{trial}"
-        got = fork_run(["run", str(cfg), "--out", str(out), "--no-progress"], out, delay=rng.uniform(0.05, 0.4))
+        got = fork_run(
+            ["run", str(cfg), "--out", str(out), "--no-progress"], out, delay=rng.uniform(0.05, 0.4)
+        )
         if got != "killed":
             assert got == 0
             outcomes["finished first"] += 1
@@ -243,7 +269,9 @@ def test_kill_during_a_resume(setting: dict[str, Path], tmp_path: Path) -> None:
     outcomes = {"resumed": 0, "refused": 0}
     rng = random.Random(SEED + 3)
     renames = [k + 1 for k, e in enumerate(events) if "checkpoint" in e and "rename" in e]
-    for k in sorted(set(rng.sample(renames, min(4, len(renames)))) | set(_trials(events, lambda e: False, 3, rng))):
+    for k in sorted(
+        set(rng.sample(renames, min(4, len(renames)))) | set(_trials(events, lambda e: False, 3, rng))
+    ):
         out = tmp_path / f"k{k}"
         shutil.copytree(base, out)
         assert fork_run(["resume", str(out), "--no-progress"], out, kill_at=k) == "killed"

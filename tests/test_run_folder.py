@@ -48,7 +48,9 @@ def test_out_that_is_a_file(tmp_path: Path, capsys: pytest.CaptureFixture[str]) 
     cfg = write_config(tmp_path)
     (tmp_path / "f").write_text("x")
     refused(capsys, ["run", str(cfg), "--out", str(tmp_path / "f")], "--out")
-    refused(capsys, ["run", str(cfg), "--out", str(tmp_path / "f"), "--no-progress"], "is a file, not a folder")
+    refused(
+        capsys, ["run", str(cfg), "--out", str(tmp_path / "f"), "--no-progress"], "is a file, not a folder"
+    )
     refused(capsys, ["run", str(cfg), "--out", str(tmp_path / "f" / "sub")], "which is a file, not a folder")
     assert (tmp_path / "f").read_text() == "x"
 
@@ -81,7 +83,9 @@ def _read_only_folder(tmp_path: Path) -> Path:
     if os.geteuid() != 0:
         ro.chmod(0o500)
         return ro
-    done = subprocess.run(["mount", "-t", "tmpfs", "-o", "ro,size=64k", "tmpfs", str(ro)], capture_output=True)
+    done = subprocess.run(
+        ["mount", "-t", "tmpfs", "-o", "ro,size=64k", "tmpfs", str(ro)], capture_output=True
+    )
     if done.returncode != 0:
         pytest.skip(f"cannot mount a read-only tmpfs here (root bypasses permissions): {done.stderr!r}")
     return ro
@@ -144,8 +148,9 @@ def test_a_concurrent_second_run_is_refused(tmp_path: Path, capsys: pytest.Captu
 
 
 # -- earlier outputs ----------------------------------------------------------------------------
-def test_a_finished_folder_is_refused_then_replaced(reference: Path, tmp_path: Path,
-                                                    capsys: pytest.CaptureFixture[str]) -> None:
+def test_a_finished_folder_is_refused_then_replaced(
+    reference: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     out = tmp_path / "out"
     shutil.copytree(reference, out)
     before = files(out)
@@ -160,9 +165,13 @@ def test_a_finished_folder_is_refused_then_replaced(reference: Path, tmp_path: P
 
 def test_stale_temporaries_are_removed(tmp_path: Path) -> None:
     out = stopped(tmp_path)
-    stale = [out / ".checkpoint.npz.k3j4h5g6.tmp", out / ".checkpoint.prev.npz.abcdefgh.tmp",
-             out / "frames" / ".frame_00000050.vtu.a1b2c3d4.tmp", out / ".frames.pvd.zzzzzzzz.tmp",
-             out / ".history.csv.q_w_e_r_.tmp"]
+    stale = [
+        out / ".checkpoint.npz.k3j4h5g6.tmp",
+        out / ".checkpoint.prev.npz.abcdefgh.tmp",
+        out / "frames" / ".frame_00000050.vtu.a1b2c3d4.tmp",
+        out / ".frames.pvd.zzzzzzzz.tmp",
+        out / ".history.csv.q_w_e_r_.tmp",
+    ]
     for f in stale:
         f.write_bytes(b"half")
     (out / ".hedgehog-replaced-x1").mkdir()
@@ -177,7 +186,9 @@ def test_stale_temporaries_are_removed(tmp_path: Path) -> None:
 # -- whose checkpoint -----------------------------------------------------------------------------
 def test_a_checkpoint_of_another_run_is_refused(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     a = stopped(tmp_path, name="a")
-    b = stopped(tmp_path, name="b", text=SHORT.replace("count = 4", "count = 5").replace("seed = 2", "seed = 7"))
+    b = stopped(
+        tmp_path, name="b", text=SHORT.replace("count = 4", "count = 5").replace("seed = 2", "seed = 7")
+    )
     same = stopped(tmp_path, name="same")
     before = files(a)
     shutil.copy(b / ckpt.CHECKPOINT, a / ckpt.CHECKPOINT)
@@ -186,18 +197,23 @@ def test_a_checkpoint_of_another_run_is_refused(tmp_path: Path, capsys: pytest.C
     shutil.copy(same / ckpt.CHECKPOINT, a / ckpt.CHECKPOINT)
     refused(capsys, ["resume", str(a), "--no-progress"], "another run of the same config")
     refused(capsys, ["resume", str(a), "--no-progress", "--repair"], "belongs to another run")
-    assert {k: v for k, v in files(a).items() if k != ckpt.CHECKPOINT} == \
-        {k: v for k, v in before.items() if k != ckpt.CHECKPOINT}
+    assert {k: v for k, v in files(a).items() if k != ckpt.CHECKPOINT} == {
+        k: v for k, v in before.items() if k != ckpt.CHECKPOINT
+    }
     assert main(["resume", str(a), "--previous", "--no-progress"]) == 0
 
 
 # -- a finished run is left as it is ------------------------------------------------------------------
-def test_resuming_a_finished_run_changes_nothing(reference: Path, tmp_path: Path,
-                                                 capsys: pytest.CaptureFixture[str]) -> None:
+def test_resuming_a_finished_run_changes_nothing(
+    reference: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     out = tmp_path / "out"
     shutil.copytree(reference, out)
-    stamps = {p: (p.read_bytes(), p.stat().st_mtime_ns) for p in out.rglob("*") if p.is_file()
-              and p.name != ".hedgehog.reserve"}
+    stamps = {
+        p: (p.read_bytes(), p.stat().st_mtime_ns)
+        for p in out.rglob("*")
+        if p.is_file() and p.name != ".hedgehog.reserve"
+    }
     capsys.readouterr()
     assert main(["resume", str(out), "--no-progress"]) == 0
     assert "the run is finished (step" in capsys.readouterr().out
@@ -224,21 +240,36 @@ def _frames_a_file(out: Path) -> None:
 
 DAMAGE = {
     "history_unparsable_line": (_garble_history, "history.csv: line(s) 6 cannot be parsed"),
-    "history_garbage_tail": (lambda out: (out / "history.csv").write_bytes(
-        (out / "history.csv").read_bytes() + b"\x00\xff,garbage\n"), "cannot be parsed or break the step order"),
+    "history_garbage_tail": (
+        lambda out: (out / "history.csv").write_bytes(
+            (out / "history.csv").read_bytes() + b"\x00\xff,garbage\n"
+        ),
+        "cannot be parsed or break the step order",
+    ),
     "history_deleted": (lambda out: (out / "history.csv").unlink(), "history.csv: is missing"),
     "history_emptied": (lambda out: (out / "history.csv").write_bytes(b""), "history.csv: is empty"),
-    "history_cut_short": (lambda out: (out / "history.csv").write_bytes(
-        b"\n".join((out / "history.csv").read_bytes().split(b"\n")[:4]) + b"\n"), "has no line for step(s)"),
+    "history_cut_short": (
+        lambda out: (out / "history.csv").write_bytes(
+            b"\n".join((out / "history.csv").read_bytes().split(b"\n")[:4]) + b"\n"
+        ),
+        "has no line for step(s)",
+    ),
     "pvd_unclosed": (_unclose_pvd, "frames.pvd: cannot be parsed"),
     "pvd_deleted": (lambda out: (out / "frames.pvd").unlink(), "frames.pvd: is missing"),
     "frames_a_file": (_frames_a_file, "frames: is a file, not the folder"),
-    "frame_deleted": (lambda out: (out / "frames" / "frame_00000020.vtu").unlink(),
-                      "lists 1 frame(s) up to step 47 that do not exist"),
-    "frame_emptied": (lambda out: (out / "frames" / "frame_00000030.vtu").write_bytes(b""),
-                      "frame_00000030.vtu: is empty or not a VTK file"),
+    "frame_deleted": (
+        lambda out: (out / "frames" / "frame_00000020.vtu").unlink(),
+        "lists 1 frame(s) up to step 47 that do not exist",
+    ),
+    "frame_emptied": (
+        lambda out: (out / "frames" / "frame_00000030.vtu").write_bytes(b""),
+        "frame_00000030.vtu: is empty or not a VTK file",
+    ),
     "run_json_deleted": (lambda out: (out / "run.json").unlink(), "run.json: is missing"),
-    "run_json_garbage": (lambda out: (out / "run.json").write_bytes(b"{\"status\": \"runn"), "run.json: cannot be read"),
+    "run_json_garbage": (
+        lambda out: (out / "run.json").write_bytes(b'{"status": "runn'),
+        "run.json: cannot be read",
+    ),
 }
 #: Damage after which ``--repair`` reproduces the uninterrupted run exactly (nothing finished was lost).
 EXACT = {"history_garbage_tail", "pvd_unclosed", "run_json_deleted", "run_json_garbage"}
@@ -249,8 +280,9 @@ def _after(history: bytes, step: int) -> list[bytes]:
 
 
 @pytest.mark.parametrize("kind", sorted(DAMAGE))
-def test_a_damaged_folder_is_refused_then_repaired(kind: str, reference: Path, tmp_path: Path,
-                                                   capsys: pytest.CaptureFixture[str]) -> None:
+def test_a_damaged_folder_is_refused_then_repaired(
+    kind: str, reference: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
     damage, want = DAMAGE[kind]
     out = stopped(tmp_path)
     damage(out)
@@ -278,8 +310,9 @@ def test_flipped_checkpoint_bytes_are_refused_or_harmless(tmp_path: Path) -> Non
     good = path.read_bytes()
     intact = ckpt.load(path).arrays
     rng = random.Random(17)
-    positions = sorted({*range(0, 300, 2), *range(len(good) - 900, len(good), 2),
-                        *rng.sample(range(len(good)), 150)})
+    positions = sorted(
+        {*range(0, 300, 2), *range(len(good) - 900, len(good), 2), *rng.sample(range(len(good)), 150)}
+    )
     outcomes = {"refused": 0, "intact": 0}
     for k in positions:
         bad = bytearray(good)
@@ -300,11 +333,13 @@ def test_flipped_checkpoint_bytes_are_refused_or_harmless(tmp_path: Path) -> Non
 
 # -- memory and time ------------------------------------------------------------------------------
 MILLION = die_config(count=1_000_000, spikes=24, packing_fraction=0.3, broad_phase="cell_list").replace(
-    "width = 5.0", "width = 4000.0")
+    "width = 5.0", "width = 4000.0"
+)
 
 
-def test_check_of_a_million_particles_answers_without_placing(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
-                                                              capsys: pytest.CaptureFixture[str]) -> None:
+def test_check_of_a_million_particles_answers_without_placing(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
     cfg = write_config(tmp_path, MILLION)
     monkeypatch.setattr(est_module, "available_memory", lambda: 64e9)
     assert main(["check", str(cfg)]) == 0
@@ -313,8 +348,9 @@ def test_check_of_a_million_particles_answers_without_placing(tmp_path: Path, mo
     assert "estimate: about 1" in out and "GB of memory" in out
 
 
-def test_what_does_not_fit_is_refused_unless_forced(tmp_path: Path, monkeypatch: pytest.MonkeyPatch,
-                                                    capsys: pytest.CaptureFixture[str]) -> None:
+def test_what_does_not_fit_is_refused_unless_forced(
+    tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
+) -> None:
     cfg = write_config(tmp_path, MILLION)
     monkeypatch.setattr(est_module, "available_memory", lambda: 4e9)
     lines = refused(capsys, ["check", str(cfg)], "particles.count: 1,000,000 particles of 24,000,000 spikes")

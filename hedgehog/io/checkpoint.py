@@ -274,7 +274,8 @@ class Checkpoint:
 
 
 def _refuse(path: Path, why: str) -> CheckpointError:
-    """The refusal of a damaged checkpoint; the suggestion offers ``checkpoint.prev.npz`` when it is intact."""
+    """The refusal of a damaged checkpoint; the suggestion offers ``checkpoint.prev.npz`` when it "
+      "is intact."""
     prev = previous_path(path)
     hint, note = "", ""
     if path.name != prev.name and prev.exists():
@@ -299,7 +300,8 @@ def _read_arrays(p: Path) -> dict[str, np.ndarray]:
     with zipfile.ZipFile(p) as z:
         for info in z.infolist():
             if info.file_size > size or info.compress_size > size:
-                raise ValueError(f"member {info.filename!r} claims {info.file_size} bytes in a file of {size}")
+                raise ValueError(f"member {info.filename!r} claims {info.file_size} bytes in a file "
+                                 f"of {size}")
             data = z.read(info)  # verifies the CRC-32
             buf = io.BytesIO(data)
             version = np.lib.format.read_magic(buf)
@@ -310,7 +312,8 @@ def _read_arrays(p: Path) -> dict[str, np.ndarray]:
                 raise ValueError(f"member {info.filename!r} holds Python objects")
             count = int(np.prod(shape, dtype=object))
             if count * dtype.itemsize > len(data):
-                raise ValueError(f"member {info.filename!r}: shape {shape} does not fit its {len(data)} bytes")
+                raise ValueError(f"member {info.filename!r}: shape {shape} does not fit its "
+                                 f"{len(data)} bytes")
             buf.seek(0)
             name = info.filename[:-4] if info.filename.endswith(".npy") else info.filename
             arrays[name] = np.lib.format.read_array(buf, allow_pickle=False)
@@ -330,15 +333,17 @@ def load(path: str | os.PathLike[str], *, _check_previous: bool = True) -> Check
     if not p.is_file():
         err = refuse("no such checkpoint file")
         if not err.suggestion and p.name == CHECKPOINT:
-            err.suggestion = ("a run stopped before its first checkpoint has nothing to resume: start it again "
+            err.suggestion = ("a run stopped before its first checkpoint has nothing to resume: "
+                              "start it again "
                               f"with `hedgehog run CONFIG --out {p.parent} --overwrite`")
         raise err
     try:
         arrays = _read_arrays(p)
     except OSError as exc:
         raise refuse(f"cannot be read: {exc.strerror or exc}") from None
-    except Exception as exc:  # noqa: BLE001 - any failure to parse a damaged file means "corrupted"
-        raise refuse(f"truncated or corrupted (cannot be read: {type(exc).__name__}: {str(exc)[:120]})") from None
+    except Exception as exc:
+        why = f"{type(exc).__name__}: {str(exc)[:120]}"
+        raise refuse(f"truncated or corrupted (cannot be read: {why})") from None
     try:
         header = json.loads(arrays.pop("header").tobytes().decode())
     except (KeyError, ValueError, UnicodeDecodeError):

@@ -17,10 +17,10 @@ lock, cleaning and identity), :mod:`.estimate` (memory and time before any alloc
 
 from hedgehog.runner.build import build_simulation, default_out_dir, make_writers
 from hedgehog.runner.callbacks import Interrupted
-from hedgehog.runner.resources import Estimate, available_memory, check_memory, estimate
 from hedgehog.runner.folder import RunFolder, check_out_dir, fingerprint
 from hedgehog.runner.loop import SKIPPED, resume, run
 from hedgehog.runner.report import RunResult
+from hedgehog.runner.resources import Estimate, available_memory, check_memory, estimate
 
 __all__ = ["SKIPPED", "Estimate", "Interrupted", "RunFolder", "RunResult", "available_memory",
            "build_simulation", "check_memory", "check_out_dir", "default_out_dir", "estimate",

@@ -66,7 +66,7 @@ def _exists(path: Path) -> bool:
 
 
 def check_out_dir(path: str | os.PathLike[str], label: str) -> Path:
-    """``path`` as a folder a run can use, or :class:`OutputError` naming ``label`` (``--out``, ``output.dir``).
+    """``path`` as a folder a run can use, or :class:`OutputError` naming ``label`` (``--out``, ...).
 
     Refuses a path that is a file or lies under one, a name longer than the file system
     allows (each component, and the longest file a run makes below it), and a folder that
@@ -90,19 +90,28 @@ def check_out_dir(path: str | os.PathLike[str], label: str) -> Path:
     path_max = _limit(anchor, "PC_PATH_MAX", 4096)
     long = next((c for c in absolute.parts if len(os.fsencode(c)) > name_max), None)
     if long is not None:
-        raise OutputError(where, f"has a name of {len(os.fsencode(long))} bytes; this file system allows "
-                                 f"{name_max}", suggestion="give a shorter folder name")
+        raise OutputError(
+            where,
+            f"has a name of {len(os.fsencode(long))} bytes; this file system allows {name_max}",
+            suggestion="give a shorter folder name",
+        )
     total = len(os.fsencode(str(absolute))) + LONGEST_TAIL
     if total > path_max:
-        raise OutputError(where, f"is too long: the files a run makes in it would have paths of {total} bytes; "
-                                 f"this file system allows {path_max}", suggestion="give a shorter folder path")
+        raise OutputError(
+            where,
+            "is too long: the files a run makes in it would have paths of "
+            f"{total} bytes; "
+            f"this file system allows {path_max}",
+            suggestion="give a shorter folder path",
+        )
     try:
         p.mkdir(parents=True, exist_ok=True)
     except OSError as exc:
         raise OutputError(where, f"cannot be created: {_reason(exc)}") from None
     if not os.access(p, os.W_OK | os.X_OK):
-        raise OutputError(where, "is not writable (permission denied)",
-                          suggestion="give a folder you can write to")
+        raise OutputError(
+            where, "is not writable (permission denied)", suggestion="give a folder you can write to"
+        )
     return p
 
 
@@ -138,9 +147,11 @@ class RunFolder:
         try:
             lock.acquire()
         except Timeout:
-            raise RunFolderError(f"{self.label} {self.path}", f"is in use by another hedgehog run{self._owner()}; "
-                                 "a run folder has one run at a time",
-                                 suggestion="wait for that run to end, or give another folder") from None
+            raise RunFolderError(
+                f"{self.label} {self.path}",
+                f"is in use by another hedgehog run{self._owner()}; a run folder has one run at a time",
+                suggestion="wait for that run to end, or give another folder",
+            ) from None
         except OSError as exc:
             raise OutputError(f"{self.label} {self.path}", f"cannot be locked: {_reason(exc)}") from None
         self._lock = lock

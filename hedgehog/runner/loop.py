@@ -57,9 +57,9 @@ from hedgehog.runner.callbacks import (
     StopFlag,
     Stopper,
 )
-from hedgehog.runner.resources import check_memory
 from hedgehog.runner.folder import RUN_JSON, RunFolder, fingerprint
 from hedgehog.runner.report import RunResult, end_info, now, start_info
+from hedgehog.runner.resources import check_memory
 from hedgehog.simulation import Simulation
 from hedgehog.stages import StageController
 from hedgehog.writers import Damage, Writer
@@ -86,15 +86,17 @@ def _owner() -> dict[str, Any]:
 
 
 def _output_error(exc: OSError, out: Path, step: int | None) -> OutputError:
-    """An OSError of a write as an OutputError naming the file (not its temporary), the step and the reason."""
+    """An OSError of a write as an OutputError naming the file (not its temporary), the step and "
+      "the reason."""
     name = target_of(exc.filename) if exc.filename else out
     code = errno.errorcode.get(exc.errno or 0, "")
     at = f" at step {step}" if step is not None else ""
     full = exc.errno in (errno.ENOSPC, getattr(errno, "EDQUOT", -1))
-    suggestion = (f"free space on the disk of {out} (or move the folder), then continue with `hedgehog resume "
+    suggestion = (f"free space on the disk of {out} (or move the folder), then continue with "
+                  "`hedgehog resume "
                   f"{out}`" if full else f"fix the folder {out}, then continue with `hedgehog resume {out}`")
-    return OutputError(str(name), f"cannot be written{at}: {exc.strerror or exc}" + (f" ({code})" if code else ""),
-                       suggestion=suggestion)
+    reason = f"{exc.strerror or exc}" + (f" ({code})" if code else "")
+    return OutputError(str(name), f"cannot be written{at}: {reason}", suggestion=suggestion)
 
 
 def _checkpoint_of(writers: dict[str, Writer], cfg: Config, controller: StageController, monitor: Monitor,
@@ -166,8 +168,8 @@ def run(cfg: Config, out_dir: str | Path | None = None, *, progress: bool = True
         if earlier and not overwrite:
             status = _describe(out)
             again = "" if "finished" in status else f"continue it with `hedgehog resume {out}`, "
-            raise RunFolderError(f"{label} {out}", f"holds the outputs of an earlier run{status}: "
-                                 f"{', '.join(p.name for p in earlier[:4])}{', ...' if len(earlier) > 4 else ''}",
+            names = ", ".join(p.name for p in earlier[:4]) + (", ..." if len(earlier) > 4 else "")
+            raise RunFolderError(f"{label} {out}", f"holds the outputs of an earlier run{status}: {names}",
                                  suggestion=f"{again}replace it with --overwrite (overwrite=True), or give "
                                             "another folder")
         sim = _build(cfg)
@@ -213,10 +215,12 @@ def _read_info(out: Path) -> tuple[dict[str, Any] | None, str]:
 
 
 def _belongs(ck: ckpt.Checkpoint, info: dict[str, Any] | None) -> str:
-    """Why the checkpoint is not of the run ``run.json`` describes ("" when it is, or there is no run.json)."""
+    """Why the checkpoint is not of the run ``run.json`` describes ("" when it is, or there is no "
+                                                                     "run.json)."""
     fp = ck.meta.get("fingerprint")
     if not fp:
-        return ("holds no run fingerprint (it was written by an earlier hedgehog or not by a run), so it cannot "
+        return ("holds no run fingerprint (it was written by an earlier hedgehog or not by a run), "
+                "so it cannot "
                 "be told to belong to this folder's run")
     if info is None:
         return ""
@@ -236,15 +240,16 @@ def _refuse_foreign(path: Path, why: str, out: Path, info: dict[str, Any] | None
     if not previous and prev.exists():
         try:
             if not _belongs(ckpt.load(prev, _check_previous=False), info):
-                hint = f"resume from the previous checkpoint, which belongs to the run: `hedgehog resume {out} " \
-                       "--previous`"
+                hint = (f"resume from the previous checkpoint, which belongs to the run: `hedgehog resume "
+                        f"{out} --previous`")
         except CheckpointError:
             pass
     raise CheckpointError(str(path), f"{why}; refusing to resume from it", suggestion=hint)
 
 
 def resume(out_dir: str | Path, *, steps: int | None = None, previous: bool = False, repair: bool = False,
-           progress: bool = True, echo: Callable[[str], None] | None = None, force: bool = False) -> RunResult:
+           progress: bool = True, echo: Callable[[str], None] | None = None,
+           force: bool = False) -> RunResult:
     """Continue the run in ``out_dir`` from its checkpoint (``checkpoint.prev.npz`` with ``previous``).
 
     The state, stages and diagnostics continue exactly where the checkpoint left them
@@ -283,9 +288,9 @@ def resume(out_dir: str | Path, *, steps: int | None = None, previous: bool = Fa
         if controller.finished and not previous:
             if echo is not None:
                 echo(f"{out}: the run is finished (step {step}); nothing to resume, nothing changed")
-            return _report(cfg, sim, controller, monitor, out, [], initial_height, time.perf_counter() - clock,
-                           None, outputs=[p for p in folder.earlier_outputs(_owned(make_writers(cfg)))
-                                          if p.is_file()])
+            wall = time.perf_counter() - clock
+            kept = [p for p in folder.earlier_outputs(_owned(make_writers(cfg))) if p.is_file()]
+            return _report(cfg, sim, controller, monitor, out, [], initial_height, wall, None, outputs=kept)
         writers = make_writers(cfg)
         try:
             for w in writers.values():
@@ -307,7 +312,7 @@ def resume(out_dir: str | Path, *, steps: int | None = None, previous: bool = Fa
                     for d in damage:
                         echo(f"repaired {d}: {d.repair}")
             if previous and (out / ckpt.CHECKPOINT).exists():
-                # Set the skipped (possibly damaged) checkpoint aside, so that it never becomes the previous one.
+                # The skipped (possibly damaged) checkpoint is set aside: it never becomes the previous one.
                 os.replace(out / ckpt.CHECKPOINT, out / SKIPPED)
             for w in writers.values():
                 w.resume(step)
@@ -328,7 +333,8 @@ def resume(out_dir: str | Path, *, steps: int | None = None, previous: bool = Fa
 
 
 def _refuse_damaged(out: Path, step: int, damage: list[Damage], previous: bool) -> None:
-    listed = "; ".join(str(d) for d in damage[:4]) + (f"; and {len(damage) - 4} more" if len(damage) > 4 else "")
+    more = f"; and {len(damage) - 4} more" if len(damage) > 4 else ""
+    listed = "; ".join(str(d) for d in damage[:4]) + more
     does = "; ".join(f"{d.path.name}: {d.repair}" for d in damage[:3])
     hint = f"`hedgehog resume {out} --repair` {does}"
     if not previous and (out / ckpt.PREVIOUS).exists():
@@ -363,9 +369,10 @@ def _execute(cfg: Config, sim: Simulation, controller: StageController, monitor:
 
 
 def _execute_steps(cfg: Config, sim: Simulation, controller: StageController, monitor: Monitor,
-                   folder: RunFolder, writers: dict[str, Writer], checkpoint: Checkpoints, info: dict[str, Any],
-                   initial_height: float, clock: float, flag: StopFlag, *, stop_at: int | None,
-                   progress: bool, echo: Callable[[str], None] | None, fresh: bool) -> RunResult:
+                   folder: RunFolder, writers: dict[str, Writer], checkpoint: Checkpoints,
+                   info: dict[str, Any], initial_height: float, clock: float, flag: StopFlag, *,
+                   stop_at: int | None, progress: bool, echo: Callable[[str], None] | None,
+                   fresh: bool) -> RunResult:
     """The steps and their callbacks, the final writes, the failure handling; then the report."""
     out = folder.path
     others = [w for w in writers.values() if w is not checkpoint]

@@ -40,10 +40,10 @@ class Estimate:
 
     n_particles: int
     n_spikes: int
-    memory: float            #: bytes at the peak of a step
-    build_seconds: float     #: placing the particles and building the simulation (s)
-    steps: float | None      #: steps to the end of the last stage (None: a stage ends on a force)
-    step_seconds: float      #: one step (s)
+    memory: float  #: bytes at the peak of a step
+    build_seconds: float  #: placing the particles and building the simulation (s)
+    steps: float | None  #: steps to the end of the last stage (None: a stage ends on a force)
+    step_seconds: float  #: one step (s)
 
     @property
     def run_seconds(self) -> float | None:
@@ -53,9 +53,11 @@ class Estimate:
     def format(self) -> str:
         """One line: ``about 1.2 GB, placement 4 s, 12,000 steps of 3 ms (40 s)``."""
         run = self.run_seconds
-        steps = (f"{self.steps:,.0f} steps of {_duration(self.step_seconds)} ({_duration(run)})"
-                 if run is not None else f"steps of {_duration(self.step_seconds)} (the step count depends "
-                                          "on a force criterion)")
+        steps = (
+            f"{self.steps:,.0f} steps of {_duration(self.step_seconds)} ({_duration(run)})"
+            if run is not None
+            else f"steps of {_duration(self.step_seconds)} (the step count depends on a force criterion)"
+        )
         return f"about {_bytes(self.memory)} of memory, placement {_duration(self.build_seconds)}, {steps}"
 
 
@@ -112,9 +114,14 @@ def estimate(cfg: Config) -> Estimate:
     """The :class:`Estimate` of ``cfg``, without placing a particle."""
     n, s = _counts(cfg)
     sweeps = cfg.particles.shake_sweeps if cfg.particles.explicit is None else 0
-    return Estimate(n_particles=n, n_spikes=s, memory=BASE_BYTES + BYTES_PER_SPIKE * s + BYTES_PER_PARTICLE * n,
-                    build_seconds=n * (PLACE_SECONDS_PER_PARTICLE + SWEEP_SECONDS_PER_PARTICLE * sweeps),
-                    steps=_steps(cfg, n), step_seconds=max(STEP_SECONDS_PER_SPIKE * s, 2e-5))
+    return Estimate(
+        n_particles=n,
+        n_spikes=s,
+        memory=BASE_BYTES + BYTES_PER_SPIKE * s + BYTES_PER_PARTICLE * n,
+        build_seconds=n * (PLACE_SECONDS_PER_PARTICLE + SWEEP_SECONDS_PER_PARTICLE * sweeps),
+        steps=_steps(cfg, n),
+        step_seconds=max(STEP_SECONDS_PER_SPIKE * s, 2e-5),
+    )
 
 
 def _meminfo_available() -> float | None:
@@ -163,15 +170,19 @@ def available_memory() -> float | None:
 
 
 def check_memory(cfg: Config, *, force: bool = False, what: str = "the run") -> Estimate:
-    """The estimate of ``cfg``; :class:`ResourceError` if its memory exceeds what is available, unless ``force``."""
+    """The estimate of ``cfg``; :class:`ResourceError` if its memory exceeds what is available, "
+    "unless ``force``."""
     est = estimate(cfg)
     avail = available_memory()
     if not force and avail is not None and est.memory > avail:
         key = "particles.count" if cfg.particles.explicit is None else "particles.list"
-        raise ResourceError(key, f"{est.n_particles:,} particles of {est.n_spikes:,} spikes need about "
-                                 f"{_bytes(est.memory)} of memory for {what}; {_bytes(avail)} is available",
-                            suggestion="run fewer particles or spikes, on a larger machine, or force it "
-                                       "(hedgehog run --force, force=True)")
+        raise ResourceError(
+            key,
+            f"{est.n_particles:,} particles of {est.n_spikes:,} spikes need about "
+            f"{_bytes(est.memory)} of memory for {what}; {_bytes(avail)} is available",
+            suggestion="run fewer particles or spikes, on a larger machine, or force it "
+            "(hedgehog run --force, force=True)",
+        )
     return est
 
 

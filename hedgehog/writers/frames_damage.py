@@ -95,7 +95,7 @@ def frames_damage(out: Path, period: int, step: int) -> list[Damage]:
                              f"sets it aside as {_aside(folder).name}"))
     files = _frame_files(out)
     upto = {s: f for s, f in files.items() if s <= step}
-    for s, f in sorted(upto.items()):
+    for _, f in sorted(upto.items()):
         if not _looks_like_vtk(f):
             damage.append(Damage(f, "is empty or not a VTK file", f"sets it aside as {f.name}.damaged"))
     listed: set[int] = set()
@@ -109,7 +109,8 @@ def frames_damage(out: Path, period: int, step: int) -> list[Damage]:
         entries, error = _entries(out)
         if entries is None:
             damage.append(Damage(pvd, f"cannot be parsed ({error})",
-                                 f"rebuilds it from the {len(_salvage(out))} entries that can be read and the "
+                                 f"rebuilds it from the {len(_salvage(out))} entries that can be "
+                                 "read and the "
                                  "frame files (the original is kept as frames.pvd.damaged)"))
             entries = _salvage(out)
         gone = []
@@ -125,12 +126,14 @@ def frames_damage(out: Path, period: int, step: int) -> list[Damage]:
                                       f"(first: {gone[0]})", "drops them from the collection"))
         unlisted = sorted(s for s in upto if s not in listed)
         if unlisted and entries is not None and pvd.is_file():
-            damage.append(Damage(pvd, f"does not list {len(unlisted)} frame file(s) up to step {step} (first: "
+            damage.append(Damage(pvd, f"does not list {len(unlisted)} frame file(s) up to step "
+                                      f"{step} (first: "
                                       f"step {unlisted[0]})", "lists them (times step x dt)"))
     missing = [s for s in range(0, step + 1, period) if s not in upto]
     if missing:
         first = ", ".join(str(s) for s in missing[:3]) + (", ..." if len(missing) > 3 else "")
-        damage.append(Damage(folder, f"has no frame for {len(missing)} step(s) of the period up to step {step} "
+        damage.append(Damage(folder, f"has no frame for {len(missing)} step(s) of the period up to "
+                                     f"step {step} "
                                      f"({first})", f"continues after step {step} without them"))
     return damage
 

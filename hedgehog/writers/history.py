@@ -54,10 +54,12 @@ class HistoryCSV(Writer):
         if self._path is None:
             raise not_open("output.history")
         scan = scan_history(self._path, columns_for(self._walls), step)
-        return [Damage(self._path, problem, repair) for problem, repair in history_damage(scan, self.period, step)]
+        found = history_damage(scan, self.period, step)
+        return [Damage(self._path, problem, repair) for problem, repair in found]
 
     def repair(self, step: int) -> None:
-        """Keep this run's header and the intact lines up to ``step`` (the original as ``history.csv.damaged``)."""
+        """Keep this run's header and the intact lines up to ``step`` (the original as "
+          "``history.csv.damaged``)."""
         if self._path is None:
             raise not_open("output.history")
         repair_history(self._path, columns_for(self._walls), step)
