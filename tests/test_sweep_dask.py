@@ -57,7 +57,7 @@ def test_sweep_from_one_command_on_a_local_cluster(tmp_path: Path,
                                               "particles.packing_fraction": [0.3, 0.95]})
     status = main(["sweep", str(f), "--workers", "2", "--no-progress"])
     err = capsys.readouterr().err.strip().splitlines()
-    assert status == 2
+    assert status == 1
     assert err[-1].startswith("hedgehog: error: 2 of 4 runs did not finish")
     df = _table(tmp_path / "out")
     assert list(df["run"]) == [0, 1, 2, 3]
@@ -88,7 +88,7 @@ def test_sweep_from_one_command_on_a_local_cluster(tmp_path: Path,
 def test_a_bad_axis_stops_the_command_before_any_run(tmp_path: Path,
                                                      capsys: pytest.CaptureFixture[str]) -> None:
     f = write_sweep(tmp_path / "sweep.toml", {"material.yield_stress": [4.0, 0.0]})
-    assert main(["sweep", str(f), "--workers", "1"]) == 2
+    assert main(["sweep", str(f), "--workers", "1"]) == 1
     err = capsys.readouterr().err.strip().splitlines()
     assert err == ["hedgehog: error: material.yield_stress: must be finite and > 0, got 0.0 "
                    "(sweep run 1: material.yield_stress = 0.0)"]

@@ -94,7 +94,7 @@ def execute(spec: RunSpec, heckel_min_fraction: float) -> dict[str, Any]:
     error: str | None = None
     try:
         cfg = parse_config(spec.document, source=spec.source)
-        run(cfg, out, progress=False)
+        run(cfg, out, progress=False, overwrite=True)  # a point run again replaces its earlier outputs
     except HedgehogError as exc:
         error = " ".join(str(exc).split())
     status = read_run_json(out).get("status", "failed") if error is None else "failed"
