@@ -5,7 +5,7 @@ once for a million particles. The figures are calibrated on the step of this ver
 (docs/reliability.md, "Memory and time"): about 700 bytes per spike at the peak of a step
 (state, trial evaluation, crossings and the narrow phase's candidates), 2 kB per particle
 while the particles are placed (their Python descriptions), 70 ns per spike and step with
-the compiled kernels, and 0.5 ms + 0.15 ms per shake sweep for the placement of a particle.
+the compiled kernels, and 1 ms + 0.02 ms per shake sweep for the placement of a particle.
 They are estimates, good to a factor of about two. :func:`check_memory` refuses a run whose
 memory estimate exceeds the memory this process can have (:func:`available_memory`) unless
 forced.
@@ -30,8 +30,8 @@ BYTES_PER_SPIKE = 700.0
 BYTES_PER_PARTICLE = 2000.0
 BASE_BYTES = 250e6
 STEP_SECONDS_PER_SPIKE = 70e-9
-PLACE_SECONDS_PER_PARTICLE = 0.5e-3
-SWEEP_SECONDS_PER_PARTICLE = 0.15e-3
+PLACE_SECONDS_PER_PARTICLE = 1.0e-3
+SWEEP_SECONDS_PER_PARTICLE = 0.02e-3
 
 
 @attrs.frozen
