@@ -36,7 +36,7 @@ def test_the_version_comes_from_the_distribution_metadata() -> None:
 
 def test_the_core_depends_only_on_what_it_imports() -> None:
     plain, extras = _requirements(CORE)
-    assert plain == {"numpy", "attrs", "meshio", "matplotlib", "tqdm", "numba"}
+    assert plain == {"numpy", "attrs", "meshio", "matplotlib", "tqdm", "numba", "filelock"}
     assert extras["testing"] == {"pytest", "hypothesis"}
     assert {"mkdocs", "mkdocs-material", "mkdocstrings"} <= extras["docs"]
     assert CORE in extras["dev"]  # dev pulls in testing and docs

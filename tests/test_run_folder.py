@@ -27,6 +27,7 @@ def reference(tmp_path_factory: pytest.TempPathFactory) -> Path:
     base = tmp_path_factory.mktemp("reference")
     cfg = write_config(base)
     assert main(["run", str(cfg), "--out", str(base / "out"), "--no-progress"]) == 0
+    assert not (base / "out" / ".hedgehog.reserve").exists(), "the reserve goes with the run"
     return base / "out"
 
 

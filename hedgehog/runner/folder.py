@@ -7,8 +7,8 @@ came from. :class:`RunFolder` claims a folder for one run or resume: a lock
 the process dies, so a killed run leaves no stale lock), then the removal of the temporary
 files an earlier kill left (``.<name>.XXXXXXXX.tmp`` of :mod:`hedgehog.io.atomic`) and of
 the folders of replaced outputs (``.hedgehog-replaced-*``), then a reserve file
-(``.hedgehog.reserve``) that is deleted on a full disk so that ``run.json`` can still be
-marked failed. :meth:`RunFolder.replace` moves an earlier run's outputs aside before a new
+(``.hedgehog.reserve``, for as long as the folder is claimed) that is deleted on a full
+disk so that ``run.json`` can still be marked failed. :meth:`RunFolder.replace` moves an earlier run's outputs aside before a new
 run writes (checkpoints first, so that no kill leaves a folder that resumes the old run).
 :func:`fingerprint` identifies a run's config and particle count (``run.json`` and every
 checkpoint carry it).
@@ -168,8 +168,10 @@ class RunFolder:
         return f" (pid {owner.get('pid')} on {owner.get('host', '?')}, since {owner.get('since', '?')})"
 
     def release(self) -> None:
-        """Give the folder up (the lock file stays; it is not an output)."""
+        """Give the folder up: the reserve is deleted (it is needed only while a run writes); the
+        lock file stays (it is not an output)."""
         if self._lock is not None:
+            self.free_reserve()
             self._lock.release()
             self._lock = None
 
