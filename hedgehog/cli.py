@@ -121,7 +121,12 @@ def _cmd_plot(args: argparse.Namespace) -> int:
     out = Path(args.dir)
     if not out.is_dir():
         raise ValidationError("DIR", f"{out} is not a directory (give a run's output folder)")
-    made = plot_run(out)
+    try:
+        made = plot_run(out)
+    except (SyntaxError, ValueError, KeyError, IndexError) as exc:  # ET.ParseError is a SyntaxError
+        raise ValidationError("DIR", f"{out}: its files cannot be drawn ({type(exc).__name__}: {exc})",
+                              suggestion=f"`hedgehog resume {out}` says what is damaged; `--repair` "
+                                         "repairs it") from None
     if not made:
         raise ValidationError("DIR", f"{out} has no history.csv lines and no frames to draw")
     for p in made:

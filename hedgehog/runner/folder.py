@@ -8,8 +8,9 @@ the process dies, so a killed run leaves no stale lock), then the removal of the
 files an earlier kill left (``.<name>.XXXXXXXX.tmp`` of :mod:`hedgehog.io.atomic`) and of
 the folders of replaced outputs (``.hedgehog-replaced-*``), then a reserve file
 (``.hedgehog.reserve``, for as long as the folder is claimed) that is deleted on a full
-disk so that ``run.json`` can still be marked failed. :meth:`RunFolder.replace` moves an earlier run's outputs aside before a new
-run writes (checkpoints first, so that no kill leaves a folder that resumes the old run).
+disk so that ``run.json`` can still be marked failed. :meth:`RunFolder.replace` moves an
+earlier run's outputs aside before a new run writes (checkpoints first, so that no kill
+leaves a folder that resumes the old run).
 :func:`fingerprint` identifies a run's config and particle count (``run.json`` and every
 checkpoint carry it).
 """

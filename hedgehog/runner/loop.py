@@ -285,12 +285,6 @@ def resume(out_dir: str | Path, *, steps: int | None = None, previous: bool = Fa
         step = sim.timestep
         initial_height = float(ck.meta.get("initial_height", measures.punch_position(sim)))
         ident = {"fingerprint": str(ck.meta["fingerprint"]), "run_id": str(ck.meta.get("run_id", ""))}
-        if controller.finished and not previous:
-            if echo is not None:
-                echo(f"{out}: the run is finished (step {step}); nothing to resume, nothing changed")
-            wall = time.perf_counter() - clock
-            kept = [p for p in folder.earlier_outputs(_owned(make_writers(cfg))) if p.is_file()]
-            return _report(cfg, sim, controller, monitor, out, [], initial_height, wall, None, outputs=kept)
         writers = make_writers(cfg)
         try:
             for w in writers.values():
@@ -311,6 +305,9 @@ def resume(out_dir: str | Path, *, steps: int | None = None, previous: bool = Fa
                 if echo is not None:
                     for d in damage:
                         echo(f"repaired {d}: {d.repair}")
+            if controller.finished and not previous:
+                return _finished(cfg, sim, controller, monitor, folder, writers, info, ident, damage,
+                                 initial_height, time.perf_counter() - clock, echo)
             if previous and (out / ckpt.CHECKPOINT).exists():
                 # The skipped (possibly damaged) checkpoint is set aside: it never becomes the previous one.
                 os.replace(out / ckpt.CHECKPOINT, out / SKIPPED)
@@ -330,6 +327,26 @@ def resume(out_dir: str | Path, *, steps: int | None = None, previous: bool = Fa
         stop_at = step + steps if steps is not None else None
         return _execute(cfg, sim, controller, monitor, folder, writers, info, initial_height, clock, ident,
                         stop_at=stop_at, progress=progress, echo=echo, fresh=False)
+
+
+def _finished(cfg: Config, sim: Simulation, controller: StageController, monitor: Monitor, folder: RunFolder,
+              writers: dict[str, Writer], info: dict[str, Any] | None, ident: dict[str, str],
+              damage: list[Damage], initial_height: float, wall: float,
+              echo: Callable[[str], None] | None) -> RunResult:
+    """The resume of a finished run: nothing runs; nothing changes unless ``damage`` was just repaired
+    (then a missing ``run.json`` is rewritten from the checkpoint)."""
+    out = folder.path
+    kept = [p for p in folder.earlier_outputs(_owned(writers)) if p.is_file()]
+    result = _report(cfg, sim, controller, monitor, out, [], initial_height, wall, None, outputs=kept)
+    if info is None and damage:
+        info = start_info(cfg, sim, writers, now())
+        info.update(ident, repaired=[str(d) for d in damage])
+        info.update(end_info(sim, controller, result.diagnostics, wall, None))
+        write_run_json(out / RUN_JSON, info)
+    if echo is not None:
+        echo(f"{out}: the run is finished (step {sim.timestep}); nothing to resume, "
+             + ("its files are repaired" if damage else "nothing changed"))
+    return result
 
 
 def _refuse_damaged(out: Path, step: int, damage: list[Damage], previous: bool) -> None:
