@@ -243,3 +243,28 @@ def test_fuzzed_configs_run_or_raise_hedgehog_errors(data: dict) -> None:
     except HedgehogError:
         return
     assert sim.timestep >= 1 or controller.finished
+
+
+# -- bad command lines ---------------------------------------------------------------------------------
+@pytest.mark.parametrize(("argv", "want"), [
+    (["run"], "the following arguments are required: CONFIG"),
+    (["bogus"], "invalid choice: 'bogus'"),
+    (["run", "x.toml", "--steps", "abc"], "argument --steps: must be an integer >= 0, got 'abc'"),
+    (["run", "x.toml", "--steps", "-3"], "argument --steps: must be an integer >= 0, got -3"),
+    (["run", "x.toml", "--frobnicate"], "unrecognized arguments: --frobnicate"),
+    (["resume"], "the following arguments are required: DIR"),
+    (["resume", "/nonexistent/folder"], "DIR: /nonexistent/folder is not a directory"),
+    (["resume", "/", "--steps", "1e3"], "argument --steps"),
+    (["check", "/nonexistent.toml"], "/nonexistent.toml: cannot be read"),
+    (["check", "/"], "/: is a directory, not a TOML config file"),
+    (["plot", "/nonexistent"], "DIR: /nonexistent is not a directory"),
+    (["run", "/dev/null"], "material: is required"),
+])
+def test_bad_command_line_is_one_line(argv: list[str], want: str, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(argv) == 1
+    assert_one_line(capsys.readouterr().err, want)
+
+
+def test_no_command_prints_the_help_and_fails(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main([]) == 1
+    assert "usage: hedgehog" in capsys.readouterr().err

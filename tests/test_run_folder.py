@@ -359,3 +359,22 @@ def test_what_does_not_fit_is_refused_unless_forced(
     refused(capsys, ["run", str(cfg), "--out", str(tmp_path / "o")], "need about")
     assert not (tmp_path / "o").exists(), "refused before the folder is made"
     assert main(["check", str(cfg), "--force"]) == 0
+
+
+def test_a_finished_run_with_a_damaged_collection(
+    reference: Path, tmp_path: Path, capsys: pytest.CaptureFixture[str]
+) -> None:
+    """Refused (resume and plot say what is damaged); --repair repairs it without running a step."""
+    out = tmp_path / "out"
+    shutil.copytree(reference, out)
+    _unclose_pvd(out)
+    refused(capsys, ["plot", str(out)], "its files cannot be drawn (ParseError")
+    refused(capsys, ["resume", str(out), "--no-progress"], "frames.pvd: cannot be parsed")
+    history = (out / "history.csv").read_bytes()
+    assert main(["resume", str(out), "--no-progress", "--repair"]) == 0
+    assert "its files are repaired" in capsys.readouterr().out
+    assert (
+        history_and_frames(out) == history_and_frames(reference)
+        and (out / "history.csv").read_bytes() == history
+    )
+    assert main(["plot", str(out)]) == 0
