@@ -170,3 +170,22 @@ def test_writer_tables_and_shorthands_give_the_same_parameters() -> None:
             b.output.vtk_compression) == (20, 4, 50, "zlib")
     assert list(parse_config(punch_config(["checkpoint", "history"])).output.writers) == ["checkpoint",
                                                                                           "history"]
+
+
+def test_the_kit_catches_a_writer_whose_check_cries_wolf_or_hides_files() -> None:
+    from hedgehog.testing.writers import check_finds_no_damage
+    from hedgehog.writers import Damage
+    from hedgehog.writers.history import HistoryCSV
+
+    class Alarmist(HistoryCSV):
+        def check(self, step):
+            return [Damage(self._path, "looks odd", "nothing")]
+
+    class Hider(HistoryCSV):
+        def files(self):
+            return ("other.csv",)
+
+    with pytest.raises(AssertionError, match="found .*looks odd"):
+        check_finds_no_damage(lambda: Alarmist(period=3))
+    with pytest.raises(AssertionError, match=r"made \['history.csv'\], which files\(\) does not name"):
+        check_finds_no_damage(lambda: Hider(period=3))

@@ -12,7 +12,10 @@ under a moving punch, with the writers it :attr:`~hedgehog.writers.Writer.requir
   resumed (by a new writer) for ``N`` more leave the same files, with ``N`` in and out of
   the writer's period;
 * :func:`check_fresh_replaces` -- a fresh run into the folder of an earlier, longer run
-  leaves the same files as into an empty folder.
+  leaves the same files as into an empty folder;
+* :func:`check_finds_no_damage` -- ``check(k)`` on the folder of a run stopped at step
+  ``k`` finds nothing and touches nothing, and a writer that names its ``files()`` names
+  everything it made (so that ``--overwrite`` moves all of it aside).
 
 Files are compared byte for byte, or, for a format that stores a time stamp (a zip
 archive), as what ``read(path)`` returns for them (compared with ``==``: e.g. the bytes of
@@ -179,13 +182,41 @@ def check_fresh_replaces(writer: Writer | WriterFactory, read: Reader | None = N
                      f"a run of {n} steps into the folder of a run of {3 * n}")
 
 
+def check_finds_no_damage(writer: Writer | WriterFactory) -> None:
+    """``check(k)`` of a healthy folder (a run stopped at ``k``, in and out of the period) is empty and
+    read-only; a writer with ``files()`` names every file and folder it made there."""
+    for n in _steps(writer):
+        with tempfile.TemporaryDirectory() as tmp:
+            out = Path(tmp)
+            team = _team(writer)
+            drive(team, kit_simulation(), out, n)
+            before = _listing(out)
+            sim = kit_simulation()
+            sim.run(n)
+            fresh_team = _team(writer)
+            for w in fresh_team:
+                w.open(sim, out)
+            found = fresh_team[-1].check(n)
+            if found:
+                raise AssertionError(f"check_finds_no_damage: check({n}) of a healthy folder found {found[0]}")
+            if _listing(out) != before:
+                raise AssertionError("check_finds_no_damage: check() wrote or deleted files")
+            named = {name for w in team for name in w.files()}
+            if fresh_team[-1].files():
+                unnamed = sorted(p.name for p in out.iterdir() if p.name not in named)
+                if unnamed:
+                    raise AssertionError(f"check_finds_no_damage: the run made {unnamed}, which files() does not "
+                                         "name (hedgehog run --overwrite would leave them)")
+
+
 def check_writer(writer: Writer | WriterFactory, read: Reader | None = None) -> None:
     """Every check of this module (``read``: how to compare files that hold a time stamp)."""
     check_open_touches_nothing(writer)
     check_write_leaves_state(writer)
     check_resume_continues(writer, read)
     check_fresh_replaces(writer, read)
+    check_finds_no_damage(writer)
 
 
-__all__ = ["check_fresh_replaces", "check_open_touches_nothing", "check_resume_continues",
+__all__ = ["check_finds_no_damage", "check_fresh_replaces", "check_open_touches_nothing", "check_resume_continues",
            "check_write_leaves_state", "check_writer", "drive", "kit_simulation"]
