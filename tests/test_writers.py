@@ -185,7 +185,7 @@ def test_the_kit_catches_a_writer_whose_check_cries_wolf_or_hides_files() -> Non
         def files(self):
             return ("other.csv",)
 
-    with pytest.raises(AssertionError, match="found .*looks odd"):
+    with pytest.raises(AssertionError, match=r"found .*looks odd"):
         check_finds_no_damage(lambda: Alarmist(period=3))
     with pytest.raises(AssertionError, match=r"made \['history.csv'\], which files\(\) does not name"):
         check_finds_no_damage(lambda: Hider(period=3))

@@ -198,15 +198,16 @@ def check_finds_no_damage(writer: Writer | WriterFactory) -> None:
                 w.open(sim, out)
             found = fresh_team[-1].check(n)
             if found:
-                raise AssertionError(f"check_finds_no_damage: check({n}) of a healthy folder found {found[0]}")
+                raise AssertionError(f"check_finds_no_damage: check({n}) of a healthy folder found "
+                                     f"{found[0]}")
             if _listing(out) != before:
                 raise AssertionError("check_finds_no_damage: check() wrote or deleted files")
             named = {name for w in team for name in w.files()}
             if fresh_team[-1].files():
                 unnamed = sorted(p.name for p in out.iterdir() if p.name not in named)
                 if unnamed:
-                    raise AssertionError(f"check_finds_no_damage: the run made {unnamed}, which files() does not "
-                                         "name (hedgehog run --overwrite would leave them)")
+                    raise AssertionError(f"check_finds_no_damage: the run made {unnamed}, which files() "
+                                         "does not name (hedgehog run --overwrite would leave them)")
 
 
 def check_writer(writer: Writer | WriterFactory, read: Reader | None = None) -> None:
@@ -218,5 +219,5 @@ def check_writer(writer: Writer | WriterFactory, read: Reader | None = None) -> 
     check_finds_no_damage(writer)
 
 
-__all__ = ["check_finds_no_damage", "check_fresh_replaces", "check_open_touches_nothing", "check_resume_continues",
-           "check_write_leaves_state", "check_writer", "drive", "kit_simulation"]
+__all__ = ["check_finds_no_damage", "check_fresh_replaces", "check_open_touches_nothing",
+           "check_resume_continues", "check_write_leaves_state", "check_writer", "drive", "kit_simulation"]
