@@ -94,7 +94,7 @@ def _cmd_check(args: argparse.Namespace) -> int:
     est = check_memory(cfg, force=args.force)
     ip = cfg.integrator_params()
     place = args.place or est.build_seconds <= CHECK_PLACE_SECONDS
-    sim = build_simulation(cfg) if place else None
+    sim = build_simulation(cfg, force=args.force) if place else None
     print(f"{args.config}: valid" + ("" if place else " (particles not placed)"))
     if sim is not None:
         d = numbers(sim, cfg.compact_velocity or 0.0)

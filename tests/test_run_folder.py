@@ -378,3 +378,16 @@ def test_a_finished_run_with_a_damaged_collection(
         and (out / "history.csv").read_bytes() == history
     )
     assert main(["plot", str(out)]) == 0
+
+
+def test_the_builder_refuses_what_does_not_fit(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    import tomllib
+
+    from hedgehog.config import parse_config
+    from hedgehog.errors import ResourceError
+    from hedgehog.runner import build_simulation
+
+    cfg = parse_config(tomllib.loads(MILLION))
+    monkeypatch.setattr(est_module, "available_memory", lambda: 1e9)
+    with pytest.raises(ResourceError, match="for building the simulation"):
+        build_simulation(cfg)

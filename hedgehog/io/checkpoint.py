@@ -425,14 +425,15 @@ def restore_snapshot(snapshot: tuple[dict[str, np.ndarray], dict[str, Any]], sim
                             meta=json.loads(json.dumps(meta)), arrays=arrays), sim, controller, monitor)
 
 
-def restore(ck: Checkpoint) -> tuple[Config, Simulation, StageController, Monitor]:
-    """Rebuild the run of a checkpoint from its config and load its state."""
+def restore(ck: Checkpoint, *, force: bool = False) -> tuple[Config, Simulation, StageController, Monitor]:
+    """Rebuild the run of a checkpoint from its config and load its state (``force``: build it even if
+    the memory estimate exceeds the memory available)."""
     from hedgehog.diagnostics import Monitor
     from hedgehog.runner import build_simulation
     from hedgehog.stages import StageController
 
     cfg = ck.config()
-    sim = build_simulation(cfg)
+    sim = build_simulation(cfg, force=force)
     controller = StageController(cfg.die.stages)
     monitor = Monitor()
     restore_into(ck, sim, controller, monitor)

@@ -14,8 +14,16 @@ from hedgehog.walls import Die
 from hedgehog.writers import Writer
 
 
-def build_simulation(cfg: Config) -> Simulation:
-    """Place the particles and build the simulation (punch at rest; the stages move it)."""
+def build_simulation(cfg: Config, *, force: bool = False) -> Simulation:
+    """Place the particles and build the simulation (punch at rest; the stages move it).
+
+    First the memory estimate (:func:`~hedgehog.runner.resources.check_memory`): a config that
+    does not fit the memory available raises :class:`~hedgehog.errors.ResourceError` before
+    anything is allocated, unless ``force``.
+    """
+    from hedgehog.runner.resources import check_memory
+
+    check_memory(cfg, force=force, what="building the simulation")
     particles, height = particles_from_config(cfg)
     try:
         b = (SimulationBuilder().add_particles(particles).add_die(Die(cfg.die.width, height))

@@ -172,7 +172,7 @@ def run(cfg: Config, out_dir: str | Path | None = None, *, progress: bool = True
             raise RunFolderError(f"{label} {out}", f"holds the outputs of an earlier run{status}: {names}",
                                  suggestion=f"{again}replace it with --overwrite (overwrite=True), or give "
                                             "another folder")
-        sim = _build(cfg)
+        sim = _build(cfg, force)
         controller = StageController(cfg.die.stages)
         monitor = Monitor()
         ident = {"fingerprint": fingerprint(cfg.document, sim.n_particles), "run_id": uuid.uuid4().hex}
@@ -191,9 +191,9 @@ def run(cfg: Config, out_dir: str | Path | None = None, *, progress: bool = True
                         stop_at=max_steps, progress=progress, echo=echo, fresh=True)
 
 
-def _build(cfg: Config) -> Simulation:
+def _build(cfg: Config, force: bool) -> Simulation:
     try:
-        return build_simulation(cfg)
+        return build_simulation(cfg, force=force)
     except MemoryError:
         raise ResourceError("particles.count", "the simulation does not fit in memory (placing the particles "
                                                "ran out of memory)",
@@ -281,7 +281,7 @@ def resume(out_dir: str | Path, *, steps: int | None = None, previous: bool = Fa
         if why:
             _refuse_foreign(path, why, out, info, previous)
         check_memory(ck.config(), force=force, what="the resume")
-        cfg, sim, controller, monitor = ckpt.restore(ck)
+        cfg, sim, controller, monitor = ckpt.restore(ck, force=force)
         step = sim.timestep
         initial_height = float(ck.meta.get("initial_height", measures.punch_position(sim)))
         ident = {"fingerprint": str(ck.meta["fingerprint"]), "run_id": str(ck.meta.get("run_id", ""))}

@@ -174,7 +174,8 @@ def check_memory(cfg: Config, *, force: bool = False, what: str = "the run") -> 
     "unless ``force``."""
     est = estimate(cfg)
     avail = available_memory()
-    if not force and avail is not None and est.memory > avail:
+    # The interpreter and its libraries (BASE_BYTES) are already loaded: only the arrays must still fit.
+    if not force and avail is not None and est.memory - BASE_BYTES > avail:
         key = "particles.count" if cfg.particles.explicit is None else "particles.list"
         raise ResourceError(
             key,
