@@ -440,11 +440,13 @@ def _execute_steps(cfg: Config, sim: Simulation, controller: StageController, mo
         controller.abort(sim, "interrupted")
     finally:
         bar.close()
-        for w in writers.values():
+        for name, w in writers.items():
             try:
                 w.close()
-            except (HedgehogError, OSError) as exc:
-                late = _as_failure(exc, out, None)
+            except (HedgehogError, OSError, MemoryError, ValueError, SyntaxError) as exc:
+                why = f"could not finish its files: {type(exc).__name__}: {exc}"
+                late = (OutputError(f"output.{name}", why) if isinstance(exc, ValueError | SyntaxError)
+                        else _as_failure(exc, out, None))
                 if error is None:
                     failure, error = late, str(late)
                 else:
