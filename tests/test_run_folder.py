@@ -329,6 +329,7 @@ def test_flipped_checkpoint_bytes_are_refused_or_harmless(tmp_path: Path) -> Non
         assert all(ck.arrays[n].tobytes() == intact[n].tobytes() for n in intact), k
         outcomes["intact"] += 1
     path.write_bytes(good)
+    print(f"flipped bits in a checkpoint of {len(good)} bytes: {outcomes}")
     assert outcomes["refused"] > 0.5 * len(positions), outcomes
 
 
