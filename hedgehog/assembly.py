@@ -90,6 +90,43 @@ class CompiledAssembly(Assembly):
                       contact_point=contact)
 
 
+def with_tangential(forces: Forces, topology: Topology, center: np.ndarray, crossings: Crossings,
+                    tangential: np.ndarray) -> Forces:
+    """``forces`` plus friction (docs/model.md §7.3): ``tangential`` (S, 2) = ``F_t t`` (N/m) of every spike.
+
+    ``F_t t`` acts on the spike's owner ``a`` at the crossing point ``X`` (moment
+    ``(X - c_a) x F_t t``), ``-F_t t`` on the partner at ``X`` or on the wall: equal, opposite, on
+    one point. Sums in spike order (``bincount``), the same for both backends.
+    """
+    n, n_walls = topology.n_particles, len(forces.wall_force)
+    k = np.flatnonzero(np.any(tangential != 0.0, axis=1))
+    if not len(k):
+        return forces
+    ft = tangential[k]
+    x = crossings.point[k]
+    a = topology.owner[k]
+    force = forces.force.copy()
+    moment = forces.moment.copy()
+    wall_force = forces.wall_force.copy()
+    arm = x - center[a]
+    for c in range(2):
+        force[:, c] += np.bincount(a, weights=ft[:, c], minlength=n)
+    moment += np.bincount(a, weights=arm[:, 0] * ft[:, 1] - arm[:, 1] * ft[:, 0], minlength=n)
+    b = crossings.partner[k]
+    on_b = b >= 0
+    bb, fb = b[on_b], ft[on_b]
+    arm_b = x[on_b] - center[bb]
+    for c in range(2):
+        force[:, c] -= np.bincount(bb, weights=fb[:, c], minlength=n)
+    moment -= np.bincount(bb, weights=arm_b[:, 0] * fb[:, 1] - arm_b[:, 1] * fb[:, 0], minlength=n)
+    w = crossings.wall[k][~on_b]
+    fw = ft[~on_b]
+    for c in range(2):
+        wall_force[:, c] -= np.bincount(w, weights=fw[:, c], minlength=n_walls)
+    return Forces(force=force, moment=moment, wall_force=wall_force, partner=forces.partner, wall=forces.wall,
+                  contact_point=forces.contact_point)
+
+
 def make_assembly(backend: str) -> Assembly:
     """The assembly of ``backend`` (``"numba"`` or ``"numpy"``)."""
     return CompiledAssembly() if backend == "numba" else NumpyAssembly()

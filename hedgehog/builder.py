@@ -14,6 +14,7 @@ from hedgehog.boundary import Boundary, DieRoles, die_roles_from_names
 from hedgehog.broadphase import BroadPhase
 from hedgehog.constraints import Constraint
 from hedgehog.errors import ValidationError
+from hedgehog.friction import Friction
 from hedgehog.integrators import Integrator
 from hedgehog.laws import SpikeLaw
 from hedgehog.laws.update import make_groups
@@ -122,6 +123,7 @@ class SimulationBuilder:
         self._particles: list[Particle] = []
         self._walls: list[Wall] = []
         self._die: DieRoles | None = None
+        self._friction: Friction | None = None
         self._law: SpikeLaw | None = None
         self._broad_phase: Any = ("nsquared", {})
         self._integrator: Any = None
@@ -197,6 +199,17 @@ class SimulationBuilder:
         self._allow_overlaps = _flag("allow_overlaps", allow)
         return self
 
+    def friction(self, friction: Friction | None = None, **params: Any) -> SimulationBuilder:
+        """Coulomb friction at spike contacts (docs/model.md §7): a :class:`~hedgehog.friction.Friction`
+        or its parameters (``particle``, ``wall``, ``walls``, ``stiffness_ratio``); all coefficients 0
+        is the frictionless model (no friction operation at all)."""
+        if friction is not None and params:
+            raise ValidationError("friction", "give a Friction or its parameters, not both")
+        if friction is not None and not isinstance(friction, Friction):
+            raise ValidationError("friction", f"must be a hedgehog.friction.Friction, got {friction!r}")
+        self._friction = friction if friction is not None else Friction(**params)
+        return self
+
     def external_force(self, force: np.ndarray) -> SimulationBuilder:
         """A constant per-particle force (N/m), shape (N, 2) or (2,), added before motion."""
         arr = numeric_array("external_force", force)
@@ -243,7 +256,7 @@ class SimulationBuilder:
         boundary = self._boundary()
         topology = self._topology()
         groups, law_state = make_groups(laws, topology.first)  # type: ignore[arg-type]
-        state = self._state(topology, law_state)
+        state = self._state(topology, law_state, boundary)
         ext = None
         if self._external is not None:
             if self._external.ndim == 2 and self._external.shape[0] != state.n_particles:
@@ -253,8 +266,15 @@ class SimulationBuilder:
             ext = np.broadcast_to(self._external, (state.n_particles, 2)).copy()
             if not np.all(np.isfinite(ext)):
                 raise ValidationError("external_force", "must be finite")
+        friction = None
+        if self._friction is not None and not self._friction.frictionless:
+            from hedgehog.simulation import spike_stiffness
+
+            friction = self._friction.bind(topology, boundary, np.array([p.material for p in self._particles]),
+                                           spike_stiffness(groups, topology))
         sim = Simulation(topology, state, boundary, groups, broad, integrator, constraint, external_force=ext,
-                         sector_pruning=self._sector, metadata=self._metadata, narrow_phase=self._narrow)
+                         sector_pruning=self._sector, metadata=self._metadata, narrow_phase=self._narrow,
+                         friction=friction)
         if not self._allow_overlaps:
             self._check_overlaps(sim)
         return sim
@@ -282,7 +302,7 @@ class SimulationBuilder:
                            np.concatenate([p.ref_lengths for p in ps]),
                            np.concatenate([p.cross_sections for p in ps]))
 
-    def _state(self, topology: Topology, law_state: list[dict[str, np.ndarray]]) -> State:
+    def _state(self, topology: Topology, law_state: list[dict[str, np.ndarray]], boundary: Boundary) -> State:
         ps = self._particles
         eps_p = np.concatenate([p.plastic_strain if p.plastic_strain is not None
                                 else np.zeros(p.n_spikes) for p in ps])
@@ -290,11 +310,13 @@ class SimulationBuilder:
                                  else p.ref_lengths * (1.0 - (p.plastic_strain if p.plastic_strain
                                                               is not None else 0.0)) for p in ps])
         s = topology.n_spikes
-        return State(topology=topology, center=np.array([p.center for p in ps]),
-                     rotation=np.array([p.rotation for p in ps]), length=length, plastic_strain=eps_p,
+        center = np.array([p.center for p in ps])
+        rotation = np.array([p.rotation for p in ps])
+        return State(topology=topology, center=center, rotation=rotation, length=length, plastic_strain=eps_p,
                      law_state=tuple(law_state), force=np.zeros(s), partner=np.full(s, -1, dtype=np.int64),
                      wall=np.full(s, -1, dtype=np.int64), contact_point=np.full((s, 2), np.nan),
-                     strain=eps_p.copy())
+                     strain=eps_p.copy(), xi=np.zeros(s), ref_center=center.copy(), ref_rotation=rotation.copy(),
+                     ref_wall_p0=boundary.p0.copy())
 
     def _check_overlaps(self, sim: Simulation) -> None:
         s = sim.state

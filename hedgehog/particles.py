@@ -69,6 +69,8 @@ class Particle:
         law: the spike law of every spike of this particle (per-spike parameter arrays allowed).
         plastic_strain: optional initial plastic strain ``eps_p_i`` per spike (prepared state).
         lengths: optional initial current lengths ``l_i`` (m); default ``L_i (1 - eps_p_i)``.
+        material: the particle's material (an index >= 0): friction between particles is set per
+            pair of materials (docs/model.md §7).
     """
 
     center: np.ndarray = attrs.field(converter=attrs.Converter(_vec, takes_field=True))
@@ -81,6 +83,7 @@ class Particle:
                                                     converter=attrs.Converter(_opt_vec, takes_field=True))
     lengths: np.ndarray | None = attrs.field(default=None,
                                              converter=attrs.Converter(_opt_vec, takes_field=True))
+    material: int = attrs.field(default=0, converter=lambda v: integer_at_least("particle.material", v, 0))
 
     @property
     def n_spikes(self) -> int:

@@ -247,8 +247,8 @@ def particles_from_config(cfg: object) -> tuple[list[Particle], float]:
         shapes = random_shapes(radii, spikes, [laws[k] for k in mat], angle_jitter=pc.angle_jitter,
                                length_jitter=pc.length_jitter, rng=rng)
         out = []
-        for p, e in zip(shapes, pc.explicit, strict=True):
-            changes: dict[str, object] = {"center": e.center}
+        for p, e, k in zip(shapes, pc.explicit, mat, strict=True):
+            changes: dict[str, object] = {"center": e.center, "material": int(k)}
             if e.rotation is not None:
                 changes["rotation"] = e.rotation
             out.append(attrs.evolve(p, **changes))
@@ -260,6 +260,7 @@ def particles_from_config(cfg: object) -> tuple[list[Particle], float]:
     mat = assign_materials([m.fraction for m in cfg.materials], n, rng)
     shapes = random_shapes(radii, np.full(n, pc.spikes), [laws[k] for k in mat],
                            angle_jitter=pc.angle_jitter, length_jitter=pc.length_jitter, rng=rng)
+    shapes = [attrs.evolve(p, material=int(k)) for p, k in zip(shapes, mat, strict=True)]
     if cfg.die.height is not None:
         height = cfg.die.height
     else:

@@ -22,12 +22,13 @@ from typing import Any
 
 import numpy as np
 
-from hedgehog.assembly import make_assembly
+from hedgehog.assembly import make_assembly, with_tangential
 from hedgehog.boundary import Boundary
 from hedgehog.broadphase import BroadPhase
 from hedgehog.callbacks import Callback, as_callbacks
 from hedgehog.constraints import Constraint, ConstraintInput
 from hedgehog.errors import ValidationError
+from hedgehog.friction import FrictionModel
 from hedgehog.geometry.detection import BACKENDS, Detected, make_detection
 from hedgehog.geometry.polygon import FrozenGeometry
 from hedgehog.integrators import Integrator, Problem
@@ -76,7 +77,8 @@ class Simulation:
     def __init__(self, topology: Topology, state: State, boundary: Boundary, groups: Sequence[LawGroup],
                  broad_phase: BroadPhase, integrator: Integrator, constraint: Constraint,
                  external_force: np.ndarray | None = None, sector_pruning: bool = True,
-                 metadata: dict[str, Any] | None = None, narrow_phase: str = "numba") -> None:
+                 metadata: dict[str, Any] | None = None, narrow_phase: str = "numba",
+                 friction: FrictionModel | None = None) -> None:
         if narrow_phase not in NARROW_PHASES:
             raise ValidationError("narrow_phase", f"must be one of {NARROW_PHASES}, got {narrow_phase!r}")
         self.topology = topology
@@ -87,6 +89,8 @@ class Simulation:
         self.integrator = integrator
         self.constraint = constraint
         self.external_force = external_force
+        #: Coulomb friction at spike contacts (docs/model.md §7), None for the frictionless model
+        self.friction = friction
         #: "numba": compiled kernels for geometry, narrow phase and assembly; "numpy": the reference.
         self.narrow_phase = narrow_phase
         self.sector_pruning = sector_pruning
@@ -251,11 +255,15 @@ class Simulation:
             t, g.center, g.direction, f, cr, len(self.boundary),
             self._no_force if adj.force is None else adj.force,
             self._no_moment if adj.moment is None else adj.moment, self.external_force)
+        fr = None
+        if self.friction is not None:
+            fr = self.friction.evaluate(t, g, cr, f, cfg, s)
+            forces = with_tangential(forces, t, g.center, cr, fr.force[:, None] * fr.tangent)
         return Evaluation(configuration=cfg, geometry=g, pairs=pairs, wall_pairs=wall_pairs, crossings=cr,
                           spikes=spikes, adjustment=adj, force=f,
                           length=spikes.length if adj.length is None else adj.length,
                           plastic_strain=spikes.plastic_strain if adj.plastic_strain is None
-                          else adj.plastic_strain, forces=forces)
+                          else adj.plastic_strain, forces=forces, friction=fr)
 
     def tangent(self, ev: Evaluation, dt: float | None = None) -> np.ndarray:
         """(S,) the spike laws' tangent ``ds/deps`` (Pa) at ``ev``'s strains, from the committed state."""
@@ -275,6 +283,11 @@ class Simulation:
         s.strain = ev.spikes.strain
         s.plastic_work += ev.spikes.plastic_work
         s.elastic_energy = ev.spikes.elastic_energy
+        cfg = ev.configuration
+        s.ref_center, s.ref_rotation, s.ref_wall_p0 = cfg.center, cfg.rotation, cfg.wall_p0
+        if ev.friction is not None:
+            s.xi = ev.friction.xi
+            s.friction_work += ev.friction.work
         s.time += inc.dt
         s.timestep += 1
         b = self.boundary

@@ -45,10 +45,15 @@ class State:
     wall: np.ndarray            #: (S,) wall that binds spike i in the last step, or -1
     contact_point: np.ndarray   #: (S, 2) crossing point X of the last step (m), NaN where none
     strain: np.ndarray          #: (S,) total strain eps of the last step where indented, else eps_p
+    xi: np.ndarray              #: (S,) tangential elastic displacement of each bound spike (m), §7
+    ref_center: np.ndarray      #: (N, 2) centres of the last committed evaluation (m): friction's dS origin
+    ref_rotation: np.ndarray    #: (N,) rotations of the last committed evaluation (rad)
+    ref_wall_p0: np.ndarray     #: (W, 2) wall start points of the last committed evaluation (m)
     time: float = 0.0           #: simulated time (s)
     timestep: int = 0           #: number of steps done
     plastic_work: float = 0.0   #: dissipated plastic work sum A L s d(eps_p) (J per unit depth), §3
     elastic_energy: float = 0.0  #: stored elastic energy of the last step's contacts (J per unit depth), §3
+    friction_work: float = 0.0  #: dissipated friction work sum mu N |slip| (J per unit depth), §7
 
     # -- the constant layout, read-only ------------------------------------------------
     @property

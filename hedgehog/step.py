@@ -16,6 +16,7 @@ from typing import Any
 import attrs
 import numpy as np
 
+from hedgehog.friction import FrictionUpdate
 from hedgehog.geometry.narrowphase import Crossings
 from hedgehog.geometry.polygon import FrozenGeometry
 from hedgehog.state import Configuration
@@ -83,7 +84,8 @@ class Evaluation:
     force: np.ndarray          #: (S,) final spike forces (N/m): the laws' plus the constraint's
     length: np.ndarray         #: (S,) final spike lengths (m)
     plastic_strain: np.ndarray  #: (S,) final plastic strains
-    forces: Forces             #: particle and wall forces
+    forces: Forces             #: particle and wall forces (friction included)
+    friction: FrictionUpdate | None = None  #: the trial friction state (docs/model.md §7), None without friction
 
     # -- the names diagnostics read ----------------------------------------------------
     @property

@@ -126,7 +126,7 @@ def test_sweep_file_makes_one_validated_run_per_point(tmp_path: Path) -> None:
      r"\(sweep run 1: material.yield_stress = -1.0\)$"),
     ("material.yeld_stress", [5.0], r"^material.yeld_stress: unknown parameter"),
     ("integrator.lambda", ["fast"], r"^integrator.lambda: must be a number"),
-    ("friction.mu", [0.3], r"^friction: unknown key"),
+    ("friction.mu", [0.3], r"^friction.mu: unknown key"),
 ])
 def test_a_bad_axis_is_one_error_naming_its_key(axis: str, values: list[object], match: str) -> None:
     with pytest.raises(ConfigError, match=match):

@@ -23,6 +23,7 @@ from hedgehog.config.schema import DEFAULT_KAPPA, DEFAULT_LAMBDA, Config, Integr
 from hedgehog.config.sections import (
     check_die_scale,
     parse_die,
+    parse_friction,
     parse_guards,
     parse_materials,
     parse_operation,
@@ -32,7 +33,7 @@ from hedgehog.errors import ConfigError
 
 #: The tables (and keys) of a config document.
 TOP_LEVEL = ("description", "particles", "material", "die", "integrator", "broad_phase", "constraint",
-             "output", "guards")
+             "output", "guards", "friction")
 
 
 def _document(data: Mapping[str, Any]) -> str:
@@ -78,13 +79,14 @@ def parse_config(data: Mapping[str, Any], source: str | None = None) -> Config:
     cname, cparams = parse_operation(top.raw("constraint", {}), "constraint", "none")
     output = parse_output(top.table("output"))
     guards = parse_guards(top.table("guards"))
+    friction = parse_friction(top.table("friction"), len(materials))
     top.done()
 
     check_params("integrator", iname, iparams, "integrator",
                  provided=("dt", "translational_resistance", "rotational_resistance"))
     cfg = Config(particles=particles, materials=materials, die=die, integrator=integ,
                  broad_phase=OperationConfig(bname, bparams), constraint=OperationConfig(cname, cparams),
-                 output=output, description=description, source=source, guards=guards,
+                 output=output, description=description, source=source, guards=guards, friction=friction,
                  document=_document(data))
     instantiate("integrator", iname, cfg.integrator_params(), "integrator")
     check_scales(cfg)

@@ -214,6 +214,34 @@ class GuardsConfig:
     snapshot_period: int = 100
 
 
+def _frozen_rows(value: Any) -> Any:
+    if isinstance(value, list | tuple):
+        return tuple(tuple(r) if isinstance(r, list | tuple) else r for r in value)
+    return value
+
+
+@attrs.frozen
+class FrictionConfig:
+    """``[friction]`` (docs/model.md §7, :class:`hedgehog.friction.Friction`): coefficients are dimensionless.
+
+    ``particle`` is ``mu`` between particles (one number, or a symmetric matrix with one row per
+    material), ``wall`` is ``mu_wall`` of every wall, ``walls`` overrides it per wall name, and
+    ``stiffness_ratio`` is ``k_t`` over the spike's ``E A / L``.
+    """
+
+    particle: Any = attrs.field(default=0.0, converter=_frozen_rows)
+    wall: float = 0.0
+    walls: Mapping[str, float] = attrs.field(factory=dict, converter=lambda v: MappingProxyType(dict(v)))
+    stiffness_ratio: float = 0.5
+
+    def create(self) -> Any:
+        """The :class:`~hedgehog.friction.Friction` parameters."""
+        from hedgehog.friction import Friction
+
+        return Friction(particle=self.particle, wall=self.wall, walls=dict(self.walls),
+                        stiffness_ratio=self.stiffness_ratio)
+
+
 @attrs.frozen
 class Config:
     """A validated run configuration."""
@@ -228,6 +256,7 @@ class Config:
     description: str = ""
     source: str | None = None
     guards: GuardsConfig = GuardsConfig()
+    friction: FrictionConfig = FrictionConfig()
     #: The validated TOML document as JSON text, to rebuild the run from a checkpoint.
     document: str = attrs.field(default="", eq=False, repr=False)
 

@@ -17,13 +17,14 @@ from hedgehog.config.resolve import check_params, instantiate
 from hedgehog.config.schema import (
     DieConfig,
     ExplicitParticle,
+    FrictionConfig,
     GuardsConfig,
     MaterialConfig,
     ParticlesConfig,
     SizeDistribution,
     StageConfig,
 )
-from hedgehog.errors import ConfigError
+from hedgehog.errors import ConfigError, ValidationError
 
 STAGE_KINDS = ("compact", "hold", "unload")
 DISTRIBUTIONS = ("uniform", "normal", "lognormal")
@@ -207,6 +208,30 @@ def parse_guards(t: Table) -> GuardsConfig:
     period = t.number("snapshot_period", 100, ge=1, integer=True)
     t.done()
     return GuardsConfig(enabled=enabled, max_indentation=frac, snapshot_period=period)
+
+
+def parse_friction(t: Table, n_materials: int) -> FrictionConfig:
+    """``[friction]`` (docs/model.md §7): ``particle`` (a number, or one row per material), ``wall``,
+    ``walls.<name>`` and ``stiffness_ratio``; absent or all 0: no friction."""
+    from hedgehog.friction import Friction
+
+    particle = t.raw("particle", 0.0)
+    if isinstance(particle, list) and len(particle) != n_materials:
+        raise ConfigError(t.key("particle"), f"has {len(particle)} rows for {n_materials} material(s): give "
+                                             "one number, or one row (of one number per material) per material")
+    wall = t.number("wall", 0.0, ge=0.0)
+    walls = t.raw("walls", {})
+    if not isinstance(walls, dict):
+        raise ConfigError(t.key("walls"), f"must be a table of wall names to coefficients, got {type_name(walls)}")
+    for name, value in walls.items():
+        check_number(f"{t.key('walls')}.{name}", value, ge=0.0)
+    ratio = t.number("stiffness_ratio", 0.5, gt=0.0)
+    t.done()
+    try:
+        Friction(particle=particle, wall=wall, walls=walls, stiffness_ratio=ratio)
+    except ValidationError as exc:
+        raise ConfigError(exc.field, str(exc)[len(exc.field) + 2:]) from None
+    return FrictionConfig(particle=particle, wall=wall, walls=walls, stiffness_ratio=ratio)
 
 
 def check_die_scale(particles: ParticlesConfig, die: DieConfig) -> None:

@@ -50,7 +50,7 @@ MAGIC = "hedgehog-checkpoint"
 #: State fields fixed at build time: compared with the rebuilt simulation, not overwritten.
 STATIC_FIELDS = ("first", "owner", "angle", "ref_length", "cross_section", "next_spike", "sector_key")
 #: State scalars.
-SCALARS = ("time", "timestep", "plastic_work", "elastic_energy")
+SCALARS = ("time", "timestep", "plastic_work", "elastic_energy", "friction_work")
 
 
 def _array_fields() -> list[str]:
@@ -395,6 +395,7 @@ def restore_into(ck: Checkpoint, sim: Simulation, controller: StageController | 
     s.timestep = int(a["state.timestep"])
     s.plastic_work = float(a["state.plastic_work"])
     s.elastic_energy = float(a["state.elastic_energy"])
+    s.friction_work = float(a["state.friction_work"])
     s.law_state = tuple({k: a[f"group{i}.extra.{k}"].copy() for k in extra}
                         for i, extra in enumerate(s.law_state))
     w = sim.boundary

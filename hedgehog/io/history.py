@@ -19,6 +19,13 @@ column                 unit      meaning
 ``n_contacts``         --        spikes carrying force in the last step
 =====================  ========  ===========================================================
 
+With friction (docs/model.md §7) one column per wall and one more follow:
+
+=======================  ====  =========================================================
+``T_<wall>``             N/m   tangential part of the wall's force, along the wall (``p0 -> p1``)
+``friction_work``        J/m   dissipated friction work since the start (``sum mu N |slip|``)
+=======================  ====  =========================================================
+
 With an equilibrium integrator (docs/model.md §6, :class:`~hedgehog.integrators.quasistatic.QuasiStatic`)
 four more columns follow, per recorded increment:
 
@@ -75,11 +82,21 @@ EQUILIBRIUM_COLUMNS: tuple[str, ...] = ("iterations", "residual", "cuts", "F_bot
 INT_COLUMNS: frozenset[str] = frozenset({"step", "n_contacts", "iterations", "cuts"})
 STR_COLUMNS: frozenset[str] = frozenset({"stage"})
 
-def columns_for(wall_names: list[str], equilibrium: bool = False) -> list[str]:
-    """The header of a history for walls called ``wall_names`` (and an equilibrium integrator's columns)."""
+def columns_for(wall_names: list[str], equilibrium: bool = False, friction: bool = False) -> list[str]:
+    """The header of a history for walls called ``wall_names``, with friction's and an equilibrium
+    integrator's columns when asked."""
     walls = [measures.wall_label(wall_names, k) for k in range(len(wall_names))]
     return [*LEAD_COLUMNS, *(f"F_{w}_{c}" for w in walls for c in "xy"), *TAIL_COLUMNS,
+            *((*(f"T_{w}" for w in walls), "friction_work") if friction else ()),
             *(EQUILIBRIUM_COLUMNS if equilibrium else ())]
+
+
+def friction_row(sim: Simulation) -> list[str]:
+    """Each wall's force along its own direction (N/m) and the friction work so far (J/m)."""
+    b = sim.boundary
+    d = b.p1 - b.p0
+    along = np.einsum("ij,ij->i", b.force, d) / np.hypot(d[:, 0], d[:, 1])
+    return [*(_fmt(v) for v in along), _fmt(sim.state.friction_work)]
 
 
 def _csv_line(values: list[Any]) -> bytes:
@@ -112,7 +129,7 @@ def equilibrium_row(sim: Simulation) -> list[str]:
     return [str(int(inc.iterations)), _fmt(inc.residual), str(int(inc.cuts)), _fmt(ratio)]
 
 
-def history_row(sim: Simulation, equilibrium: bool = False) -> list[str]:
+def history_row(sim: Simulation, equilibrium: bool = False, friction: bool = False) -> list[str]:
     """The values of one history line for the current state, as strings, in column order."""
     wf = sim.walls.force
     forces = [_fmt(v) for k in range(len(sim.walls)) for v in wf[k]]
@@ -123,7 +140,7 @@ def history_row(sim: Simulation, equilibrium: bool = False) -> list[str]:
             _fmt(area / (width * height)), _fmt(area / float(np.sum(sim.initial_area))),
             _fmt(measures.punch_force(sim) / width), _fmt(sim.elastic_energy),
             _fmt(sim.state.plastic_work), str(measures.n_active_contacts(sim)),
-            *(equilibrium_row(sim) if equilibrium else ())]
+            *(friction_row(sim) if friction else ()), *(equilibrium_row(sim) if equilibrium else ())]
 
 
 def repair_trailing_line(path: str | os.PathLike[str], chunk: int = 1 << 16) -> int:
@@ -181,9 +198,10 @@ class HistoryWriter:
         self.fsync = fsync
         self.columns: list[str] | None = None
         self.equilibrium = False
+        self.friction = False
         self._fh: BinaryIO | None = None
 
-    def open(self, wall_names: Sequence[str], equilibrium: bool = False) -> None:
+    def open(self, wall_names: Sequence[str], equilibrium: bool = False, friction: bool = False) -> None:
         """Open the file now, for walls called ``wall_names``: create it, or append (and trim).
 
         ``write`` opens it at the first line otherwise; a restart opens it at once, so that the
@@ -191,10 +209,11 @@ class HistoryWriter:
         """
         if self._fh is None:
             self.equilibrium = equilibrium
+            self.friction = friction
             self._fh = self._open(list(wall_names))
 
     def _open(self, wall_names: list[str]) -> BinaryIO:
-        cols = columns_for(wall_names, self.equilibrium)
+        cols = columns_for(wall_names, self.equilibrium, self.friction)
         self.columns = cols
         self.path.parent.mkdir(parents=True, exist_ok=True)
         header = _csv_line(cols)
@@ -246,8 +265,9 @@ class HistoryWriter:
             from hedgehog.regime import explicit
 
             self.equilibrium = not explicit(sim)
+            self.friction = sim.friction is not None
             self._fh = self._open(sim.walls.names)
-        self._write(self._fh, _csv_line(history_row(sim, self.equilibrium)))
+        self._write(self._fh, _csv_line(history_row(sim, self.equilibrium, self.friction)))
 
     def close(self) -> None:
         """Close the file (every line written is already complete and flushed)."""

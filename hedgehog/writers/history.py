@@ -35,6 +35,7 @@ class HistoryCSV(Writer):
     _path: Path | None = attrs.field(default=None, init=False)
     _walls: list[str] = attrs.field(factory=list, init=False)
     _equilibrium: bool = attrs.field(default=False, init=False)
+    _friction: bool = attrs.field(default=False, init=False)
     _file: HistoryWriter | None = attrs.field(default=None, init=False)
 
     def open(self, sim: Simulation, out_dir: Path) -> None:
@@ -43,6 +44,7 @@ class HistoryCSV(Writer):
         self._path = Path(out_dir) / FILE
         self._walls = list(sim.walls.names)
         self._equilibrium = not explicit(sim)
+        self._friction = sim.friction is not None
         self._file = None
 
     def _writer(self, **kwargs: object) -> HistoryWriter:
@@ -57,7 +59,7 @@ class HistoryCSV(Writer):
         """Damage of ``history.csv`` up to ``step``: unparsable lines, missing lines, another header."""
         if self._path is None:
             raise not_open("output.history")
-        scan = scan_history(self._path, columns_for(self._walls), step)
+        scan = scan_history(self._path, columns_for(self._walls, self._equilibrium, self._friction), step)
         found = history_damage(scan, self.period, step)
         return [Damage(self._path, problem, repair) for problem, repair in found]
 
@@ -66,13 +68,13 @@ class HistoryCSV(Writer):
           "``history.csv.damaged``)."""
         if self._path is None:
             raise not_open("output.history")
-        repair_history(self._path, columns_for(self._walls), step)
+        repair_history(self._path, columns_for(self._walls, self._equilibrium, self._friction), step)
 
     def resume(self, step: int) -> None:
         """Keep the lines up to ``step`` (the line at ``step`` only if it is in the period)."""
         keep_to = step if step % self.period == 0 else step - 1
         self._file = self._writer(append=True, resume_step=keep_to)
-        self._file.open(self._walls, self._equilibrium)
+        self._file.open(self._walls, self._equilibrium, self._friction)
 
     def write(self, sim: Simulation) -> None:
         if self._file is None:
