@@ -270,7 +270,8 @@ class SimulationBuilder:
         if self._friction is not None and not self._friction.frictionless:
             from hedgehog.simulation import spike_stiffness
 
-            friction = self._friction.bind(topology, boundary, np.array([p.material for p in self._particles]),
+            friction = self._friction.bind(topology, boundary,
+                                           np.array([p.material for p in self._particles]),
                                            spike_stiffness(groups, topology))
         sim = Simulation(topology, state, boundary, groups, broad, integrator, constraint, external_force=ext,
                          sector_pruning=self._sector, metadata=self._metadata, narrow_phase=self._narrow,
@@ -315,8 +316,8 @@ class SimulationBuilder:
         return State(topology=topology, center=center, rotation=rotation, length=length, plastic_strain=eps_p,
                      law_state=tuple(law_state), force=np.zeros(s), partner=np.full(s, -1, dtype=np.int64),
                      wall=np.full(s, -1, dtype=np.int64), contact_point=np.full((s, 2), np.nan),
-                     strain=eps_p.copy(), xi=np.zeros(s), ref_center=center.copy(), ref_rotation=rotation.copy(),
-                     ref_wall_p0=boundary.p0.copy())
+                     strain=eps_p.copy(), xi=np.zeros(s), ref_center=center.copy(),
+                     ref_rotation=rotation.copy(), ref_wall_p0=boundary.p0.copy())
 
     def _check_overlaps(self, sim: Simulation) -> None:
         s = sim.state

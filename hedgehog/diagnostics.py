@@ -224,11 +224,13 @@ class Summary:
             q = self.equilibrium
             lines = [
                 "quasi-static diagnostics (docs/model.md §6, equilibrium at every increment):",
-                f"  {q['increments']:.0f} increments, {q['mean_iterations']:.3g} evaluations each on average, at "
+                f"  {q['increments']:.0f} increments, {q['mean_iterations']:.3g} evaluations each on "
+                f"average, at "
                 f"most {q['max_iterations']:.0f}; {q['cuts']:.0f} cut(s)",
                 f"  largest final residual = {q['max_residual']:.3g} f_ref (tolerance {q['tolerance']:g})",
                 f"  wall forces along the punch (F_top > 1 % of its final value): largest |sum| / F_top = "
-                f"{q['max_imbalance']:.3g}, side walls / F_top up to {q['max_side_share']:.3g} (spike forces act",
+                f"{q['max_imbalance']:.3g}, side walls / F_top up to {q['max_side_share']:.3g} (spike "
+                f"forces act",
                 "  along the spikes, so inclined spikes load the frictionless side walls vertically)",
                 f"  F_bottom / F_top (end of compaction) = {self.force_ratio:.3g}",
                 f"  largest per-increment strain increment = {inc:.3g} = {rel:.3g} eps_y",
@@ -282,7 +284,8 @@ def summarize(sim: Simulation, monitor: Monitor, stages: Sequence[StageRecord], 
                        "max_iterations": monitor.max_iterations, "max_residual": monitor.max_residual,
                        "cuts": monitor.cuts, "tolerance": float(getattr(sim.integrator, "tolerance", np.nan)),
                        "max_imbalance": imbalance, "max_side_share": side}
-        return Summary(kappa=d["kappa"], Lambda=d["Lambda"], layers=layers, punch_spikes=monitor.max_punch_spikes,
+        return Summary(kappa=d["kappa"], Lambda=d["Lambda"], layers=layers,
+                       punch_spikes=monitor.max_punch_spikes,
                        force_ratio=ratio, max_strain_increment=inc, yield_strain=d["yield_strain"],
                        jitter_fraction=0.0, over_yield_fraction=0.0, particles_outside=len(monitor.escaped),
                        background=background, warnings=tuple(warn), values=d, equilibrium=equilibrium)

@@ -22,7 +22,7 @@ slipped part of ``xi`` (J per unit depth).
 from __future__ import annotations
 
 from collections.abc import Mapping, Sequence
-from typing import TYPE_CHECKING, Any
+from typing import TYPE_CHECKING, Any, ClassVar
 
 import attrs
 import numpy as np
@@ -51,12 +51,14 @@ def _matrix(value: Any) -> tuple[tuple[float, ...], ...]:
     if isinstance(value, int | float | np.floating | np.integer) and not isinstance(value, bool):
         return ((_coefficient("friction.particle", value),),)
     if not isinstance(value, Sequence) or isinstance(value, str) or not value:
-        raise ValidationError("friction.particle", f"must be a number >= 0 or a square matrix of them (one row "
+        raise ValidationError("friction.particle",
+                              f"must be a number >= 0 or a square matrix of them (one row "
                                                    f"per material), got {value!r}")
     rows = []
     for i, row in enumerate(value):
         if not isinstance(row, Sequence) or isinstance(row, str) or len(row) != len(value):
-            raise ValidationError(f"friction.particle[{i}]", f"must be a row of {len(value)} numbers, got {row!r}")
+            raise ValidationError(f"friction.particle[{i}]",
+                                  f"must be a row of {len(value)} numbers, got {row!r}")
         rows.append(tuple(_coefficient(f"friction.particle[{i}][{j}]", x) for j, x in enumerate(row)))
     for i, row in enumerate(rows):
         for j, x in enumerate(row):
@@ -69,7 +71,8 @@ def _matrix(value: Any) -> tuple[tuple[float, ...], ...]:
 
 def _walls(value: Mapping[str, Any]) -> Mapping[str, float]:
     if not isinstance(value, Mapping):
-        raise ValidationError("friction.walls", f"must be a table of wall names to coefficients, got {value!r}")
+        raise ValidationError("friction.walls",
+                              f"must be a table of wall names to coefficients, got {value!r}")
     return {str(k): _coefficient(f"friction.walls.{k}", v) for k, v in value.items()}
 
 
@@ -95,17 +98,19 @@ class Friction:
     walls: Mapping[str, float] = attrs.field(factory=dict, converter=_walls)
     stiffness_ratio: float = attrs.field(default=0.5, converter=float, validator=_ratio)
 
-    units: Any = {"particle": "1", "wall": "1", "walls": "1", "stiffness_ratio": "1"}
+    units: ClassVar[dict[str, str]] = {"particle": "1", "wall": "1", "walls": "1", "stiffness_ratio": "1"}
 
     @property
     def frictionless(self) -> bool:
-        """Every coefficient is 0: the model of docs/model.md §2-6 exactly (the builder then drops friction)."""
+        """Every coefficient is 0: the model of docs/model.md §2-6 exactly (the builder then drops
+        friction)."""
         return (all(x == 0.0 for row in self.particle for x in row) and self.wall == 0.0
                 and all(v == 0.0 for v in self.walls.values()))
 
     def bind(self, topology: Topology, boundary: Boundary, material: np.ndarray,
              stiffness: np.ndarray) -> FrictionModel:
-        """The per-spike arrays of a simulation: ``material`` (N,) of each particle, ``stiffness`` (S,) E A / L."""
+        """The per-spike arrays of a simulation: ``material`` (N,) of each particle, ``stiffness``
+        (S,) E A / L."""
         mu = np.asarray(self.particle, dtype=float)
         m = np.asarray(material, dtype=np.int64)
         if len(m) and (m.min() < 0 or (mu.shape[0] > 1 and m.max() >= mu.shape[0])):

@@ -80,7 +80,8 @@ def numbers(sim: Simulation, v_punch: float) -> dict[str, float]:
     r = float(np.mean(s.ref_length))
     area = float(np.mean(s.cross_section))
     e_max, s_min, eps_y = law_bounds(g.law for g in sim.groups if len(g.index))
-    r_t = float(getattr(sim.integrator, "translational_resistance", None) or np.nan) if explicit(sim) else np.nan
+    r_t = float(getattr(sim.integrator, "translational_resistance",
+                        None) or np.nan) if explicit(sim) else np.nan
     dt = sim.dt
     return {"kappa": kappa(n, e_max, area, r, dt, r_t), "Lambda": Lambda(r_t, v_punch, s_min, area),
             "n_spikes": n, "r": r, "A": area, "E": e_max, "yield_stress": s_min, "yield_strain": eps_y,

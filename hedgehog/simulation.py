@@ -59,7 +59,8 @@ def reference_forces(groups: Sequence[LawGroup], topology: Topology) -> np.ndarr
 
 def length_scale(groups: Sequence[LawGroup], topology: Topology) -> np.ndarray:
     """(S,) ``(sigma_y / E) L`` (m): the length change that moves a spike's force by ``sigma_y A``."""
-    return _per_spike(groups, topology, "yield_stress") / _per_spike(groups, topology, "E") * topology.ref_length
+    return _per_spike(groups, topology, "yield_stress") / _per_spike(groups, topology,
+                                                                     "E") * topology.ref_length
 
 
 def spike_stiffness(groups: Sequence[LawGroup], topology: Topology) -> np.ndarray:
@@ -268,7 +269,8 @@ class Simulation:
     def tangent(self, ev: Evaluation, dt: float | None = None) -> np.ndarray:
         """(S,) the spike laws' tangent ``ds/deps`` (Pa) at ``ev``'s strains, from the committed state."""
         s = self.state
-        return self.laws.tangent(ev.strain, ev.active, s.plastic_strain, s.law_state, self.dt if dt is None else dt)
+        return self.laws.tangent(ev.strain, ev.active, s.plastic_strain, s.law_state,
+                                 self.dt if dt is None else dt)
 
     def commit(self, inc: Increment) -> None:
         """Write an increment: the one place where the state, the boundary's positions and forces change."""

@@ -85,7 +85,8 @@ class Evaluation:
     length: np.ndarray         #: (S,) final spike lengths (m)
     plastic_strain: np.ndarray  #: (S,) final plastic strains
     forces: Forces             #: particle and wall forces (friction included)
-    friction: FrictionUpdate | None = None  #: the trial friction state (docs/model.md §7), None without friction
+    #: the trial friction state (docs/model.md §7), None without friction
+    friction: FrictionUpdate | None = None
 
     # -- the names diagnostics read ----------------------------------------------------
     @property

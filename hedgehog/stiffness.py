@@ -1,4 +1,4 @@
-"""The tangent of one evaluation: how particle forces, moments and spike lengths change with the configuration.
+"""The tangent of one evaluation: how particle forces, moments and lengths change with the configuration.
 
 For the quasi-static solver (docs/model.md §6) the unknowns are ``x = (q, l)``: every
 particle's centre and rotation ``q = (x_p, y_p, phi_p)`` and every spike length ``l_i``

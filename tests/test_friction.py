@@ -1,4 +1,5 @@
-"""Coulomb friction at spike contacts (docs/model.md §7): the slider's closed form, exact balance, invariances."""
+"""Coulomb friction at spike contacts (docs/model.md §7): the slider's closed form, exact balance,
+invariances."""
 
 from __future__ import annotations
 
@@ -94,7 +95,8 @@ def test_friction_between_particles_acts_at_the_crossing_and_balances() -> None:
         on_owner = -ev.spikes.force[:, None] * ev.geometry.direction + fr.force[:, None] * fr.tangent
         np.testing.assert_allclose(ev.particle_force.sum(axis=0), 0.0, atol=1e-14)
         c = ev.geometry.center
-        total = np.sum(c[:, 0] * ev.particle_force[:, 1] - c[:, 1] * ev.particle_force[:, 0]) + ev.moment.sum()
+        total = np.sum(c[:, 0] * ev.particle_force[:, 1] - c[:, 1] * ev.particle_force[:,
+                                                                                       0]) + ev.moment.sum()
         assert abs(total) <= 1e-13
         x = ev.crossings.point[i]
         arm = x - c[0]

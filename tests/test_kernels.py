@@ -73,7 +73,8 @@ def _assert_same(c: Crossings, ref: Crossings) -> None:
 
 
 def _assert_on_edge(g, cr: Crossings) -> None:
-    """Every particle crossing lies on its recorded edge ``T_e T_next(e)`` of the partner; walls have no edge."""
+    """Every particle crossing lies on its recorded edge ``T_e T_next(e)`` of the partner; walls have
+    no edge."""
     on = cr.partner >= 0
     assert np.all(cr.edge[~on] == -1) and np.all(cr.edge[on] >= 0)
     e = cr.edge[on]

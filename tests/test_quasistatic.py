@@ -1,4 +1,5 @@
-"""The quasi-static integrator (docs/model.md §6): equilibrium at every increment, its stiffness, its failures."""
+"""The quasi-static integrator (docs/model.md §6): equilibrium at every increment, its stiffness, its
+failures."""
 
 from __future__ import annotations
 

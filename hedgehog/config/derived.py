@@ -78,7 +78,8 @@ def derived_defaults(cfg: Config) -> dict[str, float]:
     if not _explicit(cfg.integrator.name):
         dt = INCREMENT * (s_min / e_max) * r / (v if v is not None else 1e-3 * r)
         if not _positive(dt):
-            raise ConfigError("integrator.dt", f"its default INCREMENT (sigma_y / E) r / v = {dt:g} s is not a "
+            raise ConfigError("integrator.dt",
+                              f"its default INCREMENT (sigma_y / E) r / v = {dt:g} s is not a "
                                                "finite number > 0; set it (the load increment, s)")
         return {"dt": dt}
     if "translational_resistance" in params:

@@ -218,11 +218,13 @@ def parse_friction(t: Table, n_materials: int) -> FrictionConfig:
     particle = t.raw("particle", 0.0)
     if isinstance(particle, list) and len(particle) != n_materials:
         raise ConfigError(t.key("particle"), f"has {len(particle)} rows for {n_materials} material(s): give "
-                                             "one number, or one row (of one number per material) per material")
+                                             "one number, or one row (of one number per material) per "
+                                             "material")
     wall = t.number("wall", 0.0, ge=0.0)
     walls = t.raw("walls", {})
     if not isinstance(walls, dict):
-        raise ConfigError(t.key("walls"), f"must be a table of wall names to coefficients, got {type_name(walls)}")
+        raise ConfigError(t.key("walls"),
+                          f"must be a table of wall names to coefficients, got {type_name(walls)}")
     for name, value in walls.items():
         check_number(f"{t.key('walls')}.{name}", value, ge=0.0)
     ratio = t.number("stiffness_ratio", 0.5, gt=0.0)

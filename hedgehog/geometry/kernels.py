@@ -124,7 +124,8 @@ def _narrow(center: np.ndarray, cos_rotation: np.ndarray, sin_rotation: np.ndarr
             next_spike: np.ndarray, radius: np.ndarray, pairs: np.ndarray, wall_pairs: np.ndarray,
             wall_p0: np.ndarray, wall_p1: np.ndarray, sector: bool, point: np.ndarray, dist: np.ndarray,
             partner: np.ndarray, wall: np.ndarray, edge: np.ndarray) -> int:
-    """The binding crossing of every spike into the given arrays (:class:`Crossings`); returns the test count."""
+    """The binding crossing of every spike into the given arrays (:class:`Crossings`); returns the
+    test count."""
     n_spikes = angle.shape[0]
     dist[:] = np.inf
     partner[:] = -1
@@ -561,7 +562,8 @@ def _detect_all_pairs(center: np.ndarray, cos_rotation: np.ndarray, sin_rotation
                               plastic_strain, length, direction, tip)
     pairs = all_pairs(center, radius)
     walls = wall_pairs(center, radius, wall_p0, wall_p1)
-    n_tests = _narrow(center, cos_rotation, sin_rotation, first, owner, angle, direction, probe, tip, next_spike,
+    n_tests = _narrow(center, cos_rotation, sin_rotation, first, owner, angle, direction, probe, tip,
+                      next_spike,
                       radius, pairs, walls, wall_p0, wall_p1, sector, point, dist, ints[0], ints[1], ints[2])
     return probe, radius, pairs, walls, n_tests
 

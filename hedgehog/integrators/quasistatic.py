@@ -71,7 +71,8 @@ def _optional_positive(instance: object, attribute: attrs.Attribute, value: floa
 def _count(lo: int) -> object:
     def check(instance: object, attribute: attrs.Attribute, value: int) -> None:
         if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < lo:
-            raise ValidationError(f"integrator.{attribute.name}", f"must be an integer >= {lo}, got {value!r}")
+            raise ValidationError(f"integrator.{attribute.name}",
+                                  f"must be an integer >= {lo}, got {value!r}")
     return check
 
 
@@ -182,7 +183,8 @@ class _Increment:
                                 float(np.max(np.abs(dq[:, 2]), initial=0.0)) / integ.step_limit,
                                 float(np.max(np.abs(dl), initial=0.0)) / (integ.step_limit * r), 1.0)
                     a = 1.0 / limit
-                    new = self.trial(tr.center + a * dq[:, :2], tr.rotation + a * dq[:, 2], tr.length + a * dl)
+                    new = self.trial(tr.center + a * dq[:, :2], tr.rotation + a * dq[:, 2],
+                                     tr.length + a * dl)
                 if new is not None and new.merit < tr.merit:
                     self.mu = max(self.mu / 3.0, integ.MU_MIN)
                     tr = new
@@ -322,8 +324,9 @@ class QuasiStatic(Integrator):
                                  wall_p1=attempt.p1, dt=dt, iterations=used, residual=tr.worst, cuts=cut)
             dt *= 0.5
         k = problem.state.timestep + 1
-        raise ConvergenceError(
-            f"load increment {k} (t = {problem.state.time:.6g} s) found no equilibrium: after {self.max_cuts} "
-            f"cuts to dt = {2 * dt:.3g} s and {self.max_iterations} evaluations each, particle {tr.particle} "
-            f"keeps a residual {tr.worst:.3g} f_ref (tolerance {self.tolerance:g}); raise "
-            "integrator.max_iterations or integrator.max_cuts, or lower integrator.dt", k, tr.particle, tr.worst)
+        message = (f"load increment {k} (t = {problem.state.time:.6g} s) found no equilibrium: after "
+                   f"{self.max_cuts} cuts to dt = {2 * dt:.3g} s and {self.max_iterations} evaluations each, "
+                   f"particle {tr.particle} keeps a residual {tr.worst:.3g} f_ref (tolerance "
+                   f"{self.tolerance:g}); raise integrator.max_iterations or integrator.max_cuts, or lower "
+                   "integrator.dt")
+        raise ConvergenceError(message, k, tr.particle, tr.worst)
