@@ -31,3 +31,27 @@ def powerlaw_installed(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> Itera
     registry.clear_cache()
     for mod in [m for m in sys.modules if m == "hedgehog_powerlaw" or m.startswith("hedgehog_powerlaw.")]:
         del sys.modules[mod]
+
+
+#: The die compaction of :func:`compaction_run`: 20 particles of 12 spikes, packing 0.4 in a die 8 m wide,
+#: compacted to a relative density of 0.72 (the die's affine background flow), held, unloaded.
+COMPACTION = {"count": 20, "spikes": 12, "packing_fraction": 0.4, "until_density": 0.72, "hold_steps": 20,
+              "integrator": 'kappa = 0.5\nlambda = 2.0\nbackground = "die"',
+              "output": 'frame_period = 150\nhistory_period = 10\nformats = ["vtk", "history"]'}
+
+
+@pytest.fixture(scope="session")
+def compaction_run(tmp_path_factory: pytest.TempPathFactory) -> Path:
+    """The folder of a finished `hedgehog run` of :data:`COMPACTION` (frames every 150 steps; about 4 s).
+
+    Its frames have contacts between particles and with all four walls (tests/test_vtk_output.py).
+    """
+    from hedgehog.config import parse_config
+    from hedgehog.runner import run
+    from tests.configs import die_config
+
+    data = tomllib.loads(die_config(description="compaction fixture", **COMPACTION))
+    data["die"]["width"] = 8.0
+    out = tmp_path_factory.mktemp("compaction")
+    run(parse_config(data), out, progress=False)
+    return out

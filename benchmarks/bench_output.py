@@ -22,7 +22,7 @@ import numpy as np
 import hedgehog as hh
 from hedgehog import registry
 from hedgehog.io import HistoryWriter, VTKWriter
-from hedgehog.io.vtk import frame_mesh
+from hedgehog.io.datasets import SERIES, frame_grids
 
 RADIUS = 1.0
 SPIKES = 16
@@ -64,12 +64,13 @@ def bench(n: int, steps: int, repeat: int) -> dict[str, float]:
     step = (time.perf_counter() - t0) / steps
     out: dict[str, float] = {"n": n, "spikes": sim.state.n_spikes, "step_s": step,
                              "contacts": int((sim.spike_force > 0).sum())}
-    out["mesh_s"] = best_of(lambda: frame_mesh(sim), repeat)
+    out["mesh_s"] = best_of(lambda: frame_grids(sim), repeat)
     with tempfile.TemporaryDirectory() as tmp:
         for comp in ("zlib", None):
             w = VTKWriter(Path(tmp) / str(comp), 1, compression=comp)
             out[f"frame_{comp}_s"] = best_of(lambda w=w: w(sim), repeat)
-            out[f"frame_{comp}_bytes"] = w.frame_path(sim.timestep).stat().st_size
+            out[f"frame_{comp}_bytes"] = sum(w.frame_path(sim.timestep, name).stat().st_size
+                                             for name in SERIES)
         h = HistoryWriter(Path(tmp) / "history.csv", 1)
         out["history_s"] = best_of(lambda: h(sim), repeat)
         h.close()

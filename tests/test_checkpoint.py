@@ -18,7 +18,8 @@ from hedgehog.cli import main
 from hedgehog.config import parse_config
 from hedgehog.errors import CheckpointError
 from hedgehog.io import checkpoint as ckpt
-from hedgehog.io.vtk import read_pvd
+from hedgehog.io.datasets import SERIES
+from hedgehog.io.vtu import read_pvd
 from hedgehog.runner import resume, run
 from tests.configs import die_config
 
@@ -58,10 +59,11 @@ def assert_same_run(a: Path, b: Path, frames: bool = True) -> None:
         assert x.tobytes() == y.tobytes(), f"{k} differs after the restart"
     assert (a / "history.csv").read_bytes() == (b / "history.csv").read_bytes()
     if frames:
-        pa, pb = read_pvd(a / "frames.pvd"), read_pvd(b / "frames.pvd")
-        assert [(t, f.name) for t, f in pa] == [(t, f.name) for t, f in pb]
-        for (_, fa), (_, fb) in zip(pa, pb, strict=True):
-            assert fa.read_bytes() == fb.read_bytes(), fa.name
+        for name in SERIES:
+            pa, pb = read_pvd(a / f"{name}.pvd"), read_pvd(b / f"{name}.pvd")
+            assert [(t, f.name) for t, f in pa] == [(t, f.name) for t, f in pb]
+            for (_, fa), (_, fb) in zip(pa, pb, strict=True):
+                assert fa.read_bytes() == fb.read_bytes(), fa.name
         names = [sorted(p.name for p in (d / "frames").iterdir()) for d in (a, b)]
         assert names[0] == names[1]
 

@@ -15,8 +15,9 @@ import pytest
 import hedgehog
 from hedgehog.cli import main
 from hedgehog.config import parse_config
+from hedgehog.io.datasets import SERIES
 from hedgehog.io.history import read_history
-from hedgehog.io.vtk import read_pvd
+from hedgehog.io.vtu import read_pvd
 from hedgehog.runner import run
 from tests.configs import die_config
 
@@ -39,7 +40,7 @@ def test_run_writes_the_output_folder_and_prints_the_summary(tiny: Path, tmp_pat
     text = capsys.readouterr().out
     for fragment in ("kappa = n (E A / r) dt / r_t", "Lambda = r_t v_punch", "F_bottom / F_top",
                      "largest per-step strain increment", "particles outside the die: 0",
-                     "stage compact", "stage hold", "stage unload", "frames.pvd"):
+                     "stage compact", "stage hold", "stage unload", "particles.pvd", "Heckel fit"):
         assert fragment in text
     info = json.loads((out / "run.json").read_text())
     assert info["status"] == "finished" and info["hedgehog_version"] == hedgehog.__version__
@@ -65,7 +66,7 @@ def test_run_writes_the_output_folder_and_prints_the_summary(tiny: Path, tmp_pat
     comp = hist["stage"] == "compact"
     assert np.all(np.diff(hist["punch_position"][comp]) < 0)
     assert info["stages"][0]["end_relative_density"] >= 0.45
-    frames = read_pvd(out / "frames.pvd")
+    frames = read_pvd(out / "particles.pvd")
     times = [t for t, _ in frames]
     assert all(f.exists() for _, f in frames) and times == sorted(times) and len(frames) >= 2
     assert times[-1] == pytest.approx(info["time"])
@@ -73,11 +74,14 @@ def test_run_writes_the_output_folder_and_prints_the_summary(tiny: Path, tmp_pat
     assert {"forces.png", "area.png", "compaction.png", "snapshots.png"} <= names
     assert main(["plot", str(out)]) == 0
     assert "forces.png" in capsys.readouterr().out
-    stale = out / "frames" / "frame_99999999.vtu"
-    stale.write_text("from an older run")
+    stale = [out / "frames" / "particles_99999999.vtu", out / "frames" / "frame_00000000.vtu",
+             out / "frames.pvd"]
+    for f in stale:  # an earlier run's frame, and those of hedgehog 0.1's single series
+        f.write_text("from an older run")
     assert main(["run", str(tiny), "--out", str(out), "--no-progress"]) == 0
-    assert not stale.exists()
-    assert sorted((out / "frames").glob("*.vtu")) == sorted(f for _, f in read_pvd(out / "frames.pvd"))
+    assert not any(f.exists() for f in stale)
+    assert sorted((out / "frames").glob("*.vtu")) == sorted(
+        f for name in SERIES for _, f in read_pvd(out / f"{name}.pvd"))
 
 
 def test_check_validates_without_running(tiny: Path, capsys: pytest.CaptureFixture[str]) -> None:

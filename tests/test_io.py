@@ -1,4 +1,5 @@
-"""Run output: VTK frames and .pvd, history.csv, run.json, atomic writes, measures."""
+"""Run output: VTK frames and .pvd (their content: test_vtk_output.py), history.csv, run.json, atomic
+writes, measures."""
 
 from __future__ import annotations
 
@@ -15,7 +16,6 @@ import time
 import xml.etree.ElementTree as ET
 from pathlib import Path
 
-import meshio
 import numpy as np
 import pytest
 from hypothesis import given, settings
@@ -32,10 +32,12 @@ from hedgehog.io import (
     atomic_write_text,
     read_history,
     read_pvd,
+    read_vtu,
     to_jsonable,
     write_run_json,
 )
-from hedgehog.io import vtk as vtk_mod
+from hedgehog.io import vtu as vtu_mod
+from hedgehog.io.datasets import SERIES
 from hedgehog.io.history import clean_stage, columns_for, repair_trailing_line
 
 WIDTH, HEIGHT, V_PUNCH, DT = 6.0, 5.9, 1.0, 1e-3
@@ -71,10 +73,6 @@ class Recorder:
             stage=measures.stage(sim)))
 
 
-def gather(mesh: meshio.Mesh, name: str, cell_type: str) -> np.ndarray:
-    return np.concatenate([mesh.cell_data[name][k] for k, b in enumerate(mesh.cells) if b.type == cell_type])
-
-
 @pytest.fixture(scope="module")
 def run_dir(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Recorder]:
     out = tmp_path_factory.mktemp("run")
@@ -94,89 +92,57 @@ def run_dir(tmp_path_factory: pytest.TempPathFactory) -> tuple[Path, Recorder]:
 
 # -- VTK ------------------------------------------------------------------------------------
 def test_frames_read_back_match_the_simulation(run_dir: tuple[Path, Recorder]) -> None:
+    """Geometry and a few arrays of every series against the recorded state (all arrays: test_vtk_output)."""
     out, rec = run_dir
     assert len(rec.snaps) == 7
     assert max(float(snap["eps_p"].max()) for snap in rec.snaps) > 0.0, "the run must deform something"
     for snap in rec.snaps:
-        mesh = meshio.read(out / "frames" / f"frame_{snap['step']:08d}.vtu")
-        n, n_s, n_w = len(snap["center"]), len(snap["owner"]), len(snap["p0"])
-        counts = np.diff(snap["first"])
-        poly_blocks = [b for b in mesh.cells if b.type == "polygon"]
-        assert sorted(b.data.shape[1] for b in poly_blocks) == sorted(set(counts.tolist()))
-        assert sum(len(b.data) for b in poly_blocks) == n
-        assert sum(len(b.data) for b in mesh.cells if b.type == "line") == n_s + n_w
-        pts = mesh.points[:, :2]
-        np.testing.assert_array_equal(mesh.points[:, 2], 0.0)
-        np.testing.assert_array_equal(pts[:n_s], snap["tips"])
-        np.testing.assert_array_equal(pts[n_s:n_s + n], snap["center"])
-        np.testing.assert_array_equal(pts[n_s + n:], np.stack([snap["p0"], snap["p1"]], 1).reshape(-1, 2))
-        for k, block in enumerate(mesh.cells):
-            for arr in mesh.cell_data.values():
-                assert len(arr[k]) == len(block.data)
-            if block.type != "polygon":
-                continue
-            pid = mesh.cell_data["particle_id"][k]
-            for row, p in zip(block.data, pid, strict=True):
-                np.testing.assert_array_equal(row, np.arange(snap["first"][p], snap["first"][p + 1]))
-        pid = gather(mesh, "particle_id", "polygon")
-        assert sorted(pid.tolist()) == list(range(n))
-        for k, block in enumerate(mesh.cells):
-            if block.type == "polygon":
-                x, y = pts[block.data][..., 0], pts[block.data][..., 1]
-                shoelace = 0.5 * np.sum(x * np.roll(y, -1, 1) - np.roll(x, -1, 1) * y, axis=1)
-                ids = mesh.cell_data["particle_id"][k]
-                np.testing.assert_allclose(shoelace, snap["area"][ids], rtol=1e-12)
-        mean = np.bincount(snap["owner"], weights=snap["eps_p"]) / counts
-        np.testing.assert_allclose(gather(mesh, "plastic_strain", "polygon"), mean[pid], rtol=0, atol=1e-15)
-        np.testing.assert_array_equal(gather(mesh, "area_ratio", "polygon"), snap["ratio"][pid])
-        np.testing.assert_array_equal(gather(mesh, "cell_kind", "polygon"), 0)
-        for name in ("spike_id", "wall_id"):
-            np.testing.assert_array_equal(gather(mesh, name, "polygon"), -1)
-        for name in ("spike_force", "spike_length", "wall_force_x", "wall_force_y"):
-            assert np.isnan(gather(mesh, name, "polygon")).all()
-        line = {name: gather(mesh, name, "line") for name in mesh.cell_data}
-        conn = np.concatenate([b.data for b in mesh.cells if b.type == "line"])
-        sp, wl = slice(0, n_s), slice(n_s, n_s + n_w)
-        np.testing.assert_array_equal(line["cell_kind"][sp], 1)
-        np.testing.assert_array_equal(line["cell_kind"][wl], 2)
-        np.testing.assert_array_equal(conn[sp], np.stack([n_s + snap["owner"], np.arange(n_s)], 1))
-        np.testing.assert_array_equal(line["particle_id"][sp], snap["owner"])
-        np.testing.assert_array_equal(line["spike_id"][sp], np.arange(n_s))
-        np.testing.assert_array_equal(line["plastic_strain"][sp], snap["eps_p"])
-        np.testing.assert_array_equal(line["spike_force"][sp], snap["force"])
-        np.testing.assert_array_equal(line["spike_length"][sp], snap["length"])
-        np.testing.assert_array_equal(line["wall_id"][wl], np.arange(n_w))
-        np.testing.assert_array_equal(line["wall_force_x"][wl], snap["wall_force"][:, 0])
-        np.testing.assert_array_equal(line["wall_force_y"][wl], snap["wall_force"][:, 1])
-        np.testing.assert_array_equal(line["particle_id"][wl], -1)
-        np.testing.assert_array_equal(line["spike_id"][wl], -1)
-        np.testing.assert_array_equal(line["wall_id"][sp], -1)
-        for name in ("area_ratio", "wall_force_x", "wall_force_y"):
-            assert np.isnan(line[name][sp]).all()
-        for name in ("area_ratio", "plastic_strain", "spike_force", "spike_length"):
-            assert np.isnan(line[name][wl]).all()
-        # a spike line runs from its particle's centre to its tip, of the spike's length
-        seg = pts[conn[sp, 1]] - pts[conn[sp, 0]]
-        np.testing.assert_allclose(np.hypot(seg[:, 0], seg[:, 1]), snap["length"], rtol=1e-12)
+        n, n_s = len(snap["center"]), len(snap["owner"])
+        g = {name: read_vtu(out / "frames" / f"{name}_{snap['step']:08d}.vtu") for name in SERIES}
+        part = g["particles"]
+        np.testing.assert_array_equal(part.points[:, 2], 0.0)
+        np.testing.assert_array_equal(part.points[:n, :2], snap["center"])
+        np.testing.assert_array_equal(part.points[n:, :2], snap["tips"])
+        tri = part.connectivity.reshape(-1, 3)
+        assert len(tri) == n_s
+        np.testing.assert_array_equal(tri[:, 0], snap["owner"])
+        np.testing.assert_array_equal(tri[:, 1], n + np.arange(n_s))
+        np.testing.assert_array_equal(part.cell_data["particle_id"], snap["owner"])
+        np.testing.assert_array_equal(part.cell_data["area"], snap["area"][snap["owner"]])
+        spikes = g["spikes"]
+        np.testing.assert_array_equal(spikes.connectivity.reshape(-1, 2),
+                                      np.stack([snap["owner"], tri[:, 1]], 1))
+        np.testing.assert_array_equal(spikes.cell_data["force"], snap["force"])
+        np.testing.assert_array_equal(spikes.cell_data["plastic_strain"], snap["eps_p"])
+        np.testing.assert_array_equal(g["centres"].point_data["center"][:, :2], snap["center"])
+        walls = g["walls"]
+        np.testing.assert_array_equal(walls.points[:, :2].reshape(-1, 2, 2),
+                                      np.stack([snap["p0"], snap["p1"]], 1))
+        np.testing.assert_array_equal(walls.cell_data["force"][:, :2], snap["wall_force"])
+        for grid in g.values():
+            assert grid.field_data["TimeValue"][0] == snap["time"]
+            assert grid.field_data["step"][0] == snap["step"]
+            assert grid.field_data["stage"] == [snap["stage"]]
 
 
 def test_pvd_is_well_formed_and_lists_existing_frames_in_time_order(run_dir: tuple[Path, Recorder]) -> None:
     out, rec = run_dir
-    root = ET.parse(out / "frames.pvd").getroot()
-    assert root.tag == "VTKFile" and root.get("type") == "Collection"
-    (collection,) = list(root)
-    assert collection.tag == "Collection"
-    sets = list(collection)
-    assert [d.tag for d in sets] == ["DataSet"] * len(rec.snaps)
-    times = [float(d.get("timestep")) for d in sets]
-    assert times == [snap["time"] for snap in rec.snaps]
-    assert all(a < b for a, b in itertools.pairwise(times))
-    for d in sets:
-        f = d.get("file")
-        assert not Path(f).is_absolute()
-        assert (out / f).is_file()
-    listed = {p.name for _, p in read_pvd(out / "frames.pvd")}
-    assert listed == {p.name for p in (out / "frames").glob("*.vtu")}
+    for name in SERIES:
+        root = ET.parse(out / f"{name}.pvd").getroot()
+        assert root.tag == "VTKFile" and root.get("type") == "Collection"
+        (collection,) = list(root)
+        assert collection.tag == "Collection"
+        sets = list(collection)
+        assert [d.tag for d in sets] == ["DataSet"] * len(rec.snaps)
+        times = [float(d.get("timestep")) for d in sets]
+        assert times == [snap["time"] for snap in rec.snaps]
+        assert all(a < b for a, b in itertools.pairwise(times))
+        for d in sets:
+            f = d.get("file")
+            assert not Path(f).is_absolute()
+            assert (out / f).is_file()
+        listed = {p.name for _, p in read_pvd(out / f"{name}.pvd")}
+        assert listed == {p.name for p in (out / "frames").glob(f"{name}_*.vtu")}
     assert not list(out.rglob("*.tmp"))
 
 
@@ -184,43 +150,50 @@ def test_vtk_append_keeps_earlier_frames_and_replaces_later_ones(tmp_path: Path)
     sim = tiny_sim()
     w = VTKWriter(tmp_path, 10)
     sim.run(30, callbacks=[w])
-    assert [t for t, _ in read_pvd(tmp_path / "frames.pvd")] == pytest.approx([0.01, 0.02, 0.03])
+    assert [t for t, _ in read_pvd(tmp_path / "particles.pvd")] == pytest.approx([0.01, 0.02, 0.03])
     # restart from the state at step 20 (another simulation at the same step and time)
     sim2 = tiny_sim()
     sim2.run(10)
     w2 = VTKWriter(tmp_path, 10, append=True)
+    first = read_vtu(w.frame_path(10, "centres")).point_data["center"][:, :2]
+    np.testing.assert_array_equal(w2.reference, first)
     sim2.run(20, callbacks=[w2])
-    entries = read_pvd(tmp_path / "frames.pvd")
-    times = [t for t, _ in entries]
-    assert times == pytest.approx([0.01, 0.02, 0.03])
-    assert all(a < b for a, b in itertools.pairwise(times))
-    assert [p.name for _, p in entries] == [f"frame_{k:08d}.vtu" for k in (10, 20, 30)]
+    for name in SERIES:
+        entries = read_pvd(tmp_path / f"{name}.pvd")
+        times = [t for t, _ in entries]
+        assert times == pytest.approx([0.01, 0.02, 0.03])
+        assert all(a < b for a, b in itertools.pairwise(times))
+        assert [p.name for _, p in entries] == [f"{name}_{k:08d}.vtu" for k in (10, 20, 30)]
     fresh = VTKWriter(tmp_path, 10)
     fresh(sim2)
-    assert len(read_pvd(tmp_path / "frames.pvd")) == 1
+    assert all(len(read_pvd(p)) == 1 for p in fresh.pvd_paths)
 
 
 def test_failed_frame_write_leaves_old_frame_and_pvd(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
     sim = tiny_sim()
     w = VTKWriter(tmp_path, 1)
     w(sim)
-    frame = w.frame_path(sim.timestep)
-    old_frame, old_pvd = frame.read_bytes(), (tmp_path / "frames.pvd").read_bytes()
+    frames = {name: w.frame_path(sim.timestep, name) for name in SERIES}
+    old = {name: f.read_bytes() for name, f in frames.items()}
+    old_pvd = {p.name: p.read_bytes() for p in w.pvd_paths}
+    real = vtu_mod._write_all
 
-    def half_then_die(path, mesh, **kwargs):
-        Path(path).write_bytes(old_frame[: len(old_frame) // 2])
+    def half_then_die(fh, chunks):
+        chunks = list(chunks)
+        real(fh, chunks[: len(chunks) // 2])
         raise KeyboardInterrupt("killed while writing")
 
-    monkeypatch.setattr(vtk_mod.meshio, "write", half_then_die)
+    monkeypatch.setattr(vtu_mod, "_write_all", half_then_die)
     with pytest.raises(KeyboardInterrupt):
         w(sim)
     sim.step()
     with pytest.raises(KeyboardInterrupt):
         w(sim)
-    assert frame.read_bytes() == old_frame
-    assert (tmp_path / "frames.pvd").read_bytes() == old_pvd
-    assert not w.frame_path(sim.timestep).exists()
-    assert sorted(p.name for p in tmp_path.rglob("*")) == sorted(["frames", "frames.pvd", frame.name])
+    assert {name: f.read_bytes() for name, f in frames.items()} == old
+    assert {p.name: p.read_bytes() for p in w.pvd_paths} == old_pvd
+    assert not any(w.frame_path(sim.timestep, name).exists() for name in SERIES)
+    assert sorted(p.name for p in tmp_path.rglob("*")) == sorted(
+        ["frames", *old_pvd, *(f.name for f in frames.values())])
 
 
 KILL_SCRIPT = textwrap.dedent("""
@@ -242,7 +215,7 @@ def test_sigkill_during_a_run_leaves_only_complete_files(tmp_path: Path) -> None
     deadline = time.monotonic() + 60
     try:
         while time.monotonic() < deadline:  # the .pvd lists a frame once the frame is complete
-            listed = read_pvd(out / "frames.pvd") if (out / "frames.pvd").exists() else []
+            listed = read_pvd(out / "walls.pvd") if (out / "walls.pvd").exists() else []
             if len(listed) >= 15 or proc.poll() is not None:
                 break
             time.sleep(0.05)
@@ -250,13 +223,15 @@ def test_sigkill_during_a_run_leaves_only_complete_files(tmp_path: Path) -> None
         os.kill(proc.pid, signal.SIGKILL)
     finally:
         proc.wait()
-    entries = read_pvd(out / "frames.pvd")
+    entries = read_pvd(out / "particles.pvd")
     assert len(entries) >= 15
     for _, f in entries:
-        mesh = meshio.read(f)
-        assert sum(len(b.data) for b in mesh.cells if b.type == "polygon") == 8
+        assert len(np.unique(read_vtu(f).cell_data["particle_id"])) == 8
+    for name in SERIES:
+        for _, f in read_pvd(out / f"{name}.pvd"):
+            assert f.exists()
     for f in (out / "frames").glob("*.vtu"):
-        meshio.read(f)
+        read_vtu(f)
     assert (out / "history.csv").read_bytes().endswith(b"\n")
     hist = read_history(out / "history.csv")
     assert len(hist["step"]) >= 14

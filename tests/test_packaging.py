@@ -36,10 +36,11 @@ def test_the_version_comes_from_the_distribution_metadata() -> None:
 
 def test_the_core_depends_only_on_what_it_imports() -> None:
     plain, extras = _requirements(CORE)
-    assert plain == {"numpy", "attrs", "meshio", "matplotlib", "tqdm", "numba"}
+    assert plain == {"numpy", "attrs", "matplotlib", "tqdm", "numba"}
     assert extras["testing"] == {"pytest", "hypothesis"}
     assert {"mkdocs", "mkdocs-material", "mkdocstrings"} <= extras["docs"]
     assert CORE in extras["dev"]  # dev pulls in testing and docs
+    assert "vtk" in extras["dev"] and "vtk" not in extras["testing"]
 
 
 def test_the_plugins_depend_on_the_core_under_its_own_name() -> None:

@@ -1,173 +1,72 @@
-"""ParaView output: one ``.vtu`` per frame through meshio, and a ``.pvd`` collection of all frames.
+"""ParaView output of a run: four series of ``.vtu`` frames, each listed with its times in a ``.pvd``.
 
-Layout of one frame (an UnstructuredGrid, see ``docs/output.md``):
+``<out_dir>/particles.pvd``, ``centres.pvd``, ``spikes.pvd`` and ``walls.pvd`` list the frames
+``<out_dir>/frames/<series>_<step:08d>.vtu`` of the datasets of :mod:`hedgehog.io.datasets`
+(what each holds, with units: ``docs/output.md``); the file format is :mod:`hedgehog.io.vtu`.
 
-Points (z = 0): the ``S`` spike tips in spike order, then the ``N`` particle
-centres, then the two end points of each of the ``W`` walls.
-
-Cells, in this order:
-
-* one ``polygon`` cell per particle (its tips, counter-clockwise), grouped in
-  one block per vertex count (ascending), particles in id order within a block;
-* one ``line`` block holding first one line per spike (centre -> tip), in spike
-  order, then one line per wall (``p0`` -> ``p1``).
-
-Cell data (every array is defined on every cell; NaN or -1 where it does not apply):
-
-==================  =======  ==========================================================
-name                type     meaning
-==================  =======  ==========================================================
-``cell_kind``       int32    0 particle polygon, 1 spike, 2 wall
-``particle_id``     int64    particle of the polygon or spike; -1 on walls
-``spike_id``        int64    global spike index; -1 on polygons and walls
-``wall_id``         int64    wall index; -1 on polygons and spikes
-``plastic_strain``  float64  spike: eps_p; polygon: mean eps_p of its spikes; wall: NaN
-``area_ratio``      float64  polygon: area / initial area; NaN elsewhere
-``spike_force``     float64  spike: force of the last step (N/m); NaN elsewhere
-``spike_length``    float64  spike: current length l_i (m); NaN elsewhere
-``wall_force_x``    float64  wall: x force the particles exert on it (N/m); NaN elsewhere
-``wall_force_y``    float64  wall: y force (N/m); NaN elsewhere
-==================  =======  ==========================================================
-
-The frame's simulated time is in the ``.pvd`` (meshio's VTU writer stores no
-field data); the step number is in the file name.
-
-Every ``.vtu`` and every version of the ``.pvd`` is written to a temporary file
-and renamed over the target (:mod:`hedgehog.io.atomic`), so a kill never leaves
-a truncated file and the ``.pvd`` lists only complete frames.
+Every ``.vtu`` and every version of a ``.pvd`` is written to a temporary file and renamed
+over the target (:mod:`hedgehog.io.atomic`); the ``.pvd`` files are rewritten after all four
+frames of a step are complete, so a kill never leaves a truncated file and a ``.pvd`` lists
+only complete frames.
 """
 
 from __future__ import annotations
 
 import os
 import re
-import xml.etree.ElementTree as ET
-from collections.abc import Callable
+from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import TYPE_CHECKING
-from xml.sax.saxutils import quoteattr
 
-import meshio
 import numpy as np
 
 from hedgehog.errors import ValidationError
-from hedgehog.io.atomic import atomic_path, atomic_write_text
+from hedgehog.io.atomic import atomic_write_text
+from hedgehog.io.datasets import SERIES, frame_grids
+from hedgehog.io.vtu import COMPRESSORS, VTUError, pvd_text, read_pvd, read_vtu, write_vtu
 
 if TYPE_CHECKING:
     from hedgehog.simulation import Simulation
 
-CELL_POLYGON, CELL_SPIKE, CELL_WALL = 0, 1, 2
-COMPRESSIONS = (None, "zlib", "lzma")
-_FRAME_NAME = re.compile(r"frame_(\d+)\.vtu$")
+#: Compressions of the frames: None (raw appended binary, the default), "zlib", "lzma".
+COMPRESSIONS = (None, *COMPRESSORS)
+_FRAME_NAME = re.compile(r"(?:frame|particles|centres|spikes|walls)_(\d+)\.vtu$")
+#: The single collection and frame names of hedgehog 0.1 (removed when a fresh run starts).
+LEGACY_PVD = "frames.pvd"
+
+__all__ = ["COMPRESSIONS", "SERIES", "VTKWriter", "frame_step", "read_pvd", "write_frame"]
 
 
 def frame_step(name: str) -> int | None:
-    """The step number of a frame file name (``frame_00000100.vtu`` -> 100); None for another name."""
+    """The step number of a frame file name (``particles_00000100.vtu`` -> 100); None for another name."""
     m = _FRAME_NAME.search(name)
     return int(m.group(1)) if m else None
 
 
-def frame_mesh(sim: Simulation) -> meshio.Mesh:
-    """The frame of the current state as a meshio mesh (layout in the module docstring)."""
-    s = sim.state
-    n, n_s, n_w = s.n_particles, s.n_spikes, len(sim.walls)
-    w = sim.walls
-    pts2 = np.concatenate([s.tips, s.center, np.stack([w.p0, w.p1], axis=1).reshape(-1, 2)])
-    points = np.zeros((len(pts2), 3))
-    points[:, :2] = pts2
+def write_frame(directory: str | os.PathLike[str], sim: Simulation, *, step: int | None = None,
+                reference: np.ndarray | None = None, compression: str | None = None,
+                fsync: bool = True) -> dict[str, Path]:
+    """Write every dataset of the current state into ``directory`` as ``<series>_<step:08d>.vtu``.
 
-    counts = np.diff(s.first)
-    eps_p = s.plastic_strain
-    mean_eps = np.bincount(s.owner, weights=eps_p, minlength=n) / np.maximum(counts, 1)
-    ratio = sim.area / sim.initial_area
-
-    cells: list[meshio.CellBlock] = []
-    kind: list[np.ndarray] = []
-    pid: list[np.ndarray] = []
-    sid: list[np.ndarray] = []
-    wid: list[np.ndarray] = []
-    strain: list[np.ndarray] = []
-    area: list[np.ndarray] = []
-    sforce: list[np.ndarray] = []
-    slen: list[np.ndarray] = []
-    wfx: list[np.ndarray] = []
-    wfy: list[np.ndarray] = []
-
-    for k in np.unique(counts):
-        members = np.flatnonzero(counts == k)
-        conn = s.first[members][:, None] + np.arange(k)[None, :]
-        m = len(members)
-        cells.append(meshio.CellBlock("polygon", conn.astype(np.int64)))
-        kind.append(np.full(m, CELL_POLYGON, dtype=np.int32))
-        pid.append(members.astype(np.int64))
-        sid.append(np.full(m, -1, dtype=np.int64))
-        wid.append(np.full(m, -1, dtype=np.int64))
-        strain.append(mean_eps[members])
-        area.append(ratio[members])
-        for lst in (sforce, slen, wfx, wfy):
-            lst.append(np.full(m, np.nan))
-
-    spike_lines = np.stack([n_s + s.owner, np.arange(n_s)], axis=1)
-    wall_lines = n_s + n + np.arange(2 * n_w).reshape(n_w, 2)
-    cells.append(meshio.CellBlock("line", np.concatenate([spike_lines, wall_lines]).astype(np.int64)))
-    nan_w = np.full(n_w, np.nan)
-    kind.append(np.concatenate([np.full(n_s, CELL_SPIKE), np.full(n_w, CELL_WALL)]).astype(np.int32))
-    pid.append(np.concatenate([s.owner, np.full(n_w, -1)]).astype(np.int64))
-    sid.append(np.concatenate([np.arange(n_s), np.full(n_w, -1)]).astype(np.int64))
-    wid.append(np.concatenate([np.full(n_s, -1), np.arange(n_w)]).astype(np.int64))
-    strain.append(np.concatenate([eps_p, nan_w]))
-    area.append(np.full(n_s + n_w, np.nan))
-    sforce.append(np.concatenate([s.force, nan_w]))
-    slen.append(np.concatenate([s.length, nan_w]))
-    nan_s = np.full(n_s, np.nan)
-    wfx.append(np.concatenate([nan_s, w.force[:, 0]]))
-    wfy.append(np.concatenate([nan_s, w.force[:, 1]]))
-
-    cell_data = {"cell_kind": kind, "particle_id": pid, "spike_id": sid, "wall_id": wid,
-                 "plastic_strain": strain, "area_ratio": area, "spike_force": sforce,
-                 "spike_length": slen, "wall_force_x": wfx, "wall_force_y": wfy}
-    return meshio.Mesh(points, cells, cell_data=cell_data)
-
-
-def write_frame(path: str | os.PathLike[str], sim: Simulation, *, compression: str | None = None,
-                fsync: bool = True) -> Path:
-    """Write the current state to the ``.vtu`` file ``path`` atomically; returns the path."""
-    mesh = frame_mesh(sim)
-    with atomic_path(path, fsync=fsync) as tmp:
-        meshio.write(tmp, mesh, file_format="vtu", binary=True, compression=compression)
-    return Path(path)
-
-
-def pvd_text(entries: list[tuple[float, str]]) -> str:
-    """A ParaView collection listing ``(time in s, file relative to the .pvd)`` entries."""
-    lines = ['<?xml version="1.0"?>',
-             '<VTKFile type="Collection" version="0.1" byte_order="LittleEndian">',
-             "  <Collection>"]
-    for t, f in entries:
-        lines.append(f'    <DataSet timestep="{t!r}" group="" part="0" file={quoteattr(f)}/>')
-    lines += ["  </Collection>", "</VTKFile>", ""]
-    return "\n".join(lines)
-
-
-def read_pvd(path: str | os.PathLike[str]) -> list[tuple[float, Path]]:
-    """The ``(time in s, absolute file path)`` entries of a ``.pvd`` collection, in file order."""
-    p = Path(path)
-    root = ET.parse(p).getroot()
-    return [(float(d.get("timestep", "nan")), p.parent / str(d.get("file")))
-            for d in root.iter("DataSet")]
+    ``reference``: the centres (N, 2) (m) the displacements are measured from (default: the
+    current ones). Returns the paths by series name.
+    """
+    k = sim.timestep if step is None else int(step)
+    out = Path(directory)
+    return {name: write_vtu(out / f"{name}_{k:08d}.vtu", grid, compression=compression, fsync=fsync)
+            for name, grid in frame_grids(sim, reference).items()}
 
 
 class VTKWriter:
-    """Callback writing a ParaView frame every ``period`` steps into ``out_dir``.
+    """Callback writing the four ParaView datasets of the state every ``period`` steps into ``out_dir``.
 
-    Frames go to ``<out_dir>/frames/frame_<step:08d>.vtu``; ``<out_dir>/frames.pvd``
-    lists every frame with its simulated time (s) and is rewritten atomically
-    after each frame. With ``append=True`` (a restart) the frames already listed
-    in an existing ``frames.pvd`` are kept, except those at or after the time of
-    the next frame written; otherwise the collection starts empty.
-    ``compression`` is ``None`` (default: raw binary, about 0.1 s per frame of 10^4 particles of
-    16 spikes, 31 MB), ``"zlib"`` (4x smaller files, 5x slower: meshio compresses at zlib's
-    default level) or ``"lzma"``. See ``docs/performance.md``.
+    The displacements are measured from the centres of the first frame of the series: the
+    first this writer writes or, with ``append=True`` (a restart), the first one listed in
+    an existing ``centres.pvd``. With ``append=True`` the frames already listed are kept,
+    except those at or after the time of the next frame written; otherwise the collections
+    start empty. ``compression``: None (raw appended binary: the fastest to write),
+    ``"zlib"`` (about 4x smaller, 2x slower to write) or ``"lzma"`` (smallest, slowest); the
+    cost is measured in ``docs/output.md``.
     """
 
     def __init__(self, out_dir: str | os.PathLike[str], period: int, *,
@@ -180,55 +79,125 @@ class VTKWriter:
         self.period = int(period)
         self.out_dir = Path(out_dir)
         self.frames_dir = self.out_dir / "frames"
-        self.pvd_path = self.out_dir / "frames.pvd"
         self.compression = compression
         self.fsync = fsync
         self.frames_dir.mkdir(parents=True, exist_ok=True)
         self._remove_stale_temporaries()
-        self.entries: list[tuple[float, str]] = []
-        if append and self.pvd_path.exists():
-            for t, f in read_pvd(self.pvd_path):
-                if f.exists():
-                    self.entries.append((t, f.relative_to(self.out_dir).as_posix()))
+        self.entries: dict[str, list[tuple[float, str]]] = {name: [] for name in SERIES}
+        #: centres (N, 2) (m) of the series' first frame, the origin of the displacements
+        self.reference: np.ndarray | None = None
+        #: step whose frames :meth:`keep_only` took off the lists but left on disk (see there)
+        self.spare: int | None = None
+        if append:
+            for name in SERIES:
+                if self.pvd_path(name).exists():
+                    self.entries[name] = [(t, f.relative_to(self.out_dir).as_posix())
+                                          for t, f in read_pvd(self.pvd_path(name)) if f.exists()]
+            self.reference = self._read_reference()
+
+    def pvd_path(self, name: str = "particles") -> Path:
+        """The collection of series ``name``."""
+        return self.out_dir / f"{name}.pvd"
+
+    @property
+    def pvd_paths(self) -> list[Path]:
+        return [self.pvd_path(name) for name in SERIES]
+
+    def frame_path(self, timestep: int, name: str = "particles") -> Path:
+        return self.frames_dir / f"{name}_{int(timestep):08d}.vtu"
+
+    def _read_reference(self) -> np.ndarray | None:
+        """The centres of the first listed ``centres`` frame, or None."""
+        listed = self.entries["centres"]
+        if not listed:
+            return None
+        try:
+            grid = read_vtu(self.out_dir / listed[0][1], arrays=["center"], geometry=False)
+        except (OSError, VTUError, KeyError, ValueError):
+            return None
+        return np.array(grid.point_data["center"])[:, :2]
 
     def _remove_stale_temporaries(self) -> None:
-        """Delete temporary files a killed writer left (``.frame_*.vtu.*.tmp``, ``.frames.pvd.*.tmp``)."""
-        stale = [*self.frames_dir.glob(".frame_*.vtu.*.tmp"), *self.out_dir.glob(".frames.pvd.*.tmp")]
-        for f in stale:
-            f.unlink(missing_ok=True)
-
-    def frame_path(self, timestep: int) -> Path:
-        return self.frames_dir / f"frame_{int(timestep):08d}.vtu"
+        """Delete the temporaries a killed writer left: ``.<series>_*.vtu.*.tmp``, ``.<series>.pvd.*.tmp``."""
+        for name in (*SERIES, "frame"):
+            stale = [*self.frames_dir.glob(f".{name}_*.vtu.*.tmp"), *self.out_dir.glob(f".{name}*.pvd.*.tmp")]
+            for f in stale:
+                f.unlink(missing_ok=True)
 
     def __call__(self, sim: Simulation) -> None:
         self.write(sim)
 
-    def write(self, sim: Simulation) -> Path:
-        """Write the current state as a frame and update ``frames.pvd``; returns the frame's path."""
-        path = write_frame(self.frame_path(sim.timestep), sim, compression=self.compression,
-                           fsync=self.fsync)
-        rel = path.relative_to(self.out_dir).as_posix()
+    def write(self, sim: Simulation) -> dict[str, Path]:
+        """Write the current state's datasets and update the ``.pvd`` files; returns the frames by series."""
+        if self.reference is None or len(self.reference) != sim.n_particles:
+            self.reference = sim.state.center.copy()
+        spare = self._take_spare(sim)
+        paths = spare or write_frame(self.frames_dir, sim, reference=self.reference,
+                                     compression=self.compression, fsync=self.fsync)
         t = float(sim.time)
-        self.entries = [(te, f) for te, f in self.entries if te < t and f != rel]
-        self.entries.append((t, rel))
-        atomic_write_text(self.pvd_path, pvd_text(self.entries), fsync=self.fsync)
-        return path
+        for name, path in paths.items():
+            rel = path.relative_to(self.out_dir).as_posix()
+            self.entries[name] = [(te, f) for te, f in self.entries[name] if te < t and f != rel]
+            self.entries[name].append((t, rel))
+        self._write_pvds()
+        return paths
 
-    def keep_only(self, keep: Callable[[int], bool]) -> None:
-        """Drop the frames whose step ``keep`` rejects: from ``frames.pvd`` and from ``frames/``.
+    def _spare_paths(self) -> dict[str, Path]:
+        return {} if self.spare is None else {name: self.frame_path(self.spare, name) for name in SERIES}
 
-        ``frames.pvd`` is rewritten first (atomically), so it never lists a deleted frame;
-        ``keep_only(lambda step: False)`` empties the folder of an earlier run's frames.
+    def _take_spare(self, sim: Simulation) -> dict[str, Path] | None:
+        """The spare frames if they are this state's (same step, no evaluation at hand); else delete them."""
+        spare = self._spare_paths()
+        self.spare = None
+        if spare and sim.last is None and all(p.exists() for p in spare.values()) and \
+                frame_step(spare["particles"].name) == sim.timestep:
+            return spare
+        self._delete(spare.values())
+        return None
+
+    def _delete(self, paths: Iterable[Path]) -> None:
+        listed = {f for e in self.entries.values() for _, f in e}
+        for p in paths:
+            if p.relative_to(self.out_dir).as_posix() not in listed:
+                p.unlink(missing_ok=True)
+
+    def _write_pvds(self) -> None:
+        for name in SERIES:
+            atomic_write_text(self.pvd_path(name), pvd_text(self.entries[name]), fsync=self.fsync)
+
+    def keep_only(self, keep: Callable[[int], bool], *, spare: int | None = None) -> None:
+        """Drop the frames whose step ``keep`` rejects: from the ``.pvd`` files and from ``frames/``.
+
+        The ``.pvd`` files are rewritten first (atomically), so none lists a deleted frame;
+        frames of hedgehog 0.1's single series (``frame_<step>.vtu``) are dropped the same way.
+        The frames of step ``spare`` (a restart's step) leave the lists but stay on disk until
+        the next write: they were written while the step's evaluation (``sim.last``: force
+        directions, velocities) was known, so a next write of that very step without one (a
+        finished run resumed, which writes its last state again) lists them again instead of
+        writing a poorer copy; any other write, and :meth:`close`, deletes them.
         """
-        self.entries = [(t, f) for t, f in self.entries
-                        if (step := frame_step(f)) is None or keep(step)]
-        atomic_write_text(self.pvd_path, pvd_text(self.entries), fsync=self.fsync)
-        listed = {f for _, f in self.entries}
-        for f in self.frames_dir.glob("frame_*.vtu"):
+        if spare is not None and not keep(spare) and all(
+                self.frame_path(spare, name).exists() for name in SERIES):
+            self.spare = spare
+        for name in SERIES:
+            self.entries[name] = [(t, f) for t, f in self.entries[name]
+                                  if (step := frame_step(f)) is None or keep(step)]
+        self._write_pvds()
+        if not any(self.entries.values()):
+            self.reference = None
+        listed = {f for e in self.entries.values() for _, f in e}
+        for f in self.frames_dir.glob("*.vtu"):
             step = frame_step(f.name)
-            if step is not None and not keep(step) and f.relative_to(self.out_dir).as_posix() not in listed:
+            if step is not None and not keep(step) and step != self.spare and \
+                    f.relative_to(self.out_dir).as_posix() not in listed:
                 f.unlink(missing_ok=True)
 
-    def close(self) -> None:
-        """Nothing is held open: every frame and the ``.pvd`` are complete after each write."""
+    def clear(self) -> None:
+        """Delete every frame of an earlier run in the folder (a fresh run's start), hedgehog 0.1's too."""
+        self.keep_only(lambda step: False)
+        (self.out_dir / LEGACY_PVD).unlink(missing_ok=True)
 
+    def close(self) -> None:
+        """Delete spare frames no write took (every frame and ``.pvd`` is complete after each write)."""
+        self._delete(self._spare_paths().values())
+        self.spare = None

@@ -92,7 +92,7 @@ class RunResult:
     sim: Simulation
     stages: list[StageRecord]
     diagnostics: Summary
-    outputs: list[Path]                #: the files the writers point to (frames.pvd, figures, ...)
+    outputs: list[Path]                #: the files the writers point to (particles.pvd, figures, ...)
     wall_clock: float                  #: s
     error: str | None = None
 
@@ -113,6 +113,10 @@ class RunResult:
                          f"punch force {_f(r.end_punch_force)} N/m ({r.wall_clock:.1f} s)")
         lines.append(f"  final: relative density {measures.relative_density(sim):.4g}, area ratio "
                      f"{measures.area_ratio(sim):.4g}, punch force {measures.punch_force(sim):.4g} N/m")
+        if (self.out_dir / "history.csv").exists():
+            from hedgehog.heckel import describe, heckel_of_run
+
+            lines.append(f"  {describe(heckel_of_run(self.out_dir))}")
         lines.append(self.diagnostics.format())
         lines.append(f"output: {self.out_dir}")
         for f in self.outputs:

@@ -1,8 +1,8 @@
-"""The ``vtk`` writer: ParaView frames ``frames/frame_<step>.vtu`` and their collection ``frames.pvd``.
+"""The ``vtk`` writer: ParaView frames of particles, centres, spikes and walls, one ``.pvd`` series each.
 
-The file format is :mod:`hedgehog.io.vtk` (layout in ``docs/output.md``); this class is
-its life in a run: a fresh run deletes an earlier run's frames, a resumed one keeps the
-frames up to the checkpoint's step.
+The files are :mod:`hedgehog.io.vtk` (contents and units in ``docs/output.md``); this class
+is their life in a run: a fresh run deletes an earlier run's frames, a resumed one keeps the
+frames up to the checkpoint's step (and measures displacements from the run's first frame).
 """
 
 from __future__ import annotations
@@ -19,7 +19,7 @@ if TYPE_CHECKING:
     from hedgehog.io.vtk import VTKWriter
     from hedgehog.simulation import Simulation
 
-#: ``compression``: raw binary frames (fast) or meshio's zlib / lzma (smaller).
+#: ``compression``: raw appended binary frames (fastest) or zlib / lzma compressed ones (smaller).
 COMPRESSIONS = ("none", "zlib", "lzma")
 
 
@@ -31,12 +31,13 @@ def _compression(value: str) -> str:
 
 @attrs.define
 class VTKFrames(Writer):
-    """A ParaView frame of the state every ``period`` steps, listed with its time in ``frames.pvd``.
+    """ParaView frames of the state every ``period`` steps: ``particles.pvd``, ``centres.pvd``,
+    ``spikes.pvd`` and ``walls.pvd``, each listing its frames with their times.
 
     Attributes:
         period: steps between two frames (shorthand key ``output.frame_period``).
-        compression: ``"none"`` (raw binary, about 5x faster to write), ``"zlib"`` (about 4x
-            smaller) or ``"lzma"`` (shorthand key ``output.vtk_compression``).
+        compression: ``"none"`` (raw appended binary, the fastest to write), ``"zlib"`` (about
+            4x smaller, 2x slower) or ``"lzma"`` (shorthand key ``output.vtk_compression``).
     """
 
     period: int = attrs.field(default=100, converter=check_period, metadata={"unit": "steps"})
@@ -49,7 +50,7 @@ class VTKFrames(Writer):
         self._file = None
 
     def _writer(self, *, append: bool) -> VTKWriter:
-        from hedgehog.io.vtk import VTKWriter  # meshio: imported when frames are written, not to parse
+        from hedgehog.io.vtk import VTKWriter  # imported when frames are written, not to parse a config
 
         if self._out is None:
             raise not_open("output.vtk")
@@ -59,13 +60,19 @@ class VTKFrames(Writer):
     def resume(self, step: int) -> None:
         """Keep the frames before ``step``, and the one at ``step`` if it is in the period."""
         self._file = self._writer(append=True)
-        self._file.keep_only(lambda s: s < step or (s == step and s % self.period == 0))
+        self._file.keep_only(lambda s: s < step or (s == step and s % self.period == 0), spare=step)
 
     def write(self, sim: Simulation) -> None:
         if self._file is None:
             self._file = self._writer(append=False)
-            self._file.keep_only(lambda s: False)
+            self._file.clear()
         self._file.write(sim)
 
     def outputs(self) -> list[Path]:
-        return [self._file.pvd_path] if self._file is not None and self._file.pvd_path.exists() else []
+        if self._file is None:
+            return []
+        return [p for p in self._file.pvd_paths if p.exists()]
+
+    def close(self) -> None:
+        if self._file is not None:
+            self._file.close()
