@@ -1,7 +1,7 @@
 """The ``hedgehog`` command: run, check and plot die compactions from a TOML config.
 
 ``hedgehog run CONFIG [--out DIR] [--steps N]``, ``hedgehog resume DIR [--steps N] [--previous]``,
-``hedgehog check CONFIG``, ``hedgehog plot DIR``,
+``hedgehog check CONFIG``, ``hedgehog plot DIR``, ``hedgehog paraview DIR [--screenshot PNG]``,
 ``hedgehog plugins``, ``hedgehog --version``. Errors hedgehog raises on purpose
 (:class:`~hedgehog.errors.HedgehogError`) print one line to stderr and exit with status 2.
 """
@@ -94,6 +94,13 @@ def _cmd_plot(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_paraview(args: argparse.Namespace) -> int:
+    from hedgehog.paraview import launch
+
+    return launch(args.dir, dry_run=args.dry_run, screenshot=args.screenshot, times=args.time,
+                    size=args.size, pvpython=args.pvpython, paraview=args.paraview)
+
+
 def _cmd_plugins(args: argparse.Namespace) -> int:
     from hedgehog.plugin_info import format_plugin_table
 
@@ -144,6 +151,22 @@ def build_parser() -> argparse.ArgumentParser:
                                    "DIR/figures.")
     p.add_argument("dir", metavar="DIR", help="output folder of `hedgehog run`")
     p.set_defaults(func=_cmd_plot)
+
+    p = sub.add_parser("paraview", help="open a run folder in ParaView with good defaults",
+                       description="Open the particles, centres, spikes and walls of a run in ParaView: "
+                                   "particles coloured by mean plastic strain, walls grey, time, stage "
+                                   "and density shown, at the densest frame. With --screenshot, pvpython "
+                                   "saves PNGs instead (docs/output.md).")
+    p.add_argument("dir", metavar="DIR", help="output folder of `hedgehog run`")
+    p.add_argument("--screenshot", metavar="PNG", default=None,
+                   help="save the view to PNG with pvpython and exit (several files with --time)")
+    p.add_argument("--time", metavar="T", type=float, nargs="+", default=None,
+                   help="simulated times (s) of the screenshots (default: the densest frame)")
+    p.add_argument("--size", metavar=("W", "H"), type=int, nargs=2, default=None, help="screenshot pixels")
+    p.add_argument("--pvpython", metavar="EXE", default=None, help="pvpython to use (default: on PATH)")
+    p.add_argument("--paraview", metavar="EXE", default=None, help="paraview to use (default: on PATH)")
+    p.add_argument("--dry-run", action="store_true", help="print the command instead of running it")
+    p.set_defaults(func=_cmd_paraview)
 
     p = sub.add_parser("plugins", help="list the installed spike laws, integrators, broad phases, "
                                        "constraints, writers",

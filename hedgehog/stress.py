@@ -25,12 +25,15 @@ the walls impose. The centres ``c_p`` are the caller's (the writer uses the comm
 shown in its frame): the identity holds for any ``c_p``, and moving ``c_p`` by ``dc``
 changes ``A_p sigma_p`` by ``-dc (x) F_p``, zero at equilibrium too.
 
-Scalars of a stress (docs/output.md): the pressure ``p = -(sigma_xx + sigma_yy) / 2``
-(compression positive), and the von Mises stress of the symmetric part with
-``sigma_zz = 0`` (plane stress), ``sqrt(sxx^2 - sxx syy + syy^2 + 3 sxy^2)``, which equals
-the axial stress under a uniaxial load, so it compares with a spike's yield stress
-``sigma_y`` (docs/model.md §3). The skew part of ``A_p sigma_p`` is the moment of the
-contact forces about ``c_p`` (``[0, 1] - [1, 0]``).
+Scalars of a stress (docs/output.md), both invariants of the plane: the pressure
+``p = -(sigma_xx + sigma_yy) / 2`` (compression positive) and the von Mises stress
+``sqrt(3 J2)`` of the in-plane deviator ``s = sym(sigma) - (tr sigma / 2) I``,
+``J2 = s:s / 2``, i.e. ``sqrt(3) tau_max`` with ``tau_max = sqrt(((sxx - syy) / 2)^2 + sxy^2)``
+the largest in-plane shear stress: zero under an in-plane hydrostatic load whatever its
+magnitude, ``sqrt(3)/2 s`` under a uniaxial one ``s``. (The model has no ``sigma_zz``: the
+plane-stress formula with ``sigma_zz = 0`` would count an in-plane pressure as shear.) The
+skew part of ``A_p sigma_p`` is the moment of the contact forces about ``c_p``
+(``[0, 1] - [1, 0]``).
 """
 
 from __future__ import annotations
@@ -136,14 +139,14 @@ def pressure(sigma: np.ndarray) -> np.ndarray:
 
 
 def von_mises(sigma: np.ndarray) -> np.ndarray:
-    """(...) plane-stress von Mises stress (Pa) of the symmetric part of (..., 2, 2) stresses.
+    """(...) von Mises stress ``sqrt(3 J2)`` (Pa) of the in-plane deviator of (..., 2, 2) stresses.
 
-    ``sqrt(sxx^2 - sxx syy + syy^2 + 3 sxy^2)`` with ``sxy = (sigma_xy + sigma_yx) / 2``:
-    the axial stress of a uniaxial load.
+    ``sqrt(3) sqrt(((sxx - syy) / 2)^2 + sxy^2)`` with ``sxy = (sigma_xy + sigma_yx) / 2``:
+    ``sqrt(3)`` times the largest in-plane shear stress (module docstring).
     """
-    sxx, syy = sigma[..., 0, 0], sigma[..., 1, 1]
+    half_diff = 0.5 * (sigma[..., 0, 0] - sigma[..., 1, 1])
     sxy = 0.5 * (sigma[..., 0, 1] + sigma[..., 1, 0])
-    return np.sqrt(np.maximum(sxx * sxx - sxx * syy + syy * syy + 3.0 * sxy * sxy, 0.0))
+    return np.sqrt(3.0) * np.hypot(half_diff, sxy)
 
 
 def coordination(c: Contacts, n: int, n_walls: int) -> np.ndarray:

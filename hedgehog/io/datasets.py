@@ -218,7 +218,7 @@ PARTICLE_ARRAYS: tuple[Array, ...] = (
           lambda d: _tensor9(d.stress), TENSOR_COMPONENTS),
     Array("pressure", "Pa", "-(sigma_xx + sigma_yy)/2, compression positive",
           lambda d: stress.pressure(d.stress)),
-    Array("von_mises", "Pa", "plane-stress von Mises stress of sym(sigma_p)",
+    Array("von_mises", "Pa", "von Mises stress sqrt(3 J2) of the in-plane deviator of sigma_p",
           lambda d: stress.von_mises(d.stress)),
     Array("contacts", "-", "loaded spike contacts acting on p (its spikes and its partners')",
           lambda d: stress.contact_count(d.contacts, d.n)),
