@@ -25,7 +25,7 @@ import attrs
 import numpy as np
 from matplotlib.collections import LineCollection, PolyCollection
 from matplotlib.figure import Figure
-from matplotlib.patches import Patch
+from matplotlib.patches import Patch, Rectangle
 
 from hedgehog.heckel import HECKEL_MIN_FRACTION, HeckelFit, heckel_fit, heckel_y, loading_branch
 from hedgehog.io.atomic import atomic_path
@@ -149,7 +149,7 @@ def draw_snapshot(snap: Snapshot, ax: Axes, *, vmin: float = 0.0, vmax: float | 
     if spikes is None:
         spikes = snap.spikes is not None and len(snap.spikes) <= MAX_SPIKES_DRAWN
     if spikes and snap.spikes is not None:
-        ax.add_collection(LineCollection(snap.spikes, colors="0.15", linewidths=0.35, alpha=0.8))
+        ax.add_collection(LineCollection(snap.spikes, colors="0.1", linewidths=0.3, alpha=0.6))
     if len(snap.walls):
         ax.add_collection(LineCollection(snap.walls, colors="0.45", linewidths=2.0))
     if limits is None:
@@ -235,9 +235,14 @@ def pick_frames(densities: np.ndarray, n: int) -> list[int]:
 
 
 def _zoom_window(snap: Snapshot) -> tuple[float, float, float, float]:
-    """A square of about 10 particle radii around the particle with the largest mean plastic strain."""
-    c = snap.centers[int(np.argmax(snap.value))] if len(snap.value) else np.zeros(2)
+    """A square of 10 particle radii, filled with particles, around the most strained particle it can hold."""
     h = 5.0 * snap.radius
+    if not len(snap.value):
+        return (-h, h, -h, h)
+    lo, hi = snap.centers.min(axis=0) + h, snap.centers.max(axis=0) - h
+    inside = np.all((snap.centers >= lo) & (snap.centers <= hi), axis=1)
+    value = np.where(inside, snap.value, -np.inf) if inside.any() else snap.value
+    c = snap.centers[int(np.argmax(value))]
     return (c[0] - h, c[0] + h, c[1] - h, c[1] + h)
 
 
@@ -245,7 +250,7 @@ def snapshots_figure(frames: list[FrameFiles], n: int = 6) -> Figure:
     """Up to ``n`` frames on one plastic-strain scale fitted to the particles (the paper's Figs. 3-4).
 
     The densest frame is always drawn; with :data:`ZOOM_MIN` particles or more a zoom of it,
-    with outlines and spikes, is added at the right and framed in its panel.
+    with outlines and spikes, is added at the right, its square framed in the densest panel.
     """
     dens = _densities(frames)
     pick = pick_frames(dens, n)
@@ -277,9 +282,10 @@ def snapshots_figure(frames: list[FrameFiles], n: int = 6) -> Figure:
             window = _zoom_window(snap)
             zax = fig.add_subplot(grid[:, cols])
             draw_snapshot(snap, zax, vmax=vmax, outlines=True, spikes=True, limits=window)
-            zax.set_title(f"zoom of t = {snap.time:.4g} s (densest)", fontsize=9)
+            zax.set_title(f"zoom of t = {snap.time:.4g} s (densest): the framed square", fontsize=9)
             zax.tick_params(labelsize=7)
-            ax.indicate_inset_zoom(zax, edgecolor="black", linewidth=1.0, alpha=0.9)
+            ax.add_patch(Rectangle((window[0], window[2]), window[1] - window[0], window[3] - window[2],
+                                   fill=False, edgecolor="black", linewidth=1.2, zorder=5))
     if pc is not None:
         fig.colorbar(pc, ax=fig.axes, label="mean plastic strain of a particle's spikes", shrink=0.8)
     fig.suptitle("Particles coloured by plastic strain (x, y in m)", fontsize=10)

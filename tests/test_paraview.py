@@ -57,7 +57,9 @@ def test_screenshots_run_pvpython_under_xvfb_without_a_display(compaction_run: P
     assert cmd == tail
     xvfb = fake_exe(tmp_path, "xvfb-run")
     cmd, _ = paraview.command(compaction_run, screenshot="a.png", times=[1.0, 2.5], size=(800, 600))
-    assert cmd == [str(xvfb), "-a", *tail]
+    assert cmd == [str(xvfb), "-a", "-s", "-screen 0 1920x1200x24", *tail]
+    big = paraview.command(compaction_run, screenshot="a.png", size=(2400, 1000))[0]
+    assert big[:4] == [str(xvfb), "-a", "-s", "-screen 0 2400x1200x24"]
     monkeypatch.setenv("DISPLAY", ":0")
     assert paraview.command(compaction_run, screenshot="a.png", times=[1.0, 2.5], size=(800, 600))[0] == tail
 

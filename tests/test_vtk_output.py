@@ -232,7 +232,9 @@ def test_blocks_larger_than_one_compressed_block_and_empty_arrays(tmp_path: Path
 def test_every_array_is_documented_with_its_unit() -> None:
     """docs/output.md has a table row for every array and field array, with the unit of the table."""
     text = DOCS.read_text()
-    rows = dict(re.findall(r"^\| `([A-Za-z_]+)` \| ([^|]+?) \|", text, flags=re.M))
+    section = text[text.index("## VTK frames"):]
+    section = section[:section.index("\n## ", 1)]
+    rows = dict(re.findall(r"^\| `([A-Za-z_]+)` \| ([^|]+?) \|", section, flags=re.M))
     for name in SERIES:
         for array, unit in units(name).items():
             assert array in rows, f"docs/output.md has no row for {array}"

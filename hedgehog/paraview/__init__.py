@@ -40,7 +40,8 @@ def command(run_dir: str | os.PathLike[str], *, screenshot: str | None = None,
             pvpython: str | None = None, paraview: str | None = None) -> tuple[list[str], dict[str, str]]:
     """The command (and its environment) that opens ``run_dir``: the GUI, or pvpython for ``screenshot``.
 
-    pvpython runs under ``xvfb-run`` when there is no display and ``xvfb-run`` exists.
+    pvpython runs under ``xvfb-run`` when there is no display and ``xvfb-run`` exists, on a 24-bit
+    screen at least as large as the screenshot (ParaView's renderer needs both).
     """
     run = Path(run_dir).resolve()
     if not (run / "particles.pvd").is_file():
@@ -54,7 +55,9 @@ def command(run_dir: str | os.PathLike[str], *, screenshot: str | None = None,
     if size:
         cmd += ["--size", str(int(size[0])), str(int(size[1]))]
     if not env.get("DISPLAY") and not env.get("WAYLAND_DISPLAY") and shutil.which("xvfb-run"):
-        cmd = [str(shutil.which("xvfb-run")), "-a", *cmd]
+        w, h = size or (1400, 1000)
+        screen = f"-screen 0 {max(int(w), 1920)}x{max(int(h), 1200)}x24"
+        cmd = [str(shutil.which("xvfb-run")), "-a", "-s", screen, *cmd]
     return cmd, env
 
 

@@ -125,9 +125,10 @@ def open_run(run_dir: str | os.PathLike[str], *, screenshot: str | None = None,
     scene = pv.GetAnimationScene()
     scene.UpdateAnimationUsingDataTimeSteps()
     dense = densest_time(sources["particles"])
+    pv.Render(view)
     frame_camera(view, sources)
     scene.AnimationTime = dense
-    view.ViewTime = dense
+    pv.GetTimeKeeper().Time = dense
     pv.Render(view)
     if not screenshot:
         return []
@@ -137,7 +138,6 @@ def open_run(run_dir: str | os.PathLike[str], *, screenshot: str | None = None,
     out = Path(screenshot)
     for k, t in enumerate(chosen):
         scene.AnimationTime = t
-        view.ViewTime = t
         path = out if len(chosen) == 1 else out.with_name(f"{out.stem}_{k}{out.suffix}")
         pv.SaveScreenshot(str(path), view, ImageResolution=list(size))
         made.append(path)
