@@ -116,6 +116,10 @@ CHECK = textwrap.dedent("""
             pid = vtk_to_numpy(cells.GetCellData().GetArray("particle_id"))
             out[name]["areas"] = np.bincount(pid, weights=area).tolist()
             out[name]["integrated"] = sm.Fetch(integ).GetCellData().GetArray("Area").GetValue(0)
+    over_time = sm.Fetch(pv.PlotDataOverTime(Input=pv.PVDReader(FileName=f"{run}/centres.pvd")))
+    stats = over_time.GetBlock(0)
+    out["over_time"] = {"rows": stats.GetNumberOfRows(),
+                        "columns": [stats.GetColumnName(k) for k in range(stats.GetNumberOfColumns())]}
     print("RESULT" + json.dumps(out))
 """)
 
@@ -149,9 +153,9 @@ def pvpython(args: list[str], tmp_path: Path, display: str) -> subprocess.Comple
 
 
 @needs_paraview
-def test_paraview_loads_every_series_with_its_arrays_and_measures_areas_exactly(compaction_run: Path,
-                                                                                  tmp_path: Path,
-                                                                                  display: str) -> None:
+def test_paraview_loads_every_series_with_its_arrays_measures_areas_and_plots_over_time(compaction_run: Path,
+                                                                                        tmp_path: Path,
+                                                                                        display: str) -> None:
     (tmp_path / "check.py").write_text(CHECK)
     expected = {name: (where, [a.name for a in arrays]) for name, (arrays, where, _) in TABLES.items()}
     args = [str(tmp_path / "check.py"), str(compaction_run), json.dumps(expected)]
@@ -168,6 +172,10 @@ def test_paraview_loads_every_series_with_its_arrays_and_measures_areas_exactly(
     exact = np.zeros(int(g.cell_data["particle_id"].max()) + 1)
     exact[g.cell_data["particle_id"]] = g.cell_data["area"]
     np.testing.assert_allclose(got["particles"]["areas"], exact, rtol=1e-12)
+    # Plot Data Over Time on the centres shows every per-particle array, one row per frame
+    assert got["over_time"]["rows"] == len(read_pvd(compaction_run / "centres.pvd"))
+    columns = set(got["over_time"]["columns"])
+    assert {"avg(pressure)", "max(plastic_strain_mean)", "avg(coordination)"} <= columns
     assert got["particles"]["integrated"] == pytest.approx(exact.sum(), rel=1e-12)
 
 
@@ -177,8 +185,11 @@ def test_hedgehog_paraview_saves_screenshots_of_a_run(compaction_run: Path, tmp_
     monkeypatch.setenv("DISPLAY", display)
     times = [t for t, _ in read_pvd(compaction_run / "particles.pvd")]
     shot = tmp_path / "run.png"
-    assert main(["paraview", str(compaction_run), "--screenshot", str(shot), "--time", str(times[0]),
-                 str(times[-3]), "--size", "600", "450"]) == 0
+    cmd, env = paraview.command(compaction_run, screenshot=str(shot), times=[times[0], times[-3]],
+                                size=(600, 450))
+    proc = subprocess.run(cmd, env=env, capture_output=True, text=True, timeout=300, check=False)
+    assert proc.returncode == 0, proc.stderr[-3000:]
+    assert proc.stdout.split() == [str(tmp_path / "run_0.png"), str(tmp_path / "run_1.png")]
     for k in (0, 1):
         img = imread(tmp_path / f"run_{k}.png")[..., :3]
         assert img.shape[:2] == (450, 600)

@@ -338,3 +338,23 @@ def test_velocity_before_the_first_step_and_without_a_known_step() -> None:
     sim.run(2)
     sim.last = None  # as after a restore: the step's start is not known
     assert np.isnan(FrameData(sim).velocity).all()
+
+
+def test_a_truncated_frame_is_a_clear_error(tmp_path: Path) -> None:
+    from hedgehog.io.vtu import VTUError
+
+    parts = random_particles(1, 3, spacing=1.6)
+    sim = build(parts, box_around(parts))
+    for comp in (None, "zlib"):
+        path = write_frame_of(sim, tmp_path / str(comp), comp)
+        data = path.read_bytes()
+        for cut in (len(data) // 3, len(data) - 40):
+            path.write_bytes(data[:cut])
+            with pytest.raises(VTUError, match=r"particles_00000000\.vtu"):
+                read_vtu(path)
+
+
+def write_frame_of(sim: hh.Simulation, folder: Path, compression: str | None) -> Path:
+    w = VTKWriter(folder, 1, compression=compression, fsync=False)
+    w(sim)
+    return w.frame_path(sim.timestep, "particles")

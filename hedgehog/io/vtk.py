@@ -65,7 +65,7 @@ class VTKWriter:
     an existing ``centres.pvd``. With ``append=True`` the frames already listed are kept,
     except those at or after the time of the next frame written; otherwise the collections
     start empty. ``compression``: None (raw appended binary: the fastest to write),
-    ``"zlib"`` (about 4x smaller, 2x slower to write) or ``"lzma"`` (smallest, slowest); the
+    ``"zlib"`` (about 7x smaller, 2x slower to write) or ``"lzma"`` (smallest, slowest); the
     cost is measured in ``docs/output.md``.
     """
 

@@ -224,6 +224,8 @@ def _decode(raw: bytes, start: int, compressor: str | None) -> tuple[bytes, int]
     if compressor is None:
         (n,) = np.frombuffer(raw, dtype=_HEADER, count=1, offset=start)
         begin = start + _HEADER.itemsize
+        if begin + int(n) > len(raw):
+            raise ValueError(f"an array of {int(n)} bytes at offset {start} runs past the end")
         return raw[begin:begin + int(n)], begin + int(n)
     (nb,) = np.frombuffer(raw, dtype=_HEADER, count=1, offset=start)
     table = np.frombuffer(raw, dtype=_HEADER, count=3 + int(nb), offset=start)
@@ -231,6 +233,8 @@ def _decode(raw: bytes, start: int, compressor: str | None) -> tuple[bytes, int]
     out = []
     unpack = zlib.decompress if compressor == COMPRESSORS["zlib"] else lzma.decompress
     for size in table[3:]:
+        if pos + int(size) > len(raw):
+            raise ValueError(f"a compressed block at offset {pos} runs past the end")
         out.append(unpack(raw[pos:pos + int(size)]))
         pos += int(size)
     return b"".join(out), pos
@@ -252,11 +256,20 @@ def read_vtu(path: str | os.PathLike[str], *, arrays: Iterable[str] | None = Non
     ``arrays`` limits the point, cell and field arrays read to those names (default: all);
     ``geometry=False`` skips the points and cells (empty arrays instead).
     """
-    raw = Path(path).read_bytes()
+    try:
+        return _read(Path(path), arrays, geometry)
+    except (KeyError, ValueError, IndexError, zlib.error, lzma.LZMAError) as exc:
+        raise VTUError(f"{path}: truncated or damaged ({exc})") from None
+
+
+def _read(path: Path, arrays: Iterable[str] | None, geometry: bool) -> Grid:
+    raw = path.read_bytes()
     mark = raw.find(_MARK)
     start = raw.find(b"_", mark + len(_MARK)) + 1
     if mark < 0 or start <= 0:
         raise VTUError(f"{path}: not a .vtu with raw appended data")
+    if not raw.rstrip().endswith(b"</VTKFile>"):
+        raise VTUError(f"{path}: truncated (no closing </VTKFile>)")
     try:
         root = ET.fromstring(raw[:mark] + b"</VTKFile>")
     except ET.ParseError as exc:

@@ -37,7 +37,7 @@ class VTKFrames(Writer):
     Attributes:
         period: steps between two frames (shorthand key ``output.frame_period``).
         compression: ``"none"`` (raw appended binary, the fastest to write), ``"zlib"`` (about
-            4x smaller, 2x slower) or ``"lzma"`` (shorthand key ``output.vtk_compression``).
+            7x smaller, 2x slower to write) or ``"lzma"`` (shorthand key ``output.vtk_compression``).
     """
 
     period: int = attrs.field(default=100, converter=check_period, metadata={"unit": "steps"})
