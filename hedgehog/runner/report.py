@@ -119,9 +119,12 @@ class RunResult:
             lines.append(f"  {describe(heckel_of_run(self.out_dir))}")
         lines.append(self.diagnostics.format())
         lines.append(f"output: {self.out_dir}")
+        series = [f.name for f in self.outputs if f.suffix == ".pvd"]
+        if series:
+            lines.append(f"  ParaView: hedgehog paraview {self.out_dir}   ({', '.join(series)})")
         for f in self.outputs:
-            label = {".pvd": "ParaView: open", ".png": "figure:"}.get(f.suffix, "file:")
-            lines.append(f"  {label} {f}")
+            if f.suffix != ".pvd":
+                lines.append(f"  {'figure:' if f.suffix == '.png' else 'file:'} {f}")
         if self.error:
             lines.append(f"ERROR: {self.error}")
         return "\n".join(lines)
