@@ -35,6 +35,19 @@ try:
 except importlib.metadata.PackageNotFoundError:  # imported from a source tree that was never installed
     __version__ = "0+unknown"
 
+
+def __getattr__(name: str) -> object:
+    """``hedgehog.sweep`` and ``hedgehog.calibrate``, imported on first use (they need the 'sweep' extra)."""
+    if name == "sweep":
+        from hedgehog.sweeps import sweep
+
+        return sweep
+    if name == "calibrate":
+        from hedgehog.calibration import calibrate
+
+        return calibrate
+    raise AttributeError(f"module 'hedgehog' has no attribute {name!r}")
+
 __all__ = [
     "Adjustment",
     "Boundary",
@@ -64,4 +77,6 @@ __all__ = [
     "ValidationError",
     "Wall",
     "__version__",
+    "calibrate",
+    "sweep",
 ]

@@ -27,7 +27,8 @@ from matplotlib.collections import LineCollection, PolyCollection
 from matplotlib.figure import Figure
 from matplotlib.patches import Patch, Rectangle
 
-from hedgehog.heckel import HECKEL_MIN_FRACTION, HeckelFit, heckel_fit, heckel_y, loading_branch
+from hedgehog.analysis import HECKEL_MIN_FRACTION, CompactionCurve, HeckelFit, heckel_fit, read_curve
+from hedgehog.errors import ValidationError
 from hedgehog.io.atomic import atomic_path
 from hedgehog.io.history import read_history
 from hedgehog.io.vtk import frame_step
@@ -401,17 +402,23 @@ def plot_area(hist: dict[str, np.ndarray], path: Path) -> Path:
     return _save(area_figure(hist), path)
 
 
-def compaction_figure(hist: dict[str, np.ndarray], compact_stages: set[str] | None = None,
-                      min_fraction: float = HECKEL_MIN_FRACTION) -> tuple[Figure, HeckelFit]:
+def heckel_y(density: np.ndarray) -> np.ndarray:
+    """``ln(1 / (1 - D))`` of relative densities ``D < 1``, the ordinate of the Heckel plot."""
+    return -np.log1p(-np.asarray(density, dtype=float))
+
+
+def compaction_figure(curve: CompactionCurve, min_fraction: float = HECKEL_MIN_FRACTION
+                      ) -> tuple[Figure, HeckelFit]:
     """The compaction curve (axial stress against relative density, by stage) beside the Heckel plot.
 
-    Heckel plot: ``ln(1/(1-D))`` against the axial stress on the loading branch, with the
-    line of :func:`hedgehog.heckel.heckel_fit` (returned too).
+    Heckel plot: ``ln(1/(1-D))`` against the axial stress on the loading branch
+    (:meth:`hedgehog.analysis.CompactionCurve.loading_branch`), with the line of
+    :func:`hedgehog.analysis.heckel_fit` above ``min_fraction`` of the peak stress (returned too).
     """
     fig = Figure(figsize=(10.0, 4.0), dpi=120, layout="constrained")
     ax, hx = fig.subplots(1, 2)
-    rho, sig = hist["relative_density"], hist["axial_stress"]
-    for k, (name, a, b) in enumerate(_stage_runs(hist) or [("", 0, len(rho))]):
+    rho, sig = curve.density, curve.axial_stress
+    for k, (name, a, b) in enumerate(_stage_runs({"stage": curve.stage}) or [("", 0, len(rho))]):
         seg = slice(max(a - 1, 0), b)
         ax.plot(rho[seg], sig[seg], ".-", markersize=2, linewidth=0.8, color=f"C{k % 10}",
                 label=f"stage: {name}" if name else None)
@@ -420,7 +427,7 @@ def compaction_figure(hist: dict[str, np.ndarray], compact_stages: set[str] | No
     ax.set_title("Compaction curve", fontsize=10)
     if ax.get_legend_handles_labels()[0]:
         ax.legend(fontsize=7, loc="upper left")
-    d, s = loading_branch(hist, compact_stages)
+    d, s, _ = curve.loading_branch()
     fit = heckel_fit(d, s, min_fraction)
     fitted = s >= min_fraction * float(np.max(s)) if len(s) else np.zeros(0, dtype=bool)
     hx.plot(s[~fitted], heckel_y(d[~fitted]), ".", markersize=2, color="0.65",
@@ -439,9 +446,9 @@ def compaction_figure(hist: dict[str, np.ndarray], compact_stages: set[str] | No
     return fig, fit
 
 
-def plot_compaction(hist: dict[str, np.ndarray], path: Path, compact_stages: set[str] | None = None) -> Path:
+def plot_compaction(curve: CompactionCurve, path: Path) -> Path:
     """:func:`compaction_figure` saved to ``path``."""
-    return _save(compaction_figure(hist, compact_stages)[0], path)
+    return _save(compaction_figure(curve)[0], path)
 
 
 def plot_run(out_dir: str | os.PathLike[str], *, n_snapshots: int = 6,
@@ -452,8 +459,6 @@ def plot_run(out_dir: str | os.PathLike[str], *, n_snapshots: int = 6,
     ``history.csv`` (the last two a die); ``snapshots.png`` at least one frame. What is
     missing is skipped, so this works on a run still in progress.
     """
-    from hedgehog.heckel import compact_stage_names
-
     out = Path(out_dir)
     fig_dir = Path(figures_dir) if figures_dir is not None else out / "figures"
     fig_dir.mkdir(parents=True, exist_ok=True)
@@ -463,7 +468,10 @@ def plot_run(out_dir: str | os.PathLike[str], *, n_snapshots: int = 6,
         made.append(plot_forces(hist, fig_dir / "forces.png"))
         made.append(plot_area(hist, fig_dir / "area.png"))
         if _has(hist, "relative_density", "axial_stress"):
-            made.append(plot_compaction(hist, fig_dir / "compaction.png", compact_stage_names(out)))
+            try:
+                made.append(plot_compaction(read_curve(out), fig_dir / "compaction.png"))
+            except ValidationError:  # a history without the die's wall columns
+                pass
     frames = run_frames(out)
     if frames:
         made.append(plot_snapshots(frames, fig_dir / "snapshots.png", n=n_snapshots))

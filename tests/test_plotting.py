@@ -20,13 +20,14 @@ from matplotlib.image import imread
 from matplotlib.text import Text
 
 import hedgehog as hh
-from hedgehog.heckel import heckel_fit, heckel_y
+from hedgehog.analysis import heckel_fit, read_curve
 from hedgehog.io import HistoryWriter, VTKWriter, read_history, read_vtu
 from hedgehog.plotting import (
     ZOOM_MIN,
     area_figure,
     compaction_figure,
     forces_figure,
+    heckel_y,
     pick_frames,
     plot_run,
     plot_snapshot,
@@ -117,7 +118,7 @@ def test_plot_run_draws_every_figure(run_dir: Path) -> None:
 def test_no_text_of_any_figure_overlaps_another(run_dir: Path) -> None:
     hist = read_history(run_dir / "history.csv")
     assert list(dict.fromkeys(hist["stage"].tolist())) == ["compact", "hold", "unload"]
-    figures = [forces_figure(hist), area_figure(hist), compaction_figure(hist)[0],
+    figures = [forces_figure(hist), area_figure(hist), compaction_figure(read_curve(run_dir))[0],
                snapshots_figure(run_frames(run_dir), 6)]
     for fig in figures:
         assert overlapping_texts(fig) == []
@@ -202,26 +203,27 @@ def test_large_runs_get_a_zoom_without_outlines(tmp_path: Path) -> None:
     assert overlapping_texts(fig) == []
 
 
-def test_heckel_fit_recovers_a_heckel_law() -> None:
+def test_heckel_ordinate_is_ln_one_over_porosity() -> None:
     k, a = 0.03, 0.4
     sigma = np.linspace(0.0, 50.0, 200)
     density = 1.0 - np.exp(-(k * sigma + a))
+    np.testing.assert_allclose(heckel_y(density), k * sigma + a, rtol=1e-12)
     fit = heckel_fit(density, sigma)
     assert fit.slope == pytest.approx(k, rel=1e-10) and fit.intercept == pytest.approx(a, rel=1e-10)
-    assert fit.r2 == pytest.approx(1.0) and fit.yield_pressure == pytest.approx(1 / k)
-    assert fit.n_points == int(np.sum(sigma >= 0.2 * 50.0))
-    np.testing.assert_allclose(heckel_y(density), k * sigma + a, rtol=1e-12)
-    assert math.isnan(heckel_fit(density[:2], sigma[:2]).slope)
 
 
-def test_compaction_figure_has_the_heckel_plot_beside_it(run_dir: Path) -> None:
-    hist = read_history(run_dir / "history.csv")
-    fig, fit = compaction_figure(hist)
-    curve, heckel = fig.axes
-    assert curve.get_title() == "Compaction curve" and heckel.get_title() == "Heckel plot"
+def test_compaction_figure_has_the_heckel_plot_beside_it(compaction_run: Path) -> None:
+    curve = read_curve(compaction_run)
+    fig, fit = compaction_figure(curve)
+    left, heckel = fig.axes
+    assert left.get_title() == "Compaction curve" and heckel.get_title() == "Heckel plot"
     assert heckel.get_xlabel() == "axial stress (Pa)" and heckel.get_ylabel() == "ln(1 / (1 - D))"
-    assert math.isfinite(fit.slope)
+    d, s, _ = curve.loading_branch()
+    assert fit == heckel_fit(d, s) and math.isfinite(fit.slope) and fit.slope > 0
     assert any(f"k = {fit.slope:.3g} 1/Pa" in t.get_text() for t in heckel.get_legend().get_texts())
+    drawn = np.concatenate([line.get_xdata() for line in heckel.get_lines()[:2]])
+    np.testing.assert_array_equal(np.sort(drawn), np.sort(s))
+    assert overlapping_texts(fig) == []
 
 
 def test_plot_run_on_a_run_in_progress(run_dir: Path, tmp_path: Path) -> None:

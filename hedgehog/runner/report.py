@@ -113,10 +113,9 @@ class RunResult:
                          f"punch force {_f(r.end_punch_force)} N/m ({r.wall_clock:.1f} s)")
         lines.append(f"  final: relative density {measures.relative_density(sim):.4g}, area ratio "
                      f"{measures.area_ratio(sim):.4g}, punch force {measures.punch_force(sim):.4g} N/m")
-        if (self.out_dir / "history.csv").exists():
-            from hedgehog.heckel import describe, heckel_of_run
-
-            lines.append(f"  {describe(heckel_of_run(self.out_dir))}")
+        heckel = _heckel_line(self.out_dir)
+        if heckel:
+            lines.append(f"  {heckel}")
         lines.append(self.diagnostics.format())
         lines.append(f"output: {self.out_dir}")
         series = [f.name for f in self.outputs if f.suffix == ".pvd"]
@@ -128,6 +127,24 @@ class RunResult:
         if self.error:
             lines.append(f"ERROR: {self.error}")
         return "\n".join(lines)
+
+
+def _heckel_line(out_dir: Path) -> str:
+    """The Heckel fit of the run's compaction (:mod:`hedgehog.analysis`), or "" without a die history."""
+    from hedgehog.analysis import HECKEL_MIN_FRACTION, heckel_fit, read_curve
+    from hedgehog.errors import ValidationError
+
+    try:
+        d, s, _ = read_curve(out_dir).loading_branch()
+    except (OSError, ValidationError):
+        return ""
+    fit = heckel_fit(d, s)
+    where = f"compaction above {HECKEL_MIN_FRACTION:.0%} of the peak stress"
+    if not np.isfinite(fit.slope):
+        return f"Heckel fit: not enough {where} ({fit.n_points} lines)"
+    return (f"Heckel fit ln(1/(1-D)) = k sigma_a + A ({where}, {fit.n_points} lines): "
+            f"k = {fit.slope:.4g} 1/Pa (yield pressure 1/k = {fit.yield_pressure:.4g} Pa), "
+            f"A = {fit.intercept:.4g}, R^2 = {fit.r2:.4f}")
 
 
 def _f(x: float | None) -> str:
