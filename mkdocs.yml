@@ -22,6 +22,7 @@ nav:
       - Gallery: gallery/
       - Configuration: config.md
       - Output: output.md
+      - Sweeps and calibration: sweeps.md
       - Reliability: reliability.md
       - Installing and packaging: packaging.md
   - The model:
