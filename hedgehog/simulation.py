@@ -25,7 +25,7 @@ import numpy as np
 from hedgehog.assembly import make_assembly
 from hedgehog.boundary import Boundary
 from hedgehog.broadphase import BroadPhase
-from hedgehog.callbacks import Callback, as_callback
+from hedgehog.callbacks import Callback, as_callbacks
 from hedgehog.constraints import Constraint, ConstraintInput
 from hedgehog.errors import ValidationError
 from hedgehog.geometry.detection import BACKENDS, Detected, make_detection
@@ -103,7 +103,7 @@ class Simulation:
                                external_force=external_force,
                                reference_force=reference_forces(self.groups, topology),
                                spike_stiffness=spike_stiffness(self.groups, topology),
-                               length_tolerance=length_scale(self.groups, topology))
+                               length_tolerance=length_scale(self.groups, topology), tangent=self.tangent)
         #: the last committed evaluation (None before the first step)
         self.last: Evaluation | None = None
         #: the last committed increment (None before the first step)
@@ -257,6 +257,11 @@ class Simulation:
                           plastic_strain=spikes.plastic_strain if adj.plastic_strain is None
                           else adj.plastic_strain, forces=forces)
 
+    def tangent(self, ev: Evaluation, dt: float | None = None) -> np.ndarray:
+        """(S,) the spike laws' tangent ``ds/deps`` (Pa) at ``ev``'s strains, from the committed state."""
+        s = self.state
+        return self.laws.tangent(ev.strain, ev.active, s.plastic_strain, s.law_state, self.dt if dt is None else dt)
+
     def commit(self, inc: Increment) -> None:
         """Write an increment: the one place where the state, the boundary's positions and forces change."""
         ev = inc.evaluation
@@ -291,9 +296,13 @@ class Simulation:
         """Advance ``n_steps`` steps, calling each callback on its period (after the step).
 
         A callback returning ``True`` (or raising :class:`StopIteration`) ends the run early.
+        ``n_steps`` must be an integer >= 0 (:class:`~hedgehog.errors.ValidationError` otherwise).
         """
-        cbs = [as_callback(c) for c in callbacks]
-        for _ in range(int(n_steps)):
+        from hedgehog._validate import integer_at_least
+
+        n_steps = integer_at_least("n_steps", n_steps, 0)
+        cbs = as_callbacks(callbacks)
+        for _ in range(n_steps):
             self.step()
             stop = False
             for cb in cbs:

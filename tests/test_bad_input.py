@@ -31,22 +31,37 @@ CASES = sorted(CORPUS.glob("*.toml"))
 
 
 def expected(path: Path) -> str:
-    first = path.read_text().splitlines()[0]
+    """The expected message part: ``<name>.expect`` beside the file, else its first line ``# expect: ...``."""
+    sidecar = path.with_suffix(".expect")
+    if sidecar.exists():
+        return sidecar.read_text().strip()
+    first = path.read_bytes().split(b"\n", 1)[0].decode("latin-1")
     assert first.startswith("# expect: "), f"{path.name}: first line must be '# expect: <message part>'"
     return first[len("# expect: "):].strip()
+
+
+def assert_one_line(err: str, want: str = "") -> list[str]:
+    """stderr of a refused command: one error line (containing ``want``), at most one suggestion line."""
+    lines = err.strip().splitlines()
+    assert 1 <= len(lines) <= 2, lines
+    assert lines[0].startswith("hedgehog: error: ") and want in lines[0], lines
+    assert len(lines) == 1 or lines[1].startswith("hedgehog: suggestion: "), lines
+    assert "Traceback" not in err
+    return lines
 
 
 def test_corpus_covers_the_issue() -> None:
     names = {p.stem for p in CASES}
     for part in ("missing", "wrong_type", "nan", "inf", "negative", "zero", "spikes", "overlapping",
-                 "die_smaller", "unknown_law", "law_parameter"):
+                 "die_smaller", "unknown_law", "law_parameter", "huge_int", "derived", "encoding", "string_",
+                 "lognormal", "count_one"):
         assert any(part in n for n in names), part
-    assert len(CASES) >= 40
+    assert len(CASES) >= 110
 
 
 @pytest.mark.parametrize("path", CASES, ids=[p.stem for p in CASES])
 def test_bad_config_gives_a_clear_error(path: Path, capsys: pytest.CaptureFixture[str]) -> None:
-    """`hedgehog check` exits 2 with one line naming the key; the Python API raises a ConfigError."""
+    """`hedgehog check` exits 1 with one line naming the key; the Python API raises a ConfigError."""
     want = expected(path)
     with pytest.raises(ConfigError) as exc:
         build_simulation(load_config(path))
@@ -54,9 +69,8 @@ def test_bad_config_gives_a_clear_error(path: Path, capsys: pytest.CaptureFixtur
     field = exc.value.field
     assert str(exc.value).startswith(f"{field}: ")
     assert field in (str(path), "colour") or field.split("[")[0].split(".")[0] in TOP_LEVEL, field
-    assert main(["check", str(path)]) == 2
-    err = capsys.readouterr().err.strip().splitlines()
-    assert len(err) == 1 and err[0].startswith("hedgehog: error: ") and want in err[0]
+    assert main(["check", str(path)]) == 1
+    assert_one_line(capsys.readouterr().err, want)
 
 
 # -- bad API calls -------------------------------------------------------------------------------------
@@ -122,9 +136,7 @@ def test_bad_run_calls(tmp_path: Path) -> None:
     for bad in (-1, 2.5, True, "10"):
         with pytest.raises(ValidationError, match="max_steps"):
             run(cfg, tmp_path, progress=False, max_steps=bad)
-    with pytest.raises(SystemExit) as exc:
-        main(["run", "nowhere.toml", "--steps", "-3"])
-    assert exc.value.code == 2
+    assert main(["run", "nowhere.toml", "--steps", "-3"]) == 1
 
 
 def test_bad_resume_calls(tmp_path: Path) -> None:
@@ -134,7 +146,7 @@ def test_bad_resume_calls(tmp_path: Path) -> None:
         resume(tmp_path)
     with pytest.raises(ValidationError, match="steps"):
         resume(tmp_path, steps=-1)
-    assert main(["resume", str(tmp_path)]) == 2
+    assert main(["resume", str(tmp_path)]) == 1
 
 
 # -- fuzzing -------------------------------------------------------------------------------------------
@@ -231,3 +243,28 @@ def test_fuzzed_configs_run_or_raise_hedgehog_errors(data: dict) -> None:
     except HedgehogError:
         return
     assert sim.timestep >= 1 or controller.finished
+
+
+# -- bad command lines ---------------------------------------------------------------------------------
+@pytest.mark.parametrize(("argv", "want"), [
+    (["run"], "the following arguments are required: CONFIG"),
+    (["bogus"], "invalid choice: 'bogus'"),
+    (["run", "x.toml", "--steps", "abc"], "argument --steps: must be an integer >= 0, got 'abc'"),
+    (["run", "x.toml", "--steps", "-3"], "argument --steps: must be an integer >= 0, got -3"),
+    (["run", "x.toml", "--frobnicate"], "unrecognized arguments: --frobnicate"),
+    (["resume"], "the following arguments are required: DIR"),
+    (["resume", "/nonexistent/folder"], "DIR: /nonexistent/folder is not a directory"),
+    (["resume", "/", "--steps", "1e3"], "argument --steps"),
+    (["check", "/nonexistent.toml"], "/nonexistent.toml: cannot be read"),
+    (["check", "/"], "/: is a directory, not a TOML config file"),
+    (["plot", "/nonexistent"], "DIR: /nonexistent is not a directory"),
+    (["run", "/dev/null"], "material: is required"),
+])
+def test_bad_command_line_is_one_line(argv: list[str], want: str, capsys: pytest.CaptureFixture[str]) -> None:
+    assert main(argv) == 1
+    assert_one_line(capsys.readouterr().err, want)
+
+
+def test_no_command_prints_the_help_and_fails(capsys: pytest.CaptureFixture[str]) -> None:
+    assert main([]) == 1
+    assert "usage: hedgehog" in capsys.readouterr().err

@@ -68,17 +68,17 @@ def test_without_paraview_the_command_says_what_to_do(compaction_run: Path, tmp_
                                                       monkeypatch: pytest.MonkeyPatch,
                                                       capsys: pytest.CaptureFixture[str]) -> None:
     monkeypatch.setenv("PATH", str(tmp_path))
-    assert main(["paraview", str(compaction_run)]) == 2
+    assert main(["paraview", str(compaction_run)]) == 1
     err = capsys.readouterr().err
     assert "paraview not found" in err and "particles.pvd" in err and str(paraview.SCRIPT) in err
-    assert main(["paraview", str(compaction_run), "--screenshot", "x.png"]) == 2
+    assert main(["paraview", str(compaction_run), "--screenshot", "x.png"]) == 1
     assert "pvpython not found" in capsys.readouterr().err
 
 
 def test_a_folder_without_frames_is_refused(tmp_path: Path, capsys: pytest.CaptureFixture[str]) -> None:
     with pytest.raises(ValidationError, match=r"no particles\.pvd"):
         paraview.command(tmp_path)
-    assert main(["paraview", str(tmp_path), "--dry-run"]) == 2
+    assert main(["paraview", str(tmp_path), "--dry-run"]) == 1
     assert "no particles.pvd" in capsys.readouterr().err
 
 

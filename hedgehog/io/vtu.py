@@ -209,7 +209,12 @@ def write_vtu(path: str | os.PathLike[str], grid: Grid, *, compression: str | No
     """
     head, chunks = encode_vtu(grid, compression)
     with atomic_path(path, fsync=fsync) as tmp, open(tmp, "wb") as fh:
-        _write_all(fh, [head, *chunks, b"\n  </AppendedData>\n</VTKFile>\n"])
+        try:
+            _write_all(fh, [head, *chunks, b"\n  </AppendedData>\n</VTKFile>\n"])
+        except OSError as exc:
+            if exc.filename is not None:
+                raise
+            raise OSError(exc.errno, exc.strerror, str(tmp)) from exc  # a full disk names its file
     return Path(path)
 
 

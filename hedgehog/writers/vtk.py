@@ -13,7 +13,7 @@ from typing import TYPE_CHECKING
 import attrs
 
 from hedgehog.errors import ValidationError
-from hedgehog.writers import Writer, check_period, not_open
+from hedgehog.writers import Damage, Writer, check_period, not_open
 
 if TYPE_CHECKING:
     from hedgehog.io.vtk import VTKWriter
@@ -44,10 +44,33 @@ class VTKFrames(Writer):
     compression: str = attrs.field(default="none", converter=_compression)
     _out: Path | None = attrs.field(default=None, init=False)
     _file: VTKWriter | None = attrs.field(default=None, init=False)
+    _dt: float = attrs.field(default=0.0, init=False)
 
     def open(self, sim: Simulation, out_dir: Path) -> None:
         self._out = Path(out_dir)
         self._file = None
+        self._dt = float(sim.dt)
+
+    def files(self) -> tuple[str, ...]:
+        from hedgehog.io.datasets import SERIES
+        from hedgehog.io.vtk import LEGACY_PVD
+
+        return (*(f"{name}.pvd" for name in SERIES), "frames", LEGACY_PVD)
+
+    def check(self, step: int) -> list[Damage]:
+        """Damage of the ``.pvd`` files and of ``frames/`` up to ``step`` (:mod:`.frames_damage`)."""
+        from hedgehog.writers.frames_damage import frames_damage
+
+        if self._out is None:
+            raise not_open("output.vtk")
+        return frames_damage(self._out, self.period, step)
+
+    def repair(self, step: int) -> None:
+        from hedgehog.writers.frames_damage import repair_frames
+
+        if self._out is None:
+            raise not_open("output.vtk")
+        repair_frames(self._out, self.period, step, self._dt)
 
     def _writer(self, *, append: bool) -> VTKWriter:
         from hedgehog.io.vtk import VTKWriter  # imported when frames are written, not to parse a config
