@@ -19,8 +19,8 @@ import pytest
 
 from hedgehog.cli import main
 from hedgehog.io import checkpoint as ckpt
-from hedgehog.io.history import read_history
 from hedgehog.io.datasets import SERIES
+from hedgehog.io.history import read_history
 from hedgehog.io.vtk import read_pvd
 from hedgehog.runner.folder import RESERVE_BYTES
 from tests.folders import history_and_frames, write_config
