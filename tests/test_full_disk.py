@@ -150,7 +150,7 @@ def test_enospc_in_a_frame(
 
     def failing_write(fh, chunks):
         calls[0] += 1
-        if calls[0] >= 5:  # the particles of the second frame (four files a frame)
+        if calls[0] >= 17:  # the particles of the fifth frame, step 40 (four files a frame)
             fh.write(b"<?xml half a frame")
             raise _enospc(fh.name)
         return real(fh, chunks)

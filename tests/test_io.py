@@ -193,7 +193,7 @@ def test_failed_frame_write_leaves_old_frame_and_pvd(tmp_path: Path, monkeypatch
     assert {p.name: p.read_bytes() for p in w.pvd_paths} == old_pvd
     assert not any(w.frame_path(sim.timestep, name).exists() for name in SERIES)
     assert sorted(p.name for p in tmp_path.rglob("*")) == sorted(
-        ["frames", *old_pvd, *(f.name for f in frames.values())])
+        ["frames", *old_pvd, *(f.name for f in frames.values()), "displacement_origin.npy"])
 
 
 KILL_SCRIPT = textwrap.dedent("""

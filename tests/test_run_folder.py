@@ -258,6 +258,8 @@ DAMAGE = {
     "pvd_unclosed": (_unclose_pvd, "particles.pvd: cannot be parsed"),
     "pvd_deleted": (lambda out: (out / "spikes.pvd").unlink(), "spikes.pvd: is missing"),
     "frames_a_file": (_frames_a_file, "frames: is a file, not the folder"),
+    "origin_deleted": (lambda out: (out / "displacement_origin.npy").unlink(),
+                       "displacement_origin.npy: is missing"),
     "frame_deleted": (
         lambda out: (out / "frames" / "centres_00000020.vtu").unlink(),
         "lists 1 frame(s) up to step 47 that do not exist",
@@ -273,7 +275,7 @@ DAMAGE = {
     ),
 }
 #: Damage after which ``--repair`` reproduces the uninterrupted run exactly (nothing finished was lost).
-EXACT = {"history_garbage_tail", "pvd_unclosed", "run_json_deleted", "run_json_garbage"}
+EXACT = {"history_garbage_tail", "pvd_unclosed", "run_json_deleted", "run_json_garbage", "origin_deleted"}
 
 
 def _after(history: bytes, step: int) -> list[bytes]:

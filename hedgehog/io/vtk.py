@@ -7,13 +7,17 @@
 Every ``.vtu`` and every version of a ``.pvd`` is written to a temporary file and renamed
 over the target (:mod:`hedgehog.io.atomic`); the ``.pvd`` files are rewritten after all four
 frames of a step are complete, so a kill never leaves a truncated file and a ``.pvd`` lists
-only complete frames.
+only complete frames. The centres the displacements are measured from (those of the first
+frame) are kept in ``<out_dir>/displacement_origin.npy``, so that a resumed run measures
+from the same origin even when frames were lost.
 """
 
 from __future__ import annotations
 
+import io
 import os
 import re
+import xml.etree.ElementTree as ET
 from collections.abc import Callable, Iterable
 from pathlib import Path
 from typing import TYPE_CHECKING
@@ -21,7 +25,7 @@ from typing import TYPE_CHECKING
 import numpy as np
 
 from hedgehog.errors import ValidationError
-from hedgehog.io.atomic import atomic_write_text
+from hedgehog.io.atomic import atomic_write_bytes, atomic_write_text
 from hedgehog.io.datasets import SERIES, frame_grids
 from hedgehog.io.vtu import COMPRESSORS, VTUError, pvd_text, read_pvd, read_vtu, write_vtu
 
@@ -33,8 +37,27 @@ COMPRESSIONS = (None, *COMPRESSORS)
 _FRAME_NAME = re.compile(r"(?:frame|particles|centres|spikes|walls)_(\d+)\.vtu$")
 #: The single collection and frame names of hedgehog 0.1 (removed when a fresh run starts).
 LEGACY_PVD = "frames.pvd"
+#: The origin of the displacements, (N, 2) centres (m), a numpy ``.npy`` beside the collections.
+ORIGIN = "displacement_origin.npy"
 
 __all__ = ["COMPRESSIONS", "SERIES", "VTKWriter", "frame_step", "read_pvd", "write_frame"]
+
+
+def write_origin(out_dir: Path, centres: np.ndarray, *, fsync: bool = True) -> Path:
+    """Keep ``centres`` (N, 2) (m), the displacements' origin, in ``out_dir/``:data:`ORIGIN`, atomically."""
+    buf = io.BytesIO()
+    np.save(buf, np.ascontiguousarray(centres, dtype=np.float64), allow_pickle=False)
+    return atomic_write_bytes(Path(out_dir) / ORIGIN, buf.getvalue(), fsync=fsync)
+
+
+def first_centres(out_dir: Path) -> np.ndarray | None:
+    """The centres (N, 2) (m) of the first frame ``centres.pvd`` lists in ``out_dir``, or None."""
+    try:
+        listed = read_pvd(Path(out_dir) / "centres.pvd")
+        grid = read_vtu(listed[0][1], arrays=["center"], geometry=False)
+        return np.array(grid.point_data["center"])[:, :2]
+    except (OSError, VTUError, KeyError, ValueError, IndexError, ET.ParseError):
+        return None
 
 
 def frame_step(name: str) -> int | None:
@@ -61,8 +84,9 @@ class VTKWriter:
     """Callback writing the four ParaView datasets of the state every ``period`` steps into ``out_dir``.
 
     The displacements are measured from the centres of the first frame of the series: the
-    first this writer writes or, with ``append=True`` (a restart), the first one listed in
-    an existing ``centres.pvd``. With ``append=True`` the frames already listed are kept,
+    first this writer writes (kept in :data:`ORIGIN`) or, with ``append=True`` (a restart),
+    those of :data:`ORIGIN`, else of the first frame listed in an existing ``centres.pvd``.
+    With ``append=True`` the frames already listed are kept,
     except those at or after the time of the next frame written; otherwise the collections
     start empty. ``compression``: None (raw appended binary: the fastest to write),
     ``"zlib"`` (about 7x smaller, 2x slower to write) or ``"lzma"`` (smallest, slowest); the
@@ -107,15 +131,14 @@ class VTKWriter:
         return self.frames_dir / f"{name}_{int(timestep):08d}.vtu"
 
     def _read_reference(self) -> np.ndarray | None:
-        """The centres of the first listed ``centres`` frame, or None."""
-        listed = self.entries["centres"]
-        if not listed:
-            return None
+        """The displacements' origin: :data:`ORIGIN`, else the first listed ``centres`` frame, or None."""
         try:
-            grid = read_vtu(self.out_dir / listed[0][1], arrays=["center"], geometry=False)
-        except (OSError, VTUError, KeyError, ValueError):
-            return None
-        return np.array(grid.point_data["center"])[:, :2]
+            origin = np.load(self.out_dir / ORIGIN, allow_pickle=False)
+            if origin.ndim == 2 and origin.shape[1] == 2 and origin.dtype == np.float64:
+                return origin
+        except (OSError, ValueError):
+            pass
+        return first_centres(self.out_dir)
 
     def _remove_stale_temporaries(self) -> None:
         """Delete the temporaries a killed writer left: ``.<series>_*.vtu.*.tmp``, ``.<series>.pvd.*.tmp``."""
@@ -131,6 +154,7 @@ class VTKWriter:
         """Write the current state's datasets and update the ``.pvd`` files; returns the frames by series."""
         if self.reference is None or len(self.reference) != sim.n_particles:
             self.reference = sim.state.center.copy()
+            write_origin(self.out_dir, self.reference, fsync=self.fsync)
         spare = self._take_spare(sim)
         paths = spare or write_frame(self.frames_dir, sim, reference=self.reference,
                                      compression=self.compression, fsync=self.fsync)
@@ -183,8 +207,6 @@ class VTKWriter:
             self.entries[name] = [(t, f) for t, f in self.entries[name]
                                   if (step := frame_step(f)) is None or keep(step)]
         self._write_pvds()
-        if not any(self.entries.values()):
-            self.reference = None
         listed = {f for e in self.entries.values() for _, f in e}
         for f in self.frames_dir.glob("*.vtu"):
             step = frame_step(f.name)
@@ -196,6 +218,8 @@ class VTKWriter:
         """Delete every frame of an earlier run in the folder (a fresh run's start), hedgehog 0.1's too."""
         self.keep_only(lambda step: False)
         (self.out_dir / LEGACY_PVD).unlink(missing_ok=True)
+        (self.out_dir / ORIGIN).unlink(missing_ok=True)
+        self.reference = None
 
     def close(self) -> None:
         """Delete spare frames no write took (every frame and ``.pvd`` is complete after each write)."""

@@ -21,6 +21,7 @@ from pathlib import Path
 
 from hedgehog.io.atomic import atomic_write_text
 from hedgehog.io.datasets import SERIES
+from hedgehog.io.vtk import ORIGIN, first_centres, write_origin
 from hedgehog.io.vtu import pvd_text
 from hedgehog.writers import Damage
 
@@ -147,6 +148,9 @@ def frames_damage(out: Path, period: int, step: int) -> list[Damage]:
                              f"sets it aside as {_aside(folder).name}"))
     for series in SERIES:
         damage += _series_damage(out, series, period, step)
+    if not (out / ORIGIN).is_file() and _frame_files(out, "centres"):
+        damage.append(Damage(out / ORIGIN, "is missing (the origin of the displacements)",
+                             "writes it from the first centres frame listed"))
     return damage
 
 
@@ -186,3 +190,7 @@ def repair_frames(out: Path, period: int, step: int, dt: float) -> None:
     folder.mkdir(exist_ok=True)
     for series in SERIES:
         _repair_series(out, series, step, dt)
+    if not (out / ORIGIN).is_file():
+        origin = first_centres(out)
+        if origin is not None:
+            write_origin(out, origin)

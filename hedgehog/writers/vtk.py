@@ -53,9 +53,9 @@ class VTKFrames(Writer):
 
     def files(self) -> tuple[str, ...]:
         from hedgehog.io.datasets import SERIES
-        from hedgehog.io.vtk import LEGACY_PVD
+        from hedgehog.io.vtk import LEGACY_PVD, ORIGIN
 
-        return (*(f"{name}.pvd" for name in SERIES), "frames", LEGACY_PVD)
+        return (*(f"{name}.pvd" for name in SERIES), "frames", ORIGIN, LEGACY_PVD)
 
     def check(self, step: int) -> list[Damage]:
         """Damage of the ``.pvd`` files and of ``frames/`` up to ``step`` (:mod:`.frames_damage`)."""
