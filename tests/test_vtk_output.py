@@ -358,3 +358,40 @@ def write_frame_of(sim: hh.Simulation, folder: Path, compression: str | None) ->
     w = VTKWriter(folder, 1, compression=compression, fsync=False)
     w(sim)
     return w.frame_path(sim.timestep, "particles")
+
+
+def test_quasi_static_frames_carry_the_increment_and_balance_without_the_drag(tmp_path: Path) -> None:
+    """With the quasi-static integrator (docs/model.md §6) every particle is in equilibrium: the frames'
+    stresses alone add up to the boundary's (sum_p c_p (x) F_p vanishes to the tolerance); the field data
+    give the increment's iterations and residual; the velocity is NaN (the start of an increment is not
+    kept by the step)."""
+    from hedgehog.integrators.quasistatic import QuasiStatic
+
+    law = hh.Prandtl(E=100.0, yield_stress=1.0)
+    rng = np.random.default_rng(3)
+    a = 1.9  # spacing of particles of radius 1: in contact from the start, with each other and the walls
+    ps = [hh.Particle.random_star(16, 1.0, ((i + 0.5) * a, (j + 0.5) * a), law, seed=rng, angle_jitter=0.3,
+                                  length_jitter=0.05) for j in range(3) for i in range(3)]
+    b = hh.SimulationBuilder().add_particles(ps).add_die(hh.Die(3 * a, 3 * a, punch_velocity=0.01))
+    sim = b.integrator(QuasiStatic(dt=1.0)).allow_overlaps().build()
+    w = VTKWriter(tmp_path, 1, fsync=False)
+    sim.run(3, callbacks=[w])
+    cent = read(w.frame_path(3, "centres"))
+    spikes = read(w.frame_path(3, "spikes"))
+    assert field(cent, "iterations")[0] == sim.last_increment.iterations > 0
+    assert field(cent, "residual")[0] == sim.last_increment.residual <= 1e-6
+    assert np.isnan(point_array(cent, "velocity")[:, :2]).all()
+    n = cent.GetNumberOfPoints()
+    area = point_array(cent, "area")
+    sigma = point_array(cent, "stress").reshape(n, 3, 3)[:, :2, :2]
+    wall = cell_array(spikes, "wall")
+    on = wall >= 0
+    rhs = -np.einsum("ki,kj->ij", cell_array(spikes, "contact_point")[on, :2],
+                     cell_array(spikes, "contact_force")[on, :2])
+    assert set(wall[on].tolist()) == {0, 1, 2, 3} and (cell_array(spikes, "partner") >= 0).sum() > 10
+    # |sum_p c_p (x) F_p| <= sum_p |c_p| |F_p|, and equilibrium means |F_p| <= tol f_ref (docs/model.md §6.4)
+    center = point_array(cent, "center")[:, :2]
+    bound = float(np.sum(np.hypot(*center.T) * 1e-6 * sim.problem.reference_force)) * 1.01
+    drag_free = np.einsum("p,pij->ij", area, sigma)
+    assert np.abs(rhs).max() > 1e3 * bound, "loaded well above the tolerance"
+    assert np.abs(drag_free - rhs).max() <= bound

@@ -28,8 +28,8 @@ filters expect; the particle stress is a 3x3 VTK tensor (components ``XX``, ``XY
 A quantity is one :class:`Array` line of a table: its name, unit, meaning and the
 function of :class:`FrameData` that computes it. New state is one line: friction's
 per-spike tangential force, stick/slip state and tangential displacement ``xi``
-(docs/model.md §7) belong in :data:`SPIKE_ARRAYS`, an integrator's iterations and residual
-per increment in :data:`FIELD_ARRAYS`.
+(docs/model.md §7) belong in :data:`SPIKE_ARRAYS`, as the quasi-static integrator's
+iterations, residual and cuts per increment are three lines of :data:`FIELD_ARRAYS`.
 """
 
 from __future__ import annotations
@@ -192,6 +192,11 @@ class FrameData:
     def materials(self) -> tuple[np.ndarray, list[str]]:
         return material_ids(self.sim)
 
+    def increment(self, name: str, default: float) -> float:
+        """Attribute ``name`` of the last increment (``default`` before the first step)."""
+        inc = self.sim.last_increment
+        return default if inc is None else getattr(inc, name)
+
     @cached_property
     def last_dt(self) -> float:
         """The last step's dt (s); the integrator's before the first step."""
@@ -275,6 +280,12 @@ FIELD_ARRAYS: tuple[Array, ...] = (
           lambda d: np.array([measures.relative_density(d.sim)])),
     Array("axial_stress", "Pa", "punch force over die width (NaN without a die)",
           lambda d: np.array([measures.axial_stress(d.sim)])),
+    Array("iterations", "-", "evaluations the last increment took (quasi-static; 0 for an explicit step)",
+          lambda d: np.array([d.increment("iterations", 0)], dtype=np.int64)),
+    Array("residual", "-", "final relative residual of the last increment in f_ref (NaN: explicit)",
+          lambda d: np.array([d.increment("residual", np.nan)], dtype=np.float64)),
+    Array("cuts", "-", "how often the last increment was halved before it converged",
+          lambda d: np.array([d.increment("cuts", 0)], dtype=np.int64)),
 )
 
 #: Field data of one dataset only.
