@@ -3,6 +3,7 @@
 ``hedgehog run CONFIG [--out DIR] [--steps N] [--overwrite] [--force]``,
 ``hedgehog resume DIR [--steps N] [--previous] [--repair] [--force]``,
 ``hedgehog check CONFIG [--place] [--force]``, ``hedgehog plot DIR``,
+``hedgehog paraview DIR [--screenshot PNG]``,
 ``hedgehog plugins``, ``hedgehog --version``. Every error a user can cause (a
 :class:`~hedgehog.errors.HedgehogError`, a bad argument, a file system that refuses a
 write, memory that runs out) prints one line ``hedgehog: error: ...`` to stderr, at most
@@ -134,6 +135,13 @@ def _cmd_plot(args: argparse.Namespace) -> int:
     return 0
 
 
+def _cmd_paraview(args: argparse.Namespace) -> int:
+    from hedgehog.paraview import launch
+
+    return launch(args.dir, dry_run=args.dry_run, screenshot=args.screenshot, times=args.time,
+                    size=args.size, pvpython=args.pvpython, paraview=args.paraview)
+
+
 def _cmd_plugins(args: argparse.Namespace) -> int:
     from hedgehog.plugin_info import format_plugin_table
 
@@ -177,7 +185,7 @@ def build_parser() -> argparse.ArgumentParser:
     p.add_argument("--previous", action="store_true",
                    help="resume from DIR/checkpoint.prev.npz (when checkpoint.npz is damaged)")
     p.add_argument("--repair", action="store_true",
-                   help="repair what resume found damaged (history.csv, frames.pvd, frames/, run.json): keep "
+                   help="repair what resume found damaged (history.csv, .pvd files, frames/, run.json): keep "
                         "what is intact up to the checkpoint's step, set damaged files aside")
     p.add_argument("--force", action="store_true",
                    help="resume even if the memory estimate exceeds the memory available")
@@ -198,6 +206,22 @@ def build_parser() -> argparse.ArgumentParser:
                                    "DIR/figures.")
     p.add_argument("dir", metavar="DIR", help="output folder of `hedgehog run`")
     p.set_defaults(func=_cmd_plot)
+
+    p = sub.add_parser("paraview", help="open a run folder in ParaView with good defaults",
+                       description="Open the particles, centres, spikes and walls of a run in ParaView: "
+                                   "particles coloured by mean plastic strain, walls grey, time, stage "
+                                   "and density shown, at the densest frame. With --screenshot, pvpython "
+                                   "saves PNGs instead (docs/output.md).")
+    p.add_argument("dir", metavar="DIR", help="output folder of `hedgehog run`")
+    p.add_argument("--screenshot", metavar="PNG", default=None,
+                   help="save the view to PNG with pvpython and exit (several files with --time)")
+    p.add_argument("--time", metavar="T", type=float, nargs="+", default=None,
+                   help="simulated times (s) of the screenshots (default: the densest frame)")
+    p.add_argument("--size", metavar=("W", "H"), type=int, nargs=2, default=None, help="screenshot pixels")
+    p.add_argument("--pvpython", metavar="EXE", default=None, help="pvpython to use (default: on PATH)")
+    p.add_argument("--paraview", metavar="EXE", default=None, help="paraview to use (default: on PATH)")
+    p.add_argument("--dry-run", action="store_true", help="print the command instead of running it")
+    p.set_defaults(func=_cmd_paraview)
 
     p = sub.add_parser("plugins", help="list the installed spike laws, integrators, broad phases, "
                                        "constraints, writers",

@@ -35,9 +35,10 @@ def files(out: Path) -> dict[str, bytes]:
 
 
 def history_and_frames(out: Path) -> tuple[bytes, list[str], dict[str, bytes]]:
-    """``history.csv``, the ``frames.pvd`` entries and the frame files: what a resume must reproduce."""
-    from hedgehog.io.vtk import read_pvd
+    """``history.csv``, the entries of every ``.pvd`` and the frame files: what a resume must reproduce."""
+    from hedgehog.io.datasets import SERIES
+    from hedgehog.io.vtu import read_pvd
 
-    entries = [f"{t!r} {f.name}" for t, f in read_pvd(out / "frames.pvd")]
+    entries = [f"{t!r} {f.name}" for name in SERIES for t, f in read_pvd(out / f"{name}.pvd")]
     frames = {f.name: f.read_bytes() for f in sorted((out / "frames").glob("*.vtu"))}
     return (out / "history.csv").read_bytes(), entries, frames

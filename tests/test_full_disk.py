@@ -19,6 +19,7 @@ import pytest
 
 from hedgehog.cli import main
 from hedgehog.io import checkpoint as ckpt
+from hedgehog.io.datasets import SERIES
 from hedgehog.io.history import read_history
 from hedgehog.io.vtk import read_pvd
 from hedgehog.runner.folder import RESERVE_BYTES
@@ -44,7 +45,7 @@ def assert_failed_cleanly(out: Path, err: str, want: str) -> dict:
     assert history.endswith(b"\n"), "no partial line"
     rows = history.split(b"\n")[1:-1]
     assert len(read_history(out / "history.csv")["step"]) == len(rows), "every line parses"
-    assert all(f.is_file() for _, f in read_pvd(out / "frames.pvd"))
+    assert all(f.is_file() for name in SERIES for _, f in read_pvd(out / f"{name}.pvd"))
     ckpt.load(out / ckpt.CHECKPOINT)
     return info
 
@@ -143,23 +144,23 @@ def test_enospc_in_the_history(
 def test_enospc_in_a_frame(
     reference: Path, tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:
-    import meshio
+    import hedgehog.io.vtu as vtu
 
-    real, calls = meshio.write, [0]
+    real, calls = vtu._write_all, [0]
 
-    def failing_write(path, *args, **kwargs):
+    def failing_write(fh, chunks):
         calls[0] += 1
-        if calls[0] >= 5:
-            Path(path).write_bytes(b"<?xml half a frame")
-            raise _enospc(str(path))
-        return real(path, *args, **kwargs)
+        if calls[0] >= 17:  # the particles of the fifth frame, step 40 (four files a frame)
+            fh.write(b"<?xml half a frame")
+            raise _enospc(fh.name)
+        return real(fh, chunks)
 
-    monkeypatch.setattr(meshio, "write", failing_write)
+    monkeypatch.setattr(vtu, "_write_all", failing_write)
     out = tmp_path / "out"
     capsys.readouterr()
     assert main(["run", str(write_config(tmp_path)), "--out", str(out), "--no-progress"]) == 1
     err = capsys.readouterr().err
-    assert_failed_cleanly(out, err, "frame_00000040.vtu: cannot be written at step 40")
+    assert_failed_cleanly(out, err, "particles_00000040.vtu: cannot be written at step 40")
     assert ".tmp" not in err, "the message names the frame, not its temporary file"
     monkeypatch.undo()
     assert main(["resume", str(out), "--no-progress"]) == 0

@@ -9,9 +9,9 @@ from outside is not. A dry run lists the calls; the trials kill at every call of
 moves an earlier run's outputs aside, at the calls of checkpoint writes, and at calls drawn with a
 fixed seed; a few trials also kill from outside after a seeded delay. After each kill:
 
-- the files a kill could have left half-written are whole: ``frames.pvd`` parses and lists only
+- the files a kill could have left half-written are whole: every ``.pvd`` parses and lists only
   frames that exist, ``checkpoint.npz`` (when there is one) loads;
-- ``hedgehog resume`` either continues the run, and then ``history.csv``, ``frames.pvd`` and every
+- ``hedgehog resume`` either continues the run, and then ``history.csv``, the ``.pvd`` files and every
   frame are byte for byte those of the uninterrupted run, or refuses in one line; a refused folder
   is then run afresh with ``--overwrite`` to the same result;
 - for a kill while a new run replaces a finished one: the old run is either untouched (and resume
@@ -35,6 +35,7 @@ import pytest
 from hedgehog.cli import main
 from hedgehog.errors import CheckpointError
 from hedgehog.io import checkpoint as ckpt
+from hedgehog.io.datasets import SERIES
 from hedgehog.io.vtk import read_pvd
 from tests.folders import SHORT, history_and_frames, write_config
 
@@ -124,10 +125,11 @@ def calls(argv: list[str], out: Path, log: Path) -> list[str]:
 
 def assert_whole(out: Path) -> None:
     """What a kill may leave: only whole files."""
-    pvd = out / "frames.pvd"
-    if pvd.exists():
-        for _, f in read_pvd(pvd):
-            assert f.is_file(), f"frames.pvd lists {f.name}, which does not exist"
+    for name in SERIES:
+        pvd = out / f"{name}.pvd"
+        if pvd.exists():
+            for _, f in read_pvd(pvd):
+                assert f.is_file(), f"{pvd.name} lists {f.name}, which does not exist"
     if (out / ckpt.CHECKPOINT).exists():
         ckpt.load(out / ckpt.CHECKPOINT)
     assert not list(out.rglob(".*.tmp")) or True  # stale temporaries are removed by the next start

@@ -169,8 +169,8 @@ def test_stale_temporaries_are_removed(tmp_path: Path) -> None:
     stale = [
         out / ".checkpoint.npz.k3j4h5g6.tmp",
         out / ".checkpoint.prev.npz.abcdefgh.tmp",
-        out / "frames" / ".frame_00000050.vtu.a1b2c3d4.tmp",
-        out / ".frames.pvd.zzzzzzzz.tmp",
+        out / "frames" / ".particles_00000050.vtu.a1b2c3d4.tmp",
+        out / ".walls.pvd.zzzzzzzz.tmp",
         out / ".history.csv.q_w_e_r_.tmp",
     ]
     for f in stale:
@@ -230,8 +230,8 @@ def _garble_history(out: Path) -> None:
 
 
 def _unclose_pvd(out: Path) -> None:
-    text = (out / "frames.pvd").read_text()
-    (out / "frames.pvd").write_text(text[: text.index("</Collection>")])
+    text = (out / "particles.pvd").read_text()
+    (out / "particles.pvd").write_text(text[: text.index("</Collection>")])
 
 
 def _frames_a_file(out: Path) -> None:
@@ -255,16 +255,18 @@ DAMAGE = {
         ),
         "has no line for step(s)",
     ),
-    "pvd_unclosed": (_unclose_pvd, "frames.pvd: cannot be parsed"),
-    "pvd_deleted": (lambda out: (out / "frames.pvd").unlink(), "frames.pvd: is missing"),
+    "pvd_unclosed": (_unclose_pvd, "particles.pvd: cannot be parsed"),
+    "pvd_deleted": (lambda out: (out / "spikes.pvd").unlink(), "spikes.pvd: is missing"),
     "frames_a_file": (_frames_a_file, "frames: is a file, not the folder"),
+    "origin_deleted": (lambda out: (out / "displacement_origin.npy").unlink(),
+                       "displacement_origin.npy: is missing"),
     "frame_deleted": (
-        lambda out: (out / "frames" / "frame_00000020.vtu").unlink(),
+        lambda out: (out / "frames" / "centres_00000020.vtu").unlink(),
         "lists 1 frame(s) up to step 47 that do not exist",
     ),
     "frame_emptied": (
-        lambda out: (out / "frames" / "frame_00000030.vtu").write_bytes(b""),
-        "frame_00000030.vtu: is empty or not a VTK file",
+        lambda out: (out / "frames" / "walls_00000030.vtu").write_bytes(b""),
+        "walls_00000030.vtu: is empty, truncated or not a VTK file",
     ),
     "run_json_deleted": (lambda out: (out / "run.json").unlink(), "run.json: is missing"),
     "run_json_garbage": (
@@ -273,7 +275,7 @@ DAMAGE = {
     ),
 }
 #: Damage after which ``--repair`` reproduces the uninterrupted run exactly (nothing finished was lost).
-EXACT = {"history_garbage_tail", "pvd_unclosed", "run_json_deleted", "run_json_garbage"}
+EXACT = {"history_garbage_tail", "pvd_unclosed", "run_json_deleted", "run_json_garbage", "origin_deleted"}
 
 
 def _after(history: bytes, step: int) -> list[bytes]:
@@ -370,7 +372,7 @@ def test_a_finished_run_with_a_damaged_collection(
     shutil.copytree(reference, out)
     _unclose_pvd(out)
     refused(capsys, ["plot", str(out)], "its files cannot be drawn (ParseError")
-    refused(capsys, ["resume", str(out), "--no-progress"], "frames.pvd: cannot be parsed")
+    refused(capsys, ["resume", str(out), "--no-progress"], "particles.pvd: cannot be parsed")
     history = (out / "history.csv").read_bytes()
     assert main(["resume", str(out), "--no-progress", "--repair"]) == 0
     assert "its files are repaired" in capsys.readouterr().out

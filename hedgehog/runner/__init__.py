@@ -2,7 +2,7 @@
 
 :func:`build_simulation` places the particles and builds the
 :class:`~hedgehog.simulation.Simulation`; :func:`run` attaches the writers the config names
-(:mod:`hedgehog.writers`: VTK frames + ``frames.pvd``, ``history.csv``, checkpoints,
+(:mod:`hedgehog.writers`: VTK frames and their ``.pvd`` series, ``history.csv``, checkpoints,
 figures), the stage controller and the diagnostics monitor, shows a tqdm progress bar,
 writes ``run.json`` and returns a :class:`RunResult` whose :meth:`~RunResult.summary` is
 what ``hedgehog run`` prints; :func:`resume` continues a run from its checkpoint exactly

@@ -37,7 +37,7 @@ RESERVE_BYTES = 256 * 1024
 REPLACED = ".hedgehog-replaced-"
 RUN_JSON = "run.json"
 #: The longest name a built-in writer makes below the folder (a frame's temporary file), with room.
-LONGEST_TAIL = len("/frames/.frame_00000000.vtu.XXXXXXXX.tmp") + 16
+LONGEST_TAIL = len("/frames/.particles_00000000.vtu.XXXXXXXX.tmp") + 16
 
 
 def fingerprint(document: str, n_particles: int) -> str:

@@ -260,7 +260,7 @@ def resume(out_dir: str | Path, *, steps: int | None = None, previous: bool = Fa
     checkpoint (offering the previous one) and a checkpoint of another run than the
     folder's ``run.json``. Refused with :class:`~hedgehog.errors.RunFolderError`: a folder
     whose files a writer cannot continue (:meth:`~hedgehog.writers.Writer.check`: a damaged
-    ``history.csv`` or ``frames.pvd``, missing lines or frames, a missing ``run.json``),
+    ``history.csv`` or a ``.pvd``, missing lines or frames, a missing ``run.json``),
     unless ``repair``, which repairs them first (:meth:`~hedgehog.writers.Writer.repair`).
     A finished run is left exactly as it is.
     """
