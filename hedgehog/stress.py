@@ -5,8 +5,9 @@ The contact forces are those of the last committed evaluation (docs/model.md §2
 crossing point ``X_i``, and exerts on it the contact force ``F_i = f_i u_i`` (N/m), while
 ``a`` receives ``-F_i``. Both act on one line through ``c_a`` and ``X_i`` (so the force on
 ``a`` has no moment about ``c_a``, as §2.4 says) and, for the stress, at the one point
-``X_i``. Friction (docs/model.md §7.3) will add its tangential force to ``F_i`` in
-:func:`spike_contact_force`; everything below is written for any ``F_i``.
+``X_i``. With friction (docs/model.md §7.3) the spike also carries ``F_t t`` on ``a`` and
+``-F_t t`` on ``b``, at ``X_i``: :func:`spike_contact_force` includes it in ``F_i``, and
+everything below is written for any ``F_i``.
 
 Love-Weber particle stress (Pa; tension positive, the continuum sign)::
 
@@ -72,9 +73,16 @@ def spike_directions(sim: Simulation) -> np.ndarray:
 
 
 def spike_contact_force(sim: Simulation) -> np.ndarray:
-    """(S, 2) force each spike exerts on what it touches, ``F_i = f_i u_i`` (N/m); 0 if free (§2.4)."""
+    """(S, 2) force each spike exerts on what it touches (N/m): ``F_i = f_i u_i - F_t t`` (§2.4, §7.3).
+
+    ``F_t t`` is the friction the spike's owner receives (0 without friction); 0 if free.
+    """
     f = sim.state.force
-    return np.where((f > 0.0)[:, None], f[:, None] * spike_directions(sim), 0.0)
+    out = np.where((f > 0.0)[:, None], f[:, None] * spike_directions(sim), 0.0)
+    fr = sim.last.friction if sim.last is not None else None
+    if fr is not None:
+        out = out - fr.force[:, None] * fr.tangent
+    return out
 
 
 def contacts(sim: Simulation) -> Contacts:

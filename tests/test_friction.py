@@ -204,3 +204,23 @@ def test_bad_friction_parameters_name_the_field() -> None:
                       ({"walls": {"left": float("nan")}}, "friction.walls.left")):
         with pytest.raises(hh.ValidationError, match=field):
             Friction(**kw)  # type: ignore[arg-type]
+
+
+def test_love_weber_stresses_add_up_to_the_boundary_with_friction() -> None:
+    """``sum_p A_p sigma_p + sum_p c_p (x) F_p = - sum_walls X (x) F_wall`` with tangential forces too."""
+    from hedgehog import stress
+
+    parts = random_particles(11, 8, spacing=1.5)
+    sim = build(parts, box_around(parts), friction=FRICTION)
+    checked = 0
+    for _ in range(6):
+        sim.step()
+        c = stress.contacts(sim)
+        center = sim.last.geometry.center
+        lhs = stress.first_moment(c, center).sum(axis=0) + np.einsum(
+            "pi,pj->ij", center, stress.contact_force(c, sim.n_particles))
+        rhs = stress.boundary_moment(c)
+        scale = max(1e-300, float(np.abs(rhs).max()))
+        np.testing.assert_allclose(lhs, rhs, rtol=0, atol=1e-9 * scale)
+        checked += int(np.any(sim.last.friction.force != 0.0) and np.any(c.wall >= 0))
+    assert checked >= 3

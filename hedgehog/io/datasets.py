@@ -243,7 +243,7 @@ SPIKE_ARRAYS: tuple[Array, ...] = (
     Array("spike_id", "-", "spike index i", lambda d: np.arange(d.state.n_spikes, dtype=np.int64)),
     Array("particle_id", "-", "particle owning the spike", lambda d: d.state.owner.astype(np.int64)),
     Array("force", "N/m", "axial force f_i >= 0 of the last step", lambda d: d.state.force),
-    Array("contact_force", "N/m", "force F_i = f_i u_i the spike exerts on its partner or wall (0 if free)",
+    Array("contact_force", "N/m", "force F_i = f_i u_i - F_t t the spike exerts on its partner or wall (0 if free)",
           lambda d: _vec3(d.spike_force_vector), VECTOR_COMPONENTS),
     Array("contact_point", "m", "crossing point X_i of the last step (NaN if free)",
           lambda d: _vec3(d.state.contact_point), VECTOR_COMPONENTS),
@@ -255,7 +255,19 @@ SPIKE_ARRAYS: tuple[Array, ...] = (
     Array("partner", "-", "particle whose edge the spike presses on, or -1",
           lambda d: d.state.partner.astype(np.int64)),
     Array("wall", "-", "wall the spike presses on, or -1", lambda d: d.state.wall.astype(np.int64)),
+    Array("tangential_force", "N/m", "friction F_t along the crossed edge's tangent t on the spike's owner "
+          "(0 without friction or contact, docs/model.md §7)", lambda d: _friction(d, "force", 0.0)),
+    Array("tangential_displacement", "m", "tangential elastic displacement xi of the contact (§7)",
+          lambda d: d.state.xi),
+    Array("slip", "-", "1 where the contact slips (|k_t xi| reached mu N), 0 where it sticks or is free",
+          lambda d: _friction(d, "slip", 0).astype(np.int64)),
 )
+
+
+def _friction(d: FrameData, name: str, default: float) -> np.ndarray:
+    """A per-spike array of the last evaluation's friction, ``default`` everywhere without friction."""
+    fr = d.sim.last.friction if d.sim.last is not None else None
+    return np.asarray(getattr(fr, name)) if fr is not None else np.full(d.state.n_spikes, default)
 
 #: Per wall: cell data of ``walls``.
 WALL_ARRAYS: tuple[Array, ...] = (

@@ -97,3 +97,34 @@ def test_law_and_constraint_state_round_trip(tmp_path: Path) -> None:
         assert np.array_equal(getattr(sim.constraint, k), getattr(res.sim.constraint, k))
     assert sim.constraint.energy == res.sim.constraint.energy
     assert type(sim.broad_phase).__name__ == "CellList" and sim.broad_phase.n_listed == 0  # reset
+
+
+#: friction (docs/model.md §7) and the quasi-static integrator (§6): their state must come back too
+EXTRA = {
+    "friction": ({"law": "linear_hardening", "isotropic_modulus": 20.0}, {"name": "none"},
+                 {"friction": {"particle": 0.3, "wall": 0.2, "walls": {"left": 0.1}}}, N),
+    "quasi_static+friction": ({"law": "prandtl"}, {"name": "none"},
+                              {"friction": {"particle": 0.2, "wall": 0.1},
+                               "integrator": {"name": "quasi_static", "dt": 12.0}}, 17),
+}
+
+
+@pytest.mark.parametrize("case", sorted(EXTRA))
+def test_friction_and_equilibrium_state_restart_exactly(case: str, tmp_path: Path) -> None:
+    material, constraint, top, n = EXTRA[case]
+    data = tomllib.loads(BASE)
+    data["material"] = {**data["material"], **material}
+    data["constraint"] = constraint
+    data.update(top)
+    cfg = parse_config(data)
+    a, b = tmp_path / "a", tmp_path / "b"
+    full = run(cfg, a, progress=False, max_steps=2 * n)
+    assert np.count_nonzero(full.sim.state.xi) > 0, "the test must reach sticking contacts"
+    run(cfg, b, progress=False, max_steps=n)
+    resume(b, steps=n, progress=False)
+    ca, cb = ckpt.load(a / ckpt.CHECKPOINT), ckpt.load(b / ckpt.CHECKPOINT)
+    assert ca.step == cb.step == 2 * n and "state.xi" in ca.arrays
+    for k in ca.arrays:
+        if k != "controller.records":
+            assert ca.arrays[k].tobytes() == cb.arrays[k].tobytes(), f"{case}: {k} differs"
+    assert (a / "history.csv").read_bytes() == (b / "history.csv").read_bytes()
