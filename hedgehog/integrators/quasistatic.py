@@ -170,11 +170,20 @@ class _Increment:
             jac = jacobian(pb.topology, tr.ev, pb.tangent(tr.ev, self.dt))
             k = np.concatenate([local_stiffness(pb.topology, tr.ev, pb.spike_stiffness, self.floor),
                                 np.ones(len(tr.length))])
+            # A length of a spike that is not indented has dR/dl = -1 alone in its row (G = l_free):
+            # solved at once, the rest is the system of the positions and the indented lengths.
+            keep = np.concatenate([np.arange(nq), nq + np.flatnonzero(tr.ev.active)])
+            drop = np.setdiff1d(np.arange(len(k)), keep, assume_unique=True)
+            jac_keep = jac[keep]
+            j_kk, j_kd = jac_keep[:, keep], jac_keep[:, drop]
             while True:
+                dx = np.empty(len(k))
+                dx[drop] = tr.residual[drop] / (self.mu + 1.0)
                 try:
-                    dx = spla.spsolve((sp.diags(self.mu * k) - jac).tocsc(), tr.residual)
+                    dx[keep] = spla.spsolve((sp.diags(self.mu * k[keep]) - j_kk).tocsc(),
+                                            tr.residual[keep] + j_kd @ dx[drop])
                 except RuntimeError:
-                    dx = np.full(len(k), np.nan)
+                    dx[:] = np.nan
                 new = None
                 if np.all(np.isfinite(dx)):
                     dq = dx[:nq].reshape(n, 3)

@@ -42,7 +42,7 @@ if TYPE_CHECKING:
     from hedgehog.simulation import Simulation
     from hedgehog.stages import StageController
 
-FORMAT_VERSION = 2
+FORMAT_VERSION = 3
 CHECKPOINT = "checkpoint.npz"
 PREVIOUS = "checkpoint.prev.npz"
 MAGIC = "hedgehog-checkpoint"
