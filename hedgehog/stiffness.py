@@ -13,7 +13,10 @@ a spike of ``a`` along ``u`` from ``c_a`` crosses the edge ``T1 T2`` (``e = T2 -
 changes by ``df = -(A / L) s'(eps) dd`` (``s'`` the law's tangent); ``a`` feels ``-f u``
 through its centre, the partner ``b`` feels ``+f u`` and the moment ``f (c_a - c_b) x u``
 (the crossing point lies on the spike's line). Edge tips move with the partner
-(``T = c_b + l w``), walls do not move.
+(``T = c_b + l w``), walls do not move. With friction (docs/model.md §7) a sticking contact adds
+``dF_t = -k_t d(dS)``, the slide of ``a``'s material point at ``X`` over ``b``'s along ``t``, and
+a slipping one ``dF_t = (F_t / f) df``; the turning of ``t`` and the motion of ``X`` along the
+edge are left out (a quasi-Newton stiffness there).
 """
 
 from __future__ import annotations
@@ -116,7 +119,20 @@ def jacobian(topology: Topology, ev: Evaluation, tangent: np.ndarray) -> sp.csc_
         cols.append(c[m])
         vals.append(v[m])
 
-    for col, dd, darm, turns, has in columns:
+    fr = ev.friction
+    if fr is not None:
+        ft, tt = fr.force[i], fr.tangent[i]
+        x = cr.point[i]
+        arm_a, arm_b = _cross(x - ca, tt), _cross(x - cb, tt)
+        sticks = (ft != 0.0) & ~fr.slip[i]
+        slips = (ft != 0.0) & fr.slip[i]
+        ratio = np.where(slips, ft / np.where(f > 0.0, f, 1.0), 0.0)  # slipping: F_t = -mu |u.n| f sign(xi)
+        k_t = np.where(sticks, -ft / np.where(fr.xi[i] != 0.0, fr.xi[i], 1.0), 0.0)  # sticking: F_t = -k_t xi
+        #: d(dS)/dcolumn of a sticking contact: a's material point at X moves with a, b's with b
+        turn_a = np.einsum("ij,ij->i", _perp(x - ca), tt)
+        turn_b = np.einsum("ij,ij->i", _perp(x - cb), tt)
+        dslide = (tt[:, 0], tt[:, 1], turn_a, -tt[:, 0], -tt[:, 1], -turn_b, zero, zero)
+    for n_col, (col, dd, darm, turns, has) in enumerate(columns):
         df = k * dd
         for comp in range(2):
             dfa = -u[:, comp] * df - (f * up[:, comp] if turns else 0.0)
@@ -124,5 +140,13 @@ def jacobian(topology: Topology, ev: Evaluation, tangent: np.ndarray) -> sp.csc_
             add(3 * bb + comp, col, -dfa, has & on_b & loaded)
         add(3 * bb + 2, col, arm * df + f * darm, has & on_b & loaded)
         add(nq + i, col, dd, has)
+        if fr is not None:
+            dft = ratio * df - k_t * dslide[n_col]
+            m = has & loaded & (ft != 0.0)
+            for comp in range(2):
+                add(3 * a + comp, col, tt[:, comp] * dft, m)
+                add(3 * bb + comp, col, -tt[:, comp] * dft, m & on_b)
+            add(3 * a + 2, col, arm_a * dft, m)
+            add(3 * bb + 2, col, -arm_b * dft, m & on_b)
     return sp.csc_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
                          shape=(nq + s, nq + s))

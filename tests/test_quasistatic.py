@@ -165,3 +165,40 @@ def test_parameters_are_validated() -> None:
         with pytest.raises(hh.ValidationError, match=f"integrator.{field}"):
             QuasiStatic(**{"dt": 1.0, **kw})  # type: ignore[arg-type]
     assert math.isclose(QuasiStatic(dt=2.0).tolerance, 1e-6)
+
+
+@pytest.mark.parametrize("case", ["linear_hardening", "viscoplastic", "cell_list", "area_plastic",
+                                  "area_pressure", "friction"])
+def test_every_first_party_operation_reaches_equilibrium(case: str) -> None:
+    """A few increments of a small die with each first-party law, the cell list, the area
+    constraints and friction: every increment converges (docs/model.md §6.4)."""
+    from hedgehog import registry
+
+    law: hh.SpikeLaw = hh.Prandtl(E=E, yield_stress=SY)
+    if case in ("linear_hardening", "viscoplastic"):
+        cls = registry.load_class("spike_law", case)
+        law = cls(E=E, yield_stress=SY, **({"isotropic_modulus": 30.0} if case == "linear_hardening"
+                                           else {"viscosity": 50.0}))
+    sim = _die(n_side=2, speed=0.1, law=law, integrator=_qs(1.0, max_iterations=40_000))
+    b = hh.SimulationBuilder().add_particles(
+        [hh.Particle(center=c, angles=sim.state.angle[sim.spike_slice(p)],
+                     ref_lengths=sim.state.ref_length[sim.spike_slice(p)],
+                     cross_sections=sim.state.cross_section[sim.spike_slice(p)], law=law,
+                     rotation=float(sim.rotations[p]))
+         for p, c in enumerate(sim.centers)])
+    b.add_die(hh.Die(5.0, 5.0, punch_velocity=0.1, overhang=0.5)).integrator(_qs(1.0, max_iterations=40_000))
+    if case == "cell_list":
+        b.broad_phase("cell_list")
+    if case.startswith("area"):
+        b.constraint(case, **({"bulk_modulus": 200.0} if case == "area_pressure" else {}))
+    if case == "friction":
+        b.friction(particle=0.3, wall=0.2)
+    sim = b.build()
+    loaded = 0
+    for _ in range(14):
+        sim.step()
+        assert sim.last_increment.residual <= 1e-6
+        loaded += sim.wall_force[2, 1] > 0.05 * SY * 2 * math.pi / 16
+    assert loaded >= 2
+    if case == "viscoplastic":  # the rate-dependent law saw the increment: over-stress above yield
+        assert np.max(sim.state.force) > SY * 2 * math.pi / 16 * (1 + 1e-9)
