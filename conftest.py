@@ -1,10 +1,13 @@
-"""Fixtures for the Python blocks of the docs (pytest-markdown-docs; docs/packaging.md).
+"""Settings of the whole test run, and fixtures for the Python blocks of the docs (docs/packaging.md).
 
-A block asks for one in its fence's info string, e.g. ```` ```{.python fixture:powerlaw_installed} ````.
+Every simulation of the test run uses one thread (``HEDGEHOG_THREADS``) unless a test asks
+for more (tests/test_threads.py). A docs block asks for a fixture in its fence's info string,
+e.g. ```` ```{.python fixture:powerlaw_installed} ````.
 """
 
 from __future__ import annotations
 
+import os
 import sys
 import tomllib
 from collections.abc import Iterator
@@ -14,6 +17,8 @@ import pytest
 
 from hedgehog import registry
 from tests.fakedist import make_dist
+
+os.environ["HEDGEHOG_THREADS"] = "1"
 
 POWERLAW = Path(__file__).resolve().parent / "examples" / "plugin_powerlaw"
 

@@ -93,6 +93,7 @@ class SimulationBuilder:
         self._external: np.ndarray | None = None
         self._sector = True
         self._narrow = "numba"
+        self._threads: int | None = None
         self._metadata: dict[str, Any] = {}
 
     # -- content -----------------------------------------------------------------------
@@ -161,6 +162,17 @@ class SimulationBuilder:
         self._narrow = kind
         return self
 
+    def threads(self, n: int | None) -> SimulationBuilder:
+        """Threads of the compiled step (``n >= 1``; None: ``HEDGEHOG_THREADS``, else every core).
+
+        Chosen once, when the simulation is built; the results are the same for every count
+        (docs/performance.md).
+        """
+        from hedgehog import parallel
+
+        self._threads = None if n is None else parallel.check("threads", n)
+        return self
+
     def metadata(self, **items: Any) -> SimulationBuilder:
         self._metadata.update(items)
         return self
@@ -188,7 +200,8 @@ class SimulationBuilder:
             if not np.all(np.isfinite(ext)):
                 raise ValidationError("external_force", "must be finite")
         sim = Simulation(topology, state, boundary, groups, broad, integrator, constraint, external_force=ext,
-                         sector_pruning=self._sector, metadata=self._metadata, narrow_phase=self._narrow)
+                         sector_pruning=self._sector, metadata=self._metadata, narrow_phase=self._narrow,
+                         threads=self._threads)
         if not self._allow_overlaps:
             self._check_overlaps(sim)
         return sim

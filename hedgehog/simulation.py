@@ -22,6 +22,7 @@ from typing import Any
 
 import numpy as np
 
+from hedgehog import parallel
 from hedgehog.assembly import make_assembly
 from hedgehog.boundary import Boundary
 from hedgehog.broadphase import BroadPhase
@@ -58,7 +59,8 @@ def reference_forces(groups: Sequence[LawGroup], topology: Topology) -> np.ndarr
 
 def length_scale(groups: Sequence[LawGroup], topology: Topology) -> np.ndarray:
     """(S,) ``(sigma_y / E) L`` (m): the length change that moves a spike's force by ``sigma_y A``."""
-    return _per_spike(groups, topology, "yield_stress") / _per_spike(groups, topology, "E") * topology.ref_length
+    sigma_y = _per_spike(groups, topology, "yield_stress")
+    return sigma_y / _per_spike(groups, topology, "E") * topology.ref_length
 
 
 def spike_stiffness(groups: Sequence[LawGroup], topology: Topology) -> np.ndarray:
@@ -76,7 +78,8 @@ class Simulation:
     def __init__(self, topology: Topology, state: State, boundary: Boundary, groups: Sequence[LawGroup],
                  broad_phase: BroadPhase, integrator: Integrator, constraint: Constraint,
                  external_force: np.ndarray | None = None, sector_pruning: bool = True,
-                 metadata: dict[str, Any] | None = None, narrow_phase: str = "numba") -> None:
+                 metadata: dict[str, Any] | None = None, narrow_phase: str = "numba",
+                 threads: int | None = None) -> None:
         if narrow_phase not in NARROW_PHASES:
             raise ValidationError("narrow_phase", f"must be one of {NARROW_PHASES}, got {narrow_phase!r}")
         self.topology = topology
@@ -90,6 +93,8 @@ class Simulation:
         #: "numba": compiled kernels for geometry, narrow phase and assembly; "numpy": the reference.
         self.narrow_phase = narrow_phase
         self.sector_pruning = sector_pruning
+        #: threads of the compiled kernels (:mod:`hedgehog.parallel`); results do not depend on it
+        self.threads = parallel.resolve(threads)
         self.metadata: dict[str, Any] = dict(metadata or {})
         self.detection = make_detection(broad_phase, narrow_phase, sector_pruning)
         self.laws = LawUpdate(self.groups, topology)
@@ -228,10 +233,12 @@ class Simulation:
     # -- the step ----------------------------------------------------------------------
     def geometry(self, cfg: Configuration | None = None) -> FrozenGeometry:
         """The frozen geometry at ``cfg`` (default: the committed configuration)."""
+        parallel.activate(self.threads)
         return self.detection.geometry(self.topology, cfg or self.configuration, self.state.plastic_strain)
 
     def detect(self, cfg: Configuration | None = None) -> Detected:
         """Steps 1-2 at ``cfg`` (default: committed) without changing anything: geometry, pairs, crossings."""
+        parallel.activate(self.threads)
         return self.detection.detect(self.topology, cfg or self.configuration, self.state.plastic_strain)
 
     def evaluate(self, cfg: Configuration | None = None, dt: float | None = None) -> Evaluation:
@@ -242,6 +249,7 @@ class Simulation:
         """
         cfg = cfg or self.configuration
         s, t = self.state, self.topology
+        parallel.activate(self.threads)
         g, pairs, wall_pairs, cr = self.detection.detect(t, cfg, s.plastic_strain)
         spikes = self.laws.evaluate(cr.distance, s.plastic_strain, s.law_state, s.force, s.strain,
                                     self.dt if dt is None else dt)

@@ -73,7 +73,7 @@ def _assert_same(c: Crossings, ref: Crossings) -> None:
 
 
 def _assert_on_edge(g, cr: Crossings) -> None:
-    """Every particle crossing lies on its recorded edge ``T_e T_next(e)`` of the partner; walls have no edge."""
+    """Every particle crossing lies on its recorded edge ``T_e T_next(e)`` of the partner; walls: no edge."""
     on = cr.partner >= 0
     assert np.all(cr.edge[~on] == -1) and np.all(cr.edge[on] >= 0)
     e = cr.edge[on]
@@ -212,32 +212,35 @@ def test_compiled_geometry_and_assembly_equal_numpy() -> None:
 
 
 @settings(max_examples=200, deadline=None)
-@given(x=st.floats(-1e3, 1e3), y=st.floats(-1e3, 1e3))
-def test_fast_angle_error_is_below_the_sector_pad(x: float, y: float) -> None:
-    """The sector bounds use a polynomial angle; its error must stay far below the pad ``_FAST_PAD``."""
-    from hedgehog.geometry.kernels import _FAST_PAD, _angle
+@given(t1=st.floats(0.0, 2 * np.pi, exclude_max=True), t2=st.floats(0.0, 2 * np.pi, exclude_max=True),
+       r=st.floats(1e-3, 1e3))
+def test_pseudo_angle_is_monotone_in_the_angle(t1: float, t2: float, r: float) -> None:
+    """The narrow phase's sector bounds use a pseudo-angle; it must order directions as the angle does."""
+    from hedgehog.geometry.crossing import pseudo_angle
 
-    a = _angle.py_func(y, x)
-    assert 0.0 <= a < 2 * np.pi
-    if x == 0.0 and y == 0.0:
-        return
-    exact = np.mod(np.arctan2(y, x), 2 * np.pi)
-    err = abs(a - exact)
-    assert min(err, 2 * np.pi - err) <= 2e-5 <= 0.2 * _FAST_PAD
+    p1 = pseudo_angle.py_func(r * np.sin(t1), r * np.cos(t1))
+    p2 = pseudo_angle.py_func(r * np.sin(t2), r * np.cos(t2))
+    assert 0.0 <= p1 <= 4.0 and 0.0 <= p2 <= 4.0
+    if t2 - t1 > 1e-12:
+        assert p2 >= p1 or (p1 >= 4.0 - 1e-12 and t2 < 1e-12)
+    if abs(t2 - t1) > 1e-9:
+        slope = abs(p2 - p1) / abs(t2 - t1)
+        assert 0.5 - 1e-6 <= slope <= 1.0 + 1e-6
 
 
 @settings(max_examples=100, deadline=None)
 @given(seed=st.integers(0, 2**32 - 1), n=st.integers(3, 40))
-def test_sector_lookup_is_cyclic_searchsorted(seed: int, n: int) -> None:
-    from hedgehog.geometry.kernels import _sector
+def test_cone_lookup_is_cyclic_searchsorted(seed: int, n: int) -> None:
+    from hedgehog.geometry.crossing import cone, pseudo_angle
 
     rng = np.random.default_rng(seed)
     angles = np.sort(rng.uniform(0.0, 2 * np.pi, n))
-    padded = np.concatenate([rng.uniform(0, 6, 5), angles])
-    for x in np.concatenate([rng.uniform(0.0, 2 * np.pi, 20), angles]):
-        expected = int(np.searchsorted(angles, x, side="right")) - 1
+    pa = np.array([pseudo_angle.py_func(np.sin(a), np.cos(a)) for a in angles])
+    padded = np.concatenate([rng.uniform(0, 4, 5), pa])
+    for x in np.concatenate([rng.uniform(0.0, 4.0, 20), pa]):
+        expected = int(np.searchsorted(pa, x, side="right")) - 1
         expected = n - 1 if expected < 0 else expected
-        assert _sector.py_func(padded, 5, n, float(x)) == expected
+        assert cone.py_func(padded, 5, n, float(x)) == expected
 
 
 def test_law_on_indented_spikes_only_equals_whole_group(monkeypatch: pytest.MonkeyPatch) -> None:
@@ -267,26 +270,28 @@ def test_law_on_indented_spikes_only_equals_whole_group(monkeypatch: pytest.Monk
     assert subset.elastic_energy == pytest.approx(whole.elastic_energy, rel=1e-12)
 
 
-def test_buffer_pool_never_reuses_an_array_still_referenced(monkeypatch: pytest.MonkeyPatch) -> None:
-    """Pooled (S, 2) outputs are reused only once nothing but the pool holds them."""
-    from hedgehog.geometry import kernels
+def test_pool_never_reuses_an_array_still_referenced(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Pooled outputs are reused only once nothing but the pool holds them."""
+    from hedgehog.geometry import pool
 
-    monkeypatch.setattr(kernels, "_POOL_MIN_BYTES", 0)
-    monkeypatch.setattr(kernels, "_pool", [])
+    monkeypatch.setattr(pool, "MIN_BYTES", 0)
     sim = _die_run("numba", True, "none", 5)
+    sim.detection.pool.clear()
+    sim.run(3)
     kept = sim.last
-    snapshot = {name: getattr(kept.geometry, name).copy() for name in ("direction", "tip")}
-    point, contact = kept.crossings.point.copy(), sim.state.contact_point
-    contact_copy = contact.copy()
+    snapshot = {name: getattr(kept.geometry, name).copy() for name in ("direction", "tip", "probe_length")}
+    point, dist = kept.crossings.point.copy(), kept.crossings.distance.copy()
     sim.run(20)
     for name, value in snapshot.items():
         np.testing.assert_array_equal(getattr(kept.geometry, name), value)
     np.testing.assert_array_equal(kept.crossings.point, point)
-    np.testing.assert_array_equal(contact, contact_copy)
-    assert len(kernels._pool) <= kernels._POOL_SIZE
-    ids = {id(a) for a in kernels._pool}
+    np.testing.assert_array_equal(kept.crossings.distance, dist)
+    held = sim.detection.pool.n_arrays
+    assert held <= 40, held
+    ids = {id(a) for v in sim.detection.pool._arrays.values() for a in v}
     sim.run(20)
-    assert {id(a) for a in kernels._pool} & ids, "released arrays are reused"
+    assert sim.detection.pool.n_arrays == held, "released arrays are reused, not replaced"
+    assert {id(a) for v in sim.detection.pool._arrays.values() for a in v} == ids
 
 
 def test_whole_simulation_does_not_depend_on_particle_order() -> None:

@@ -52,9 +52,9 @@ class BroadPhase(abc.ABC):
         """The compiled twin of :meth:`wall_pairs`: the kernel of the default test, None if overridden."""
         if type(self).wall_pairs is not BroadPhase.wall_pairs:
             return None
-        from hedgehog.geometry import kernels
+        from hedgehog.geometry import neighbours
 
-        return kernels.wall_pairs
+        return neighbours.wall_pairs
 
 
 def brute_force_pairs(centers: np.ndarray, radii: np.ndarray) -> np.ndarray:

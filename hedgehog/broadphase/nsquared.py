@@ -37,9 +37,9 @@ class NSquared(BroadPhase):
         return np.concatenate(out).astype(np.int64)
 
     def compiled_pairs(self) -> Callable[[np.ndarray, np.ndarray], np.ndarray] | None:
-        """:func:`hedgehog.geometry.kernels.all_pairs`: the same pairs in the same order, compiled."""
+        """:func:`hedgehog.geometry.neighbours.all_pairs`: the same pairs in the same order, compiled."""
         if type(self).particle_pairs is not NSquared.particle_pairs:
             return None
-        from hedgehog.geometry import kernels
+        from hedgehog.geometry import neighbours
 
-        return kernels.all_pairs
+        return neighbours.all_pairs

@@ -23,9 +23,10 @@ from collections.abc import Callable
 import numpy as np
 
 from hedgehog.broadphase import BroadPhase
-from hedgehog.geometry import kernels
+from hedgehog.geometry import crossing, fused, neighbours, shape
 from hedgehog.geometry.narrowphase import Crossings, binding_crossings
 from hedgehog.geometry.polygon import FrozenGeometry, frozen_geometry
+from hedgehog.geometry.pool import Pool
 from hedgehog.state import Configuration
 from hedgehog.topology import Topology
 
@@ -68,7 +69,11 @@ class NumpyDetection(Detection):
 
 
 class CompiledDetection(Detection):
-    """The compiled twin (:mod:`hedgehog.geometry.kernels`): the reference's arithmetic, op for op."""
+    """The compiled twin (:mod:`~hedgehog.geometry.shape`, :mod:`~hedgehog.geometry.crossing`): equal results.
+
+    Owns the pool its (S,)-sized outputs come from and the per-topology constants of the
+    narrow phase (the spikes' reference pseudo-angles, the most spikes of a particle).
+    """
 
     def __init__(self, broad_phase: BroadPhase, sector: bool) -> None:
         super().__init__(broad_phase, sector)
@@ -79,24 +84,37 @@ class CompiledDetection(Detection):
         self._wall_pairs: Callable[..., np.ndarray] = (
             compiled_walls if compiled_walls is not None else broad_phase.wall_pairs)
         #: geometry, all pairs, wall pairs and crossings in one kernel call
-        self.fused = compiled_pairs is kernels.all_pairs and compiled_walls is kernels.wall_pairs
+        self.fused = compiled_pairs is neighbours.all_pairs and compiled_walls is neighbours.wall_pairs
+        self.pool = Pool()
+        self._constants: tuple[Topology, np.ndarray, int] | None = None
+
+    def constants(self, topology: Topology) -> tuple[np.ndarray, int]:
+        """``(pseudo_angles, max_spikes)`` of ``topology`` (computed once per topology)."""
+        c = self._constants
+        if c is None or c[0] is not topology:
+            pa = crossing.reference_pseudo_angles(topology.angle_trig[0], topology.angle_trig[1])
+            most = int(topology.count.max()) if topology.n_particles else 0
+            c = self._constants = (topology, pa, most)
+        return c[1], c[2]
 
     def geometry(self, topology: Topology, cfg: Configuration, plastic_strain: np.ndarray) -> FrozenGeometry:
         t = topology
-        return kernels.compiled_geometry(cfg.center, cfg.rotation, t.first, t.owner, t.angle, t.sector_key,
-                                         t.next_spike, t.ref_length, plastic_strain, cfg.length,
-                                         angle_trig=t.angle_trig)
+        return shape.compiled_geometry(cfg.center, cfg.rotation, t.first, t.owner, t.angle, t.sector_key,
+                                       t.next_spike, t.ref_length, plastic_strain, cfg.length,
+                                       angle_trig=t.angle_trig, pool=self.pool)
 
     def detect(self, topology: Topology, cfg: Configuration, plastic_strain: np.ndarray) -> Detected:
+        t = topology
+        pa, most = self.constants(t)
         if self.fused:
-            t = topology
-            return kernels.detect_all_pairs(cfg.center, cfg.rotation, t.first, t.owner, t.angle, t.sector_key,
-                                            t.next_spike, t.ref_length, plastic_strain, cfg.length,
-                                            t.angle_trig, cfg.wall_p0, cfg.wall_p1, self.sector)
+            return fused.detect_all_pairs(cfg.center, cfg.rotation, t.first, t.owner, t.angle, t.sector_key,
+                                          t.next_spike, t.ref_length, plastic_strain, cfg.length,
+                                          t.angle_trig, cfg.wall_p0, cfg.wall_p1, self.sector, pa, most)
         g = self.geometry(topology, cfg, plastic_strain)
         pairs = self._pairs(g.center, g.radius)
         wall_pairs = self._wall_pairs(g.center, g.radius, cfg.wall_p0, cfg.wall_p1)
-        cr = kernels.compiled_crossings(g, pairs, wall_pairs, cfg.wall_p0, cfg.wall_p1, sector=self.sector)
+        cr = crossing.compiled_crossings(g, pairs, wall_pairs, cfg.wall_p0, cfg.wall_p1, sector=self.sector,
+                                         pseudo_angles=pa, max_spikes=most, pool=self.pool)
         return g, pairs, wall_pairs, cr
 
 

@@ -172,4 +172,5 @@ def binding_crossings(g: FrozenGeometry, pairs: np.ndarray, wall_pairs: np.ndarr
         wall[s] = c_wall[best]
         edge_out[s] = c_edge[best]
         point[s] = g.center[g.owner[s]] + distance[s, None] * g.direction[s]
-    return Crossings(distance=distance, partner=partner, wall=wall, edge=edge_out, point=point, n_tests=n_tests)
+    return Crossings(distance=distance, partner=partner, wall=wall, edge=edge_out, point=point,
+                     n_tests=n_tests)

@@ -8,8 +8,10 @@ import attrs
 import numba as nb
 import numpy as np
 
-from hedgehog.geometry import kernels
+from hedgehog.compiled import BLOCK, pick, twins
+from hedgehog.geometry.pool import Pool
 from hedgehog.laws import SpikeLaw, State, parameter_field
+from hedgehog.laws import kernels as lk
 
 if TYPE_CHECKING:
     from hedgehog.step import SpikeUpdate
@@ -53,66 +55,122 @@ class Prandtl(SpikeLaw):
         if type(self).stress is not Prandtl.stress or (
                 type(self).stored_energy_density is not SpikeLaw.stored_energy_density):
             return None
-        arrays = self.broadcast(n)
-        return CompiledPrandtlUpdate(modulus=np.ascontiguousarray(arrays["E"]),
-                                     yield_stress=np.ascontiguousarray(arrays["yield_stress"]))
+        return CompiledPrandtlUpdate(modulus=_per_spike(self.E, n),
+                                     yield_stress=_per_spike(self.yield_stress, n))
 
 
-@nb.njit(cache=True)
-def _prandtl_update(distance: np.ndarray, ref_length: np.ndarray, cross_section: np.ndarray,
-                    plastic_strain: np.ndarray, old_force: np.ndarray, old_strain: np.ndarray,
-                    modulus: np.ndarray, yield_stress: np.ndarray, rows: np.ndarray, active: np.ndarray
-                    ) -> tuple[float, float]:
+def _per_spike(value: float | np.ndarray, n: int) -> float | np.ndarray:
+    """A parameter for the twin: one float when all ``n`` spikes share it (no memory traffic), else (n,)."""
+    a = np.broadcast_to(np.asarray(value, dtype=np.float64), (n,))
+    if n == 0 or np.all(a == a[0]):
+        return float(a[0]) if n else 1.0
+    return np.ascontiguousarray(a)
+
+
+@nb.njit(cache=True, inline="always", error_model="numpy")
+def _prandtl_block(distance: np.ndarray, ref_length: np.ndarray, cross_section: np.ndarray,
+                   plastic_strain: np.ndarray, old_force: np.ndarray, old_strain: np.ndarray,
+                   modulus: float | np.ndarray, yield_stress: float | np.ndarray, law_strain: np.ndarray,
+                   new_eps_p: np.ndarray, force: np.ndarray, increment: np.ndarray, length: np.ndarray,
+                   active: np.ndarray, work: np.ndarray, energy: np.ndarray) -> None:
+    """One block of :func:`_prandtl_body`, on slices, each spike's work and energy into ``work``, ``energy``.
+
+    Flat selects, no sum in the loop, indices from 0: numba's loop then vectorises (which
+    branch a spike takes is unpredictable and both sides are cheap).
+    """
+    for i in range(distance.shape[0]):
+        d = distance[i]
+        ln = ref_length[i]
+        a = cross_section[i]
+        old_ep = plastic_strain[i]
+        e = lk.at(modulus, i)
+        sy = lk.at(yield_stress, i)
+        eps = (ln - d) / ln
+        act = (d < np.inf) & (d > -np.inf) & (eps > old_ep)
+        eps = eps if act else old_ep
+        trial = e * (eps - old_ep)
+        excess = abs(trial) - sy
+        plastic = act & (excess > 0)
+        sign = 1.0 if trial > 0.0 else -1.0  # np.sign wherever it is used (|trial| > sigma_y > 0)
+        ep = old_ep + excess / e * sign
+        ep = ep if plastic else old_ep
+        sig = sy * sign
+        sig = sig if plastic else trial
+        sig = sig if act else 0.0
+        elastic = eps - ep
+        en = 0.5 * e * elastic * elastic * a * ln
+        energy[i] = en if act else 0.0
+        loaded = act & (sig != 0.0)
+        pos = 0.0 if sig < 0.0 else sig
+        w = a * ln * pos * (ep - old_ep)
+        work[i] = w if loaded else 0.0
+        f = a * sig
+        f = f if sig != sig else 0.0
+        fl = a * pos
+        f = fl if loaded else f
+        inc = eps - old_strain[i]
+        inc = inc if old_force[i] > 0.0 else 0.0
+        inc = inc if act else 0.0
+        free = ln * (1.0 - ep)
+        law_strain[i] = eps
+        new_eps_p[i] = ep
+        force[i] = f
+        increment[i] = inc
+        length[i] = d if act else free
+        active[i] = act
+
+
+def _prandtl_body(distance: np.ndarray, ref_length: np.ndarray, cross_section: np.ndarray,
+                  plastic_strain: np.ndarray, old_force: np.ndarray, old_strain: np.ndarray,
+                  modulus: float | np.ndarray, yield_stress: float | np.ndarray, rows: np.ndarray,
+                  active: np.ndarray, partial: np.ndarray) -> tuple[float, float]:
     """The whole spike update (docs/model.md §2.3) of spikes that all follow :class:`Prandtl`, in one pass.
 
-    The arithmetic of :func:`~hedgehog.geometry.kernels.spike_strains`, :meth:`Prandtl.stress`,
-    :func:`~hedgehog.geometry.kernels.merge_law_result`, the default stored energy summed in spike
-    order and :func:`~hedgehog.geometry.kernels.finish_spikes`, operation for operation. ``rows``
-    (6, S) receives the law strain, new plastic strain, force, strain increment, length and stress;
-    returns the plastic work and the stored energy (J per unit depth).
+    Per spike, the arithmetic of :func:`~hedgehog.laws.kernels.spike_strains`, :meth:`Prandtl.stress`,
+    :func:`~hedgehog.laws.kernels.merge_law_result`, the default stored energy and
+    :func:`~hedgehog.laws.kernels.finish_spikes`, operation for operation; the work and energy
+    sums in the blocked order of :mod:`hedgehog.compiled`. ``modulus`` and ``yield_stress``
+    (Pa) are one value or one per spike. ``rows`` (5, S) receives the law strain, new plastic
+    strain, force, strain increment and length; ``partial`` (2, blocks) is scratch. Returns
+    the plastic work and the stored energy (J per unit depth).
     """
-    law_strain, new_eps_p, force, increment, length, stress = rows
-    free = np.empty(distance.shape[0], dtype=np.bool_)
-    kernels._strains_into(distance, ref_length, plastic_strain, law_strain, active, free)
-    energy = 0.0
-    for i in range(distance.shape[0]):
-        ep = plastic_strain[i]
-        if active[i]:
-            e = modulus[i]
-            trial = e * (law_strain[i] - ep)
-            excess = abs(trial) - yield_stress[i]
-            if excess > 0:
-                sign = np.sign(trial)
-                ep = ep + excess / e * sign
-                stress[i] = yield_stress[i] * sign
-            else:
-                stress[i] = trial
-            elastic = law_strain[i] - ep
-            energy += 0.5 * e * elastic * elastic * cross_section[i] * ref_length[i]
-        else:
-            stress[i] = 0.0
-        new_eps_p[i] = ep
-    work = kernels._finish_into(active, distance, law_strain, stress, cross_section, ref_length, new_eps_p,
-                                plastic_strain, old_force, old_strain, force, increment, length)
-    return work, energy
+    s = distance.shape[0]
+    for b in nb.prange(partial.shape[1]):
+        lo = b * BLOCK
+        hi = min(s, lo + BLOCK)
+        terms = np.empty((2, hi - lo))
+        _prandtl_block(distance[lo:hi], ref_length[lo:hi], cross_section[lo:hi], plastic_strain[lo:hi],
+                       old_force[lo:hi], old_strain[lo:hi], lk.block_of(modulus, lo, hi),
+                       lk.block_of(yield_stress, lo, hi), rows[0, lo:hi], rows[1, lo:hi], rows[2, lo:hi],
+                       rows[3, lo:hi], rows[4, lo:hi], active[lo:hi], terms[0], terms[1])
+        partial[0, b] = lk.sequential_sum(terms[0])
+        partial[1, b] = lk.sequential_sum(terms[1])
+    return lk.sequential_sum(partial[0]), lk.sequential_sum(partial[1])
+
+
+_prandtl_update = twins(_prandtl_body, error_model="numpy")
 
 
 @attrs.frozen(eq=False)
 class CompiledPrandtlUpdate:
     """The compiled twin of the spike update of a group of one :class:`Prandtl` law (per-spike E, sigma_y)."""
 
-    modulus: np.ndarray       #: (S,) E (Pa)
-    yield_stress: np.ndarray  #: (S,) sigma_y (Pa)
+    modulus: float | np.ndarray       #: E (Pa): one value for every spike, or (S,)
+    yield_stress: float | np.ndarray  #: sigma_y (Pa): one value for every spike, or (S,)
+    pool: Pool = attrs.field(factory=Pool, repr=False)  #: the outputs' memory, reused once released
 
     def __call__(self, distance: np.ndarray, plastic_strain: np.ndarray, old_force: np.ndarray,
                  old_strain: np.ndarray, ref_length: np.ndarray, cross_section: np.ndarray, dt: float
                  ) -> SpikeUpdate:
         from hedgehog.step import SpikeUpdate
 
-        rows = np.empty((6, len(distance)))
-        active = np.empty(len(distance), dtype=np.bool_)
-        work, energy = _prandtl_update(distance, ref_length, cross_section, plastic_strain, old_force,
-                                       old_strain, self.modulus, self.yield_stress, rows, active)
+        n = len(distance)
+        rows = self.pool.take((5, n))
+        active = self.pool.take(n, np.bool_)
+        partial = np.empty((2, (n + BLOCK - 1) // BLOCK))
+        work, energy = pick(_prandtl_update, n)(distance, ref_length, cross_section, plastic_strain,
+                                                old_force, old_strain, self.modulus, self.yield_stress, rows,
+                                                active, partial)
         return SpikeUpdate(active=active, strain=rows[0], strain_increment=rows[3], force=rows[2],
                            length=rows[4], plastic_strain=rows[1], law_state=({},), plastic_work=work,
                            elastic_energy=energy)

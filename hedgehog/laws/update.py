@@ -20,8 +20,7 @@ from collections.abc import Sequence
 import attrs
 import numpy as np
 
-from hedgehog.geometry import kernels
-from hedgehog.laws import SpikeLaw
+from hedgehog.laws import SpikeLaw, kernels
 from hedgehog.step import SpikeUpdate
 from hedgehog.topology import Topology
 
@@ -57,10 +56,10 @@ class LawUpdate:
     def __init__(self, groups: Sequence[LawGroup], topology: Topology) -> None:
         self.groups = tuple(groups)
         self.topology = topology
-        #: the law's compiled twin of the whole update, for one law over fewer than SUBSET_MIN spikes
-        #: (where per-call overhead, not arithmetic, dominates); None: the numpy path below
+        #: the law's compiled twin of the whole update when one law holds every spike; None: the
+        #: numpy path below (the law's vectorised ``stress`` between compiled bookkeeping kernels)
         self.compiled = (groups[0].law.compiled_update(topology.n_spikes)
-                         if len(groups) == 1 and groups[0].whole and topology.n_spikes < SUBSET_MIN else None)
+                         if len(groups) == 1 and groups[0].whole else None)
 
     def evaluate(self, distance: np.ndarray, plastic_strain: np.ndarray,
                  law_state: Sequence[dict[str, np.ndarray]], old_force: np.ndarray, old_strain: np.ndarray,
@@ -153,7 +152,8 @@ class LawUpdate:
             merged[k] = m
         density = law.stored_energy_density(strain, {**{k: new[k] for k in merged},
                                                      "plastic_strain": new_eps_p[glob]})
-        return merged, float(np.sum(density * t.cross_section[glob] * t.ref_length[glob]))
+        terms = np.ascontiguousarray(density * t.cross_section[glob] * t.ref_length[glob], dtype=np.float64)
+        return merged, kernels.ordered_sum(terms, np.ascontiguousarray(glob, dtype=np.int64), t.n_spikes)
 
 
 def make_groups(laws: Sequence[SpikeLaw], first: np.ndarray

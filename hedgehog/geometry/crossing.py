@@ -1,0 +1,335 @@
+"""The compiled narrow phase, docs/model.md §2 step 2: every spike's binding crossing, particle by particle.
+
+The twin of :func:`hedgehog.geometry.narrowphase.binding_crossings`, equal to it (crossings,
+partners, walls, edges bit for bit; see the tests). Each particle ``a`` owns its spikes'
+results, so particles run in parallel with no shared writes. For every partner ``b`` of
+``a`` (its compressed list, :mod:`hedgehog.geometry.neighbours`):
+
+1. the spikes of ``a`` that enter ``b``'s enveloping circle (the reference's test, computed
+   for all of ``a``'s spikes in one vectorisable loop);
+2. with sector pruning, the edges of ``b`` that can hold a crossing at all: every crossing
+   point lies in the lens where the two enveloping discs overlap (a spike of ``a`` is no
+   longer than ``R_a``, ``b``'s polygon lies in its disc), and edge ``j`` lies in the cone
+   between ``b``'s spikes ``j`` and ``j + 1``; so only the cones that meet the lens's angular
+   range seen from ``c_b`` are tested, found by a branch-free count over ``b``'s spike angles.
+   The angles are pseudo-angles (:func:`pseudo_angle`, monotone in the true angle, one
+   division) of directions built from the cosine of the lens's half-angle, padded so the
+   range only ever grows. Without pruning every edge of ``b`` is tested;
+3. each entering spike against each edge of the range by the paper's eq. (3) in the
+   reference's arithmetic, after an exact division-free rejection: ``theta_b = n_b / den``
+   lies in ``[0, 1)`` and ``theta_a = n_a / den`` in ``(0, 1]`` only if ``n_b`` and ``n_a``
+   (signed by ``den``) lie in those ranges times ``|den|`` (correctly rounded division is
+   monotone, and ``x / y > 1`` whenever ``x > y > 0``).
+
+The binding crossing is the smallest ``d``; exact ties go to a particle before a wall, then
+the lower index, then the lower edge, so the result does not depend on the order of tests.
+"""
+
+from __future__ import annotations
+
+import numba as nb
+import numpy as np
+
+from hedgehog.compiled import pick, twins
+from hedgehog.geometry.narrowphase import _RADIUS_PAD, Crossings
+from hedgehog.geometry.neighbours import neighbour_lists, wall_lists
+from hedgehog.geometry.polygon import FrozenGeometry
+from hedgehog.geometry.pool import Pool
+
+#: Particles per parallel chunk (each chunk allocates its own small scratch arrays once).
+CHUNK = 128
+#: Pad (pseudo-angle units, about radians) of the lens's angular range.
+ANGLE_PAD = 1e-6
+#: Pad subtracted from the cosine of the lens's half-angle (widens the range).
+COS_PAD = 1e-9
+#: Ranges wider than about 2 acos(COS_MIN) test every edge (a range must stay below pi).
+COS_MIN = 1e-3
+
+
+@nb.njit(cache=True, inline="always")
+def pseudo_angle(y: float, x: float) -> float:
+    """A monotone stand-in for the polar angle of ``(x, y)``: ``[0, 4)`` for ``[0, 2 pi)`` (one division).
+
+    ``1 - x / (|x| + |y|)`` for ``y >= 0``, ``3 + x / (|x| + |y|)`` below; its derivative with
+    respect to the true angle lies in ``[1/2, 1]``.
+    """
+    s = abs(x) + abs(y)
+    r = x / s if s > 0.0 else 1.0
+    return 1.0 - r if y >= 0.0 else 3.0 + r
+
+
+@nb.njit(cache=True)
+def reference_pseudo_angles(cos_angle: np.ndarray, sin_angle: np.ndarray) -> np.ndarray:
+    """(S,) pseudo-angles of the spikes' reference angles (each in its particle's frame)."""
+    out = np.empty(cos_angle.shape[0])
+    for i in range(cos_angle.shape[0]):
+        out[i] = pseudo_angle(sin_angle[i], cos_angle[i])
+    return out
+
+
+@nb.njit(cache=True, inline="always")
+def cone(pa: np.ndarray, fb: int, nb_: int, x: float) -> int:
+    """Local index of the cone ``[alpha_j, alpha_{j+1})`` of spikes ``fb..fb+nb_`` holding ``x``."""
+    c = 0
+    for j in range(nb_):
+        c += pa[fb + j] <= x
+    return c - 1 if c > 0 else nb_ - 1
+
+
+@nb.njit(cache=True, inline="always")
+def _better(d: float, is_wall: int, other: int, e: int, best_d: float, best_wall: int, best_other: int,
+            best_e: int) -> bool:
+    """Order of candidate crossings: smaller ``d``; ties: particle before wall, lower index, lower edge."""
+    if d != best_d:
+        return d < best_d
+    if is_wall != best_wall:
+        return is_wall < best_wall
+    if other != best_other:
+        return other < best_other
+    return e < best_e
+
+
+@nb.njit(cache=True, inline="always")
+def _lens_range(wx: float, wy: float, ww: float, ra: float, rb: float, cb_c: float, cb_s: float,
+                pa: np.ndarray, fb: int, nbe: int) -> tuple[int, int]:
+    """First edge and number of edges of ``b`` whose cones meet the lens seen from ``c_b`` (all if wide)."""
+    if not ww > ra * ra:
+        return 0, nbe
+    dw = np.sqrt(ww)
+    if ww - ra * ra > rb * rb:
+        cg = (ww + rb * rb - ra * ra) / (2.0 * dw * rb)
+    else:
+        cg = np.sqrt(ww - ra * ra) / dw
+    cg -= COS_PAD
+    if not cg > COS_MIN:
+        return 0, nbe
+    sg = np.sqrt(max(1.0 - cg * cg, 0.0))
+    hx = (cb_c * wx + cb_s * wy) / dw
+    hy = (cb_c * wy - cb_s * wx) / dw
+    lo = pseudo_angle(cg * hy - sg * hx, cg * hx + sg * hy) - ANGLE_PAD
+    if lo < 0.0:
+        lo += 4.0
+    hi = pseudo_angle(cg * hy + sg * hx, cg * hx - sg * hy) + ANGLE_PAD
+    if hi >= 4.0:
+        hi -= 4.0
+    j0 = cone(pa, fb, nbe, lo)
+    count = cone(pa, fb, nbe, hi) - j0 + 1
+    if count <= 0:
+        count += nbe
+    return j0, count
+
+
+def _crossings_body(center: np.ndarray, cos_rotation: np.ndarray, sin_rotation: np.ndarray, first: np.ndarray,
+                    direction: np.ndarray, probe: np.ndarray, tip: np.ndarray, radius: np.ndarray,
+                    nfirst: np.ndarray, nbr: np.ndarray, wfirst: np.ndarray, walls: np.ndarray,
+                    wall_p0: np.ndarray, wall_p1: np.ndarray, pa: np.ndarray, sector: bool, max_spikes: int,
+                    point: np.ndarray, dist: np.ndarray, partner: np.ndarray, wall: np.ndarray,
+                    edge: np.ndarray, tests: np.ndarray) -> None:
+    n = first.shape[0] - 1
+    m = max(max_spikes, 1)
+    for chunk in nb.prange((n + CHUNK - 1) // CHUNK):
+        ux_ = np.empty(m)
+        uy_ = np.empty(m)
+        pl_ = np.empty(m)
+        s1x_ = np.empty(m)
+        s1y_ = np.empty(m)
+        rx_ = np.empty(m)
+        ry_ = np.empty(m)
+        enter = np.empty(m, dtype=np.bool_)
+        bd = np.empty(m)
+        bw = np.empty(m, dtype=np.int64)
+        bo = np.empty(m, dtype=np.int64)
+        be = np.empty(m, dtype=np.int64)
+        ex_ = np.empty(m)
+        ey_ = np.empty(m)
+        esx = np.empty(m)
+        esy = np.empty(m)
+        eid = np.empty(m, dtype=np.int64)
+        for a in range(chunk * CHUNK, min(n, (chunk + 1) * CHUNK)):
+            cax = center[a, 0]
+            cay = center[a, 1]
+            fa = first[a]
+            na = first[a + 1] - fa
+            ra = radius[a] * (1.0 + _RADIUS_PAD)
+            n_tests = 0
+            for k in range(na):
+                i = np.uint64(fa + k)  # unsigned indices: no negative-index fix-up on every access
+                ux = direction[i, 0]
+                uy = direction[i, 1]
+                pl = probe[i]
+                ux_[k] = ux
+                uy_[k] = uy
+                pl_[k] = pl
+                sx1 = cax + pl * ux
+                sy1 = cay + pl * uy
+                s1x_[k] = sx1
+                s1y_[k] = sy1
+                rx_[k] = cax - sx1
+                ry_[k] = cay - sy1
+                bd[k] = np.inf
+                bw[k] = 0
+                bo[k] = -1
+                be[k] = -1
+            for kk in range(nfirst[a], nfirst[a + 1]):
+                b = nbr[np.uint64(kk)]
+                ub = np.uint64(b)
+                wx = cax - center[ub, 0]
+                wy = cay - center[ub, 1]
+                ww = wx * wx + wy * wy
+                rb = radius[ub] * (1.0 + _RADIUS_PAD)
+                c0 = ww - rb * rb
+                any_in = False
+                for k in range(na):
+                    wu = wx * ux_[k] + wy * uy_[k]
+                    disc = wu * wu - c0
+                    root = np.sqrt(max(disc, 0.0))
+                    t_in = max(-wu - root, 0.0)
+                    t_out = min(-wu + root, pl_[k])
+                    e_in = (disc >= 0.0) & (t_in <= t_out)
+                    enter[k] = e_in
+                    any_in |= e_in
+                if not any_in:
+                    continue
+                fb = first[ub]
+                nbe = first[ub + np.uint64(1)] - fb
+                if sector:
+                    j, count = _lens_range(wx, wy, ww, ra, rb, cos_rotation[ub], sin_rotation[ub], pa, fb,
+                                           nbe)
+                else:
+                    j, count = 0, nbe
+                for q in range(count):
+                    e = fb + j
+                    j = j + 1 if j + 1 < nbe else 0
+                    ue = np.uint64(e)
+                    un = np.uint64(fb + j)
+                    e1x = tip[ue, 0]
+                    e1y = tip[ue, 1]
+                    ex_[q] = e1x
+                    ey_[q] = e1y
+                    esx[q] = tip[un, 0] - e1x
+                    esy[q] = tip[un, 1] - e1y
+                    eid[q] = e
+                for k in range(na):
+                    if not enter[k]:
+                        continue
+                    n_tests += count
+                    sx1 = s1x_[k]
+                    sy1 = s1y_[k]
+                    rx = rx_[k]
+                    ry = ry_[k]
+                    for q in range(count):
+                        sx = esx[q]
+                        sy = esy[q]
+                        denom = rx * sy - ry * sx
+                        qx = ex_[q] - sx1
+                        qy = ey_[q] - sy1
+                        nb_ = qx * ry - qy * rx
+                        na_ = qx * sy - qy * sx
+                        ad = abs(denom)
+                        sb = nb_ if denom > 0.0 else -nb_
+                        sa = na_ if denom > 0.0 else -na_
+                        if not ((sb >= 0.0) & (sb < ad) & (sa > 0.0) & (sa <= ad)):
+                            continue
+                        theta_b = nb_ / denom
+                        if not (theta_b >= 0.0 and theta_b < 1.0):
+                            continue
+                        theta_a = na_ / denom
+                        if not (theta_a > 0.0 and theta_a <= 1.0):
+                            continue
+                        d = (1.0 - theta_a) * pl_[k]
+                        if _better(d, 0, b, eid[q], bd[k], bw[k], bo[k], be[k]):
+                            bd[k] = d
+                            bw[k] = 0
+                            bo[k] = b
+                            be[k] = eid[q]
+            for kk in range(wfirst[a], wfirst[a + 1]):
+                w = walls[np.uint64(kk)]
+                uw = np.uint64(w)
+                e1x = wall_p0[uw, 0]
+                e1y = wall_p0[uw, 1]
+                sx = wall_p1[uw, 0] - e1x
+                sy = wall_p1[uw, 1] - e1y
+                n_tests += na
+                for k in range(na):
+                    sx1 = s1x_[k]
+                    sy1 = s1y_[k]
+                    rx = cax - sx1
+                    ry = cay - sy1
+                    denom = rx * sy - ry * sx
+                    if denom == 0.0:
+                        continue
+                    qx = e1x - sx1
+                    qy = e1y - sy1
+                    theta_b = (qx * ry - qy * rx) / denom
+                    if not (theta_b >= 0.0 and theta_b < 1.0):
+                        continue
+                    theta_a = (qx * sy - qy * sx) / denom
+                    if not (theta_a > 0.0 and theta_a <= 1.0):
+                        continue
+                    d = (1.0 - theta_a) * pl_[k]
+                    if _better(d, 1, w, -1, bd[k], bw[k], bo[k], be[k]):
+                        bd[k] = d
+                        bw[k] = 1
+                        bo[k] = w
+                        be[k] = -1
+            for k in range(na):
+                i = np.uint64(fa + k)
+                d = bd[k]
+                dist[i] = d
+                if d < np.inf:
+                    partner[i] = bo[k] if bw[k] == 0 else -1
+                    wall[i] = bo[k] if bw[k] == 1 else -1
+                    edge[i] = be[k]
+                    point[i, 0] = cax + d * ux_[k]
+                    point[i, 1] = cay + d * uy_[k]
+                else:
+                    partner[i] = -1
+                    wall[i] = -1
+                    edge[i] = -1
+                    point[i, 0] = np.nan
+                    point[i, 1] = np.nan
+            tests[np.uint64(a)] = n_tests
+
+
+crossings_into = twins(_crossings_body)
+crossings_serial = crossings_into[0]
+
+
+def _rows(a: np.ndarray, dtype: type) -> np.ndarray:
+    if type(a) is np.ndarray and a.dtype == dtype and a.ndim == 2 and a.flags.c_contiguous:
+        return a
+    return np.ascontiguousarray(a, dtype=dtype).reshape(-1, 2)
+
+
+def compiled_crossings(g: FrozenGeometry, pairs: np.ndarray, wall_pairs: np.ndarray,
+                       wall_p0: np.ndarray, wall_p1: np.ndarray, *, sector: bool = True,
+                       pseudo_angles: np.ndarray | None = None, max_spikes: int | None = None,
+                       pool: Pool | None = None) -> Crossings:
+    """Binding crossing of every spike, compiled; same contract and result as ``binding_crossings``.
+
+    ``pseudo_angles`` (:func:`reference_pseudo_angles` of the angles) and ``max_spikes`` are
+    per-topology constants a caller may keep; ``pool`` provides the (S,)-sized outputs.
+    """
+    n = len(g.first) - 1
+    s = len(g.angle)
+    pairs = _rows(pairs, np.int64)
+    wall_pairs = _rows(wall_pairs, np.int64)
+    nfirst, nbr = neighbour_lists(pairs, n)
+    wfirst, walls = wall_lists(wall_pairs, n)
+    if pseudo_angles is None:
+        pseudo_angles = reference_pseudo_angles(np.cos(g.angle), np.sin(g.angle))
+    if max_spikes is None:
+        max_spikes = int(np.diff(g.first).max()) if n else 0
+    cr = g.cos_rotation if g.cos_rotation is not None else np.cos(g.rotation)
+    sr = g.sin_rotation if g.sin_rotation is not None else np.sin(g.rotation)
+    take = pool.take if pool is not None else np.empty
+    point = take((s, 2))
+    dist = take(s)
+    ints = take((3, s), np.int64)
+    tests = np.empty(n, dtype=np.int64)
+    pick(crossings_into, s)(g.center, cr, sr, g.first, g.direction, g.probe_length, g.tip, g.radius, nfirst,
+                            nbr, wfirst, walls, _rows(wall_p0, np.float64), _rows(wall_p1, np.float64),
+                            pseudo_angles, bool(sector), int(max_spikes), point, dist, ints[0], ints[1],
+                            ints[2], tests)
+    return Crossings(distance=dist, partner=ints[0], wall=ints[1], edge=ints[2], point=point,
+                     n_tests=int(tests.sum()))
