@@ -15,6 +15,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from hedgehog import parallel
 from hedgehog.config.output import parse_output
 from hedgehog.config.reader import Table, type_name
 from hedgehog.config.resolve import check_params, default_broad_phase, instantiate
@@ -31,7 +32,7 @@ from hedgehog.errors import ConfigError
 
 #: The tables (and keys) of a config document.
 TOP_LEVEL = ("description", "particles", "material", "die", "integrator", "broad_phase", "constraint",
-             "output", "guards")
+             "output", "guards", "run")
 
 
 def _document(data: Mapping[str, Any]) -> str:
@@ -77,13 +78,16 @@ def parse_config(data: Mapping[str, Any], source: str | None = None) -> Config:
     cname, cparams = parse_operation(top.raw("constraint", {}), "constraint", "none")
     output = parse_output(top.table("output"))
     guards = parse_guards(top.table("guards"))
+    run = top.table("run")
+    threads = run.number("threads", None, ge=1, le=parallel.available(), integer=True)
+    run.done()
     top.done()
 
     check_params("integrator", iname, iparams, "integrator",
                  provided=("dt", "translational_resistance", "rotational_resistance"))
     cfg = Config(particles=particles, materials=materials, die=die, integrator=integ,
                  broad_phase=OperationConfig(bname, bparams), constraint=OperationConfig(cname, cparams),
-                 output=output, description=description, source=source, guards=guards,
+                 output=output, description=description, source=source, guards=guards, threads=threads,
                  document=_document(data))
     instantiate("integrator", iname, cfg.integrator_params(), "integrator")
     background = cfg.integrator_params().get("background", "none")

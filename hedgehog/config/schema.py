@@ -228,6 +228,8 @@ class Config:
     description: str = ""
     source: str | None = None
     guards: GuardsConfig = GuardsConfig()
+    #: ``[run] threads``: threads of the compiled step (None: ``HEDGEHOG_THREADS``, else every core)
+    threads: int | None = None
     #: The validated TOML document as JSON text, to rebuild the run from a checkpoint.
     document: str = attrs.field(default="", eq=False, repr=False)
 

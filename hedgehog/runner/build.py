@@ -22,6 +22,7 @@ def build_simulation(cfg: Config) -> Simulation:
              .integrator(cfg.integrator.name, **cfg.integrator_params())
              .broad_phase(cfg.broad_phase.name, **dict(cfg.broad_phase.params))
              .constraint(cfg.constraint.name, **dict(cfg.constraint.params))
+             .threads(cfg.threads)
              .metadata(stage="", config=cfg.source or ""))
         return b.build()
     except ValidationError as exc:

@@ -46,6 +46,17 @@ def test_cached_cell_list_equals_nsquared_over_frames(frames: list[tuple[np.ndar
         assert np.array_equal(cl.particle_pairs(c, r), NSquared().particle_pairs(c, r))
 
 
+@settings(max_examples=40, deadline=None)
+@given(moving_configurations(max_size=60))
+def test_compiled_twin_equals_the_numpy_path_over_frames(frames: list[tuple[np.ndarray, np.ndarray]]) -> None:
+    """Same pairs and the same rebuild decisions, frame after frame."""
+    ref, twin = CellList(skin=0.5), CellList(skin=0.5)
+    assert twin.compiled_pairs() == twin.compiled_particle_pairs
+    for c, r in frames:
+        assert np.array_equal(twin.compiled_particle_pairs(c, r), ref.particle_pairs(c, r))
+        assert twin.n_builds == ref.n_builds
+
+
 def test_rows_sorted_like_nsquared() -> None:
     c, r = uniform(500, np.random.default_rng(1))
     pairs = CellList().particle_pairs(c, r)

@@ -5,12 +5,15 @@ See ``docs/broadphase.md`` for the algorithm, the skin rule and the guarantees.
 
 from __future__ import annotations
 
+from collections.abc import Callable
 from typing import ClassVar
 
 import attrs
+import numba as nb
 import numpy as np
 
 from hedgehog.broadphase import BroadPhase
+from hedgehog.compiled import pick, twins
 from hedgehog.errors import SimulationError, ValidationError
 
 _MAX_CELLS_PER_AXIS = 2**30
@@ -110,6 +113,35 @@ class CellList(BroadPhase):
         r = radii.take(i) + radii.take(j)
         keep = dx * dx + dy * dy <= r * r
         return np.stack([i[keep], j[keep]], axis=1)
+
+    def compiled_pairs(self) -> Callable[[np.ndarray, np.ndarray], np.ndarray] | None:
+        """:meth:`compiled_particle_pairs`, the compiled twin (None for a subclass that changes the pairs)."""
+        if type(self).particle_pairs is not CellList.particle_pairs:
+            return None
+        return self.compiled_particle_pairs
+
+    def compiled_particle_pairs(self, centers: np.ndarray, radii: np.ndarray) -> np.ndarray:
+        """:meth:`particle_pairs` with the raw skin test and the exact filter compiled (and parallel).
+
+        The same array; the affine skin test and the build stay in numpy (they run rarely).
+        """
+        centers = np.ascontiguousarray(centers, dtype=np.float64)
+        radii = np.ascontiguousarray(radii, dtype=np.float64)
+        ref = self._ref_center
+        n = len(centers)
+        fresh = (ref is not None and ref.shape == centers.shape and radii.shape == (n,)
+                 and (n < 2 or pick(_raw_fits, n)(centers, ref, radii, self._ref_radius, self._skin_abs)))
+        if not fresh and self._stale(centers, radii):
+            self._build(centers, radii)
+        i, j = self._i, self._j
+        if len(i) == 0:
+            return np.empty((0, 2), dtype=np.int64)
+        block = 4096
+        counts = np.empty((len(i) + block - 1) // block + 1, dtype=np.int64)
+        k = pick(_filter_count, len(i))(centers, radii, i, j, block, counts)
+        out = np.empty((k, 2), dtype=np.int64)
+        pick(_filter_fill, len(i))(centers, radii, i, j, block, counts, out)
+        return out
 
     def _stale(self, centers: np.ndarray, radii: np.ndarray) -> bool:
         """Whether some pair may have come within reach that the cached list does not hold.
@@ -293,3 +325,85 @@ def _candidates(x: np.ndarray, y: np.ndarray, reach: np.ndarray, tol: float
             return (np.concatenate([si.take(p1), bi.take(cross[0]), bi.take(p3)]),
                     np.concatenate([si.take(q1), si.take(cross[1]), bi.take(q3)]))
     return _grid_pairs(x, y, reach, _Grid(x, y, 2.0 * float(reach.max()) + tol))
+
+
+# -- compiled twins of the per-step work: the raw skin test and the exact filter ------------------
+def _raw_fits_body(centers: np.ndarray, ref: np.ndarray, radii: np.ndarray, ref_radius: np.ndarray,
+                   budget: float) -> bool:
+    """:func:`_fits` of ``|c_p - c_p^build| + (R_p - R_p^build)`` (m): the two largest sum to <= ``budget``."""
+    n = centers.shape[0]
+    block = 4096
+    n_blocks = (n + block - 1) // block
+    top = np.empty((n_blocks, 2))
+    for b in nb.prange(n_blocks):
+        first = -np.inf
+        second = -np.inf
+        bad = False
+        for p in range(b * block, min(n, (b + 1) * block)):
+            ux = centers[p, 0] - ref[p, 0]
+            uy = centers[p, 1] - ref[p, 1]
+            e = np.sqrt(ux * ux + uy * uy) + (radii[p] - ref_radius[p])
+            bad |= e != e
+            if e > first:
+                second = first
+                first = e
+            elif e > second:
+                second = e
+        top[b, 0] = np.nan if bad else first
+        top[b, 1] = second
+    first = -np.inf
+    second = -np.inf
+    for b in range(n_blocks):
+        if top[b, 0] != top[b, 0]:
+            return False
+        for e in (top[b, 0], top[b, 1]):
+            if e > first:
+                second = first
+                first = e
+            elif e > second:
+                second = e
+    return 2.0 * first <= budget or first + second <= budget
+
+
+def _filter_count_body(centers: np.ndarray, radii: np.ndarray, i: np.ndarray, j: np.ndarray, block: int,
+                       counts: np.ndarray) -> int:
+    """Per block of cached pairs, how many pass ``|c_i - c_j|^2 <= (R_i + R_j)^2``; then the running sum."""
+    m = i.shape[0]
+    n_blocks = counts.shape[0] - 1
+    for b in nb.prange(n_blocks):
+        c = 0
+        for k in range(b * block, min(m, (b + 1) * block)):
+            p = i[k]
+            q = j[k]
+            dx = centers[p, 0] - centers[q, 0]
+            dy = centers[p, 1] - centers[q, 1]
+            r = radii[p] + radii[q]
+            c += dx * dx + dy * dy <= r * r
+        counts[b + 1] = c
+    counts[0] = 0
+    for b in range(n_blocks):
+        counts[b + 1] += counts[b]
+    return counts[n_blocks]
+
+
+def _filter_fill_body(centers: np.ndarray, radii: np.ndarray, i: np.ndarray, j: np.ndarray, block: int,
+                      counts: np.ndarray, out: np.ndarray) -> None:
+    """The passing pairs, in the cached (sorted) order, at the offsets of :func:`_filter_count_body`."""
+    m = i.shape[0]
+    for b in nb.prange(counts.shape[0] - 1):
+        o = counts[b]
+        for k in range(b * block, min(m, (b + 1) * block)):
+            p = i[k]
+            q = j[k]
+            dx = centers[p, 0] - centers[q, 0]
+            dy = centers[p, 1] - centers[q, 1]
+            r = radii[p] + radii[q]
+            if dx * dx + dy * dy <= r * r:
+                out[o, 0] = p
+                out[o, 1] = q
+                o += 1
+
+
+_raw_fits = twins(_raw_fits_body)
+_filter_count = twins(_filter_count_body)
+_filter_fill = twins(_filter_fill_body)
