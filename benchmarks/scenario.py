@@ -85,6 +85,30 @@ def read(path: str | Path) -> Scenario:
                     particles=particles, first=first, spikes=spikes)
 
 
+CACHE = Path(__file__).resolve().parent / ".cache"
+
+
+def load(path: str | Path) -> Scenario:
+    """:func:`read`, cached as arrays in ``benchmarks/.cache/`` (keyed by the file's name, size and time)."""
+    p = Path(path)
+    st = p.stat()
+    key = CACHE / f"scenario_{p.stem}_{st.st_size}_{int(st.st_mtime)}.npz"
+    if key.exists():
+        with np.load(key, allow_pickle=False) as z:
+            params = dict(zip(z["param_names"].tolist(), z["param_values"].tolist(), strict=True))
+            for k in _INT_KEYS:
+                params[k] = int(params.get(k, 0))
+            return Scenario(params=params, walls=z["walls"], wall_names=z["wall_names"].tolist(),
+                            particles=z["particles"], first=z["first"], spikes=z["spikes"])
+    sc = read(p)
+    CACHE.mkdir(exist_ok=True)
+    (CACHE / ".gitignore").write_text("*\n")
+    np.savez(key, param_names=np.array(list(sc.params)), param_values=np.array(list(sc.params.values()), float),
+             walls=sc.walls, wall_names=np.array(sc.wall_names), particles=sc.particles, first=sc.first,
+             spikes=sc.spikes)
+    return sc
+
+
 def write(path: str | Path, sc: Scenario) -> None:
     """Write ``sc`` in the scenario format (every value with ``repr``, so a read gives it back exactly)."""
     out = ["hhref 1"]

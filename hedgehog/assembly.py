@@ -18,6 +18,7 @@ import numpy as np
 
 from hedgehog.geometry import kernels
 from hedgehog.geometry.narrowphase import Crossings
+from hedgehog.geometry.pool import Pool
 from hedgehog.step import Forces
 from hedgehog.topology import Topology
 
@@ -74,16 +75,31 @@ class NumpyAssembly(Assembly):
 
 
 class CompiledAssembly(Assembly):
-    """The compiled twin (:func:`hedgehog.geometry.kernels.assemble`)."""
+    """The compiled twin: :func:`~hedgehog.geometry.kernels.assemble_gather` particle by particle (parallel)
+    over the crossings' neighbour lists, else the serial :func:`~hedgehog.geometry.kernels.assemble`.
+
+    Owns the pool its (S,)-sized outputs come from.
+    """
+
+    def __init__(self) -> None:
+        self.pool = Pool()
 
     def assemble(self, topology: Topology, center: np.ndarray, direction: np.ndarray, f: np.ndarray,
                  crossings: Crossings, n_walls: int, extra_force: np.ndarray, extra_moment: np.ndarray,
                  external_force: np.ndarray | None) -> Forces:
         cr = crossings
-        contact = kernels.buffer((len(f), 2))
-        force, moment, wall_force, partner, wall = kernels.assemble(
-            topology.owner, topology.first, direction, f, cr.partner, cr.wall, cr.point, center,
-            extra_force, extra_moment, n_walls, contact)
+        s = len(f)
+        contact = self.pool.take((s, 2))
+        if cr.lists is not None:
+            ints = self.pool.take((2, s), np.int64)
+            partner, wall = ints[0], ints[1]
+            force, moment, wall_force = kernels.assemble_gather(
+                topology.first, direction, f, cr.partner, cr.wall, cr.point, center, extra_force, extra_moment,
+                n_walls, cr.lists, contact, partner, wall)
+        else:
+            force, moment, wall_force, partner, wall = kernels.assemble(
+                topology.owner, topology.first, direction, f, cr.partner, cr.wall, cr.point, center,
+                extra_force, extra_moment, n_walls, contact)
         if external_force is not None:
             force += external_force
         return Forces(force=force, moment=moment, wall_force=wall_force, partner=partner, wall=wall,

@@ -315,3 +315,37 @@ def test_whole_simulation_does_not_depend_on_particle_order() -> None:
     np.testing.assert_allclose(other.state.center, base.state.center[order], rtol=0, atol=1e-10)
     np.testing.assert_allclose(other.state.rotation, base.state.rotation[order], rtol=0, atol=1e-10)
     np.testing.assert_allclose(other.wall_force, base.wall_force, rtol=1e-9, atol=1e-12)
+
+
+@settings(max_examples=25, deadline=None)
+@given(seed=st.integers(0, 2**32 - 1), n=st.integers(2, 40), max_spikes=st.integers(3, 30),
+       walls=st.booleans(), spacing=st.floats(0.8, 1.6))
+def test_gathering_assembly_equals_the_scattering_kernel(seed: int, n: int, max_spikes: int, walls: bool,
+                                                         spacing: float) -> None:
+    """Forces gathered particle by particle over the partner lists: the serial scatter's, to rounding.
+
+    The gather groups each partner's spikes before adding them (a fixed order, whatever the
+    threads); the recorded contacts and the wall forces are the scatter's bits.
+    """
+    from hedgehog.geometry import kernels
+
+    sim = _random_sim(seed, n, max_spikes, True, walls, spacing)
+    g, _, _, cr = sim.detect()
+    assert cr.lists is not None
+    rng = np.random.default_rng(seed)
+    f = np.where(rng.random(len(cr.distance)) < 0.8, rng.uniform(0.0, 1.0, len(cr.distance)), 0.0)
+    f[np.isinf(cr.distance)] = 0.0
+    t, w = sim.topology, len(sim.walls)
+    extra_f, extra_m = rng.normal(size=(t.n_particles, 2)), rng.normal(size=t.n_particles)
+    c1 = np.empty((t.n_spikes, 2))
+    ref = kernels.assemble(t.owner, t.first, g.direction, f, cr.partner, cr.wall, cr.point, g.center, extra_f,
+                           extra_m, w, c1)
+    c2 = np.empty((t.n_spikes, 2))
+    sp, sw = np.empty(t.n_spikes, dtype=np.int64), np.empty(t.n_spikes, dtype=np.int64)
+    force, moment, wall_force = kernels.assemble_gather(t.first, g.direction, f, cr.partner, cr.wall, cr.point,
+                                                        g.center, extra_f, extra_m, w, cr.lists, c2, sp, sw)
+    for got, want in ((wall_force, ref[2]), (sp, ref[3]), (sw, ref[4]), (c2, c1)):
+        np.testing.assert_array_equal(got, want)
+    scale = 1.0 + np.abs(ref[0]).max() + np.abs(extra_f).max()
+    np.testing.assert_allclose(force, ref[0], rtol=0, atol=1e-14 * scale)
+    np.testing.assert_allclose(moment, ref[1], rtol=0, atol=1e-14 * (1.0 + np.abs(ref[1]).max()))

@@ -31,7 +31,7 @@ import numba as nb
 import numpy as np
 
 from hedgehog.compiled import pick, twins
-from hedgehog.geometry.narrowphase import _RADIUS_PAD, Crossings
+from hedgehog.geometry.narrowphase import _RADIUS_PAD, ALL_BOUND, Crossings, PartnerLists
 from hedgehog.geometry.neighbours import neighbour_lists, wall_lists
 from hedgehog.geometry.polygon import FrozenGeometry
 from hedgehog.geometry.pool import Pool
@@ -124,7 +124,7 @@ def _crossings_body(center: np.ndarray, cos_rotation: np.ndarray, sin_rotation: 
                     nfirst: np.ndarray, nbr: np.ndarray, wfirst: np.ndarray, walls: np.ndarray,
                     wall_p0: np.ndarray, wall_p1: np.ndarray, pa: np.ndarray, sector: bool, max_spikes: int,
                     point: np.ndarray, dist: np.ndarray, partner: np.ndarray, wall: np.ndarray,
-                    edge: np.ndarray, tests: np.ndarray) -> None:
+                    edge: np.ndarray, tests: np.ndarray, bound: np.ndarray) -> None:
     n = first.shape[0] - 1
     m = max(max_spikes, 1)
     for chunk in nb.prange((n + CHUNK - 1) // CHUNK):
@@ -140,6 +140,7 @@ def _crossings_body(center: np.ndarray, cos_rotation: np.ndarray, sin_rotation: 
         bw = np.empty(m, dtype=np.int64)
         bo = np.empty(m, dtype=np.int64)
         be = np.empty(m, dtype=np.int64)
+        bs = np.empty(m, dtype=np.int64)
         ex_ = np.empty(m)
         ey_ = np.empty(m)
         esx = np.empty(m)
@@ -242,6 +243,7 @@ def _crossings_body(center: np.ndarray, cos_rotation: np.ndarray, sin_rotation: 
                             bw[k] = 0
                             bo[k] = b
                             be[k] = eid[q]
+                            bs[k] = kk
             for kk in range(wfirst[a], wfirst[a + 1]):
                 w = walls[np.uint64(kk)]
                 uw = np.uint64(w)
@@ -272,6 +274,12 @@ def _crossings_body(center: np.ndarray, cos_rotation: np.ndarray, sin_rotation: 
                         bw[k] = 1
                         bo[k] = w
                         be[k] = -1
+            for kk in range(nfirst[a], nfirst[a + 1]):
+                bound[np.uint64(kk)] = 0
+            for k in range(na):
+                if bd[k] < np.inf and bw[k] == 0:
+                    slot = np.uint64(bs[k])
+                    bound[slot] = ALL_BOUND if na > 64 else bound[slot] | (np.uint64(1) << np.uint64(k))
             for k in range(na):
                 i = np.uint64(fa + k)
                 d = bd[k]
@@ -314,7 +322,7 @@ def compiled_crossings(g: FrozenGeometry, pairs: np.ndarray, wall_pairs: np.ndar
     s = len(g.angle)
     pairs = _rows(pairs, np.int64)
     wall_pairs = _rows(wall_pairs, np.int64)
-    nfirst, nbr = neighbour_lists(pairs, n)
+    nfirst, nbr, mirror = neighbour_lists(pairs, n)
     wfirst, walls = wall_lists(wall_pairs, n)
     if pseudo_angles is None:
         pseudo_angles = reference_pseudo_angles(np.cos(g.angle), np.sin(g.angle))
@@ -327,9 +335,11 @@ def compiled_crossings(g: FrozenGeometry, pairs: np.ndarray, wall_pairs: np.ndar
     dist = take(s)
     ints = take((3, s), np.int64)
     tests = np.empty(n, dtype=np.int64)
+    bound = np.empty(len(nbr), dtype=np.uint64)
     pick(crossings_into, s)(g.center, cr, sr, g.first, g.direction, g.probe_length, g.tip, g.radius, nfirst,
                             nbr, wfirst, walls, _rows(wall_p0, np.float64), _rows(wall_p1, np.float64),
                             pseudo_angles, bool(sector), int(max_spikes), point, dist, ints[0], ints[1],
-                            ints[2], tests)
+                            ints[2], tests, bound)
     return Crossings(distance=dist, partner=ints[0], wall=ints[1], edge=ints[2], point=point,
-                     n_tests=int(tests.sum()))
+                     n_tests=int(tests.sum()),
+                     lists=PartnerLists(first=nfirst, partner=nbr, mirror=mirror, bound=bound))

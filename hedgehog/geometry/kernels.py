@@ -16,9 +16,12 @@ import threading
 
 import numba as nb
 import numpy as np
+from numba.cpython.unsafe.numbers import trailing_zeros
 
+from hedgehog.compiled import pick, twins
 from hedgehog.geometry.crossing import compiled_crossings
 from hedgehog.geometry.fused import detect_all_pairs
+from hedgehog.geometry.narrowphase import ALL_BOUND, PartnerLists
 from hedgehog.geometry.neighbours import all_pairs, wall_pairs
 from hedgehog.geometry.shape import compiled_geometry
 from hedgehog.laws.kernels import finish_spikes, masked_energy, merge_law_result, spike_strains
@@ -119,3 +122,141 @@ def _assemble_into(owner: np.ndarray, first: np.ndarray, direction: np.ndarray, 
         force[p, 0] = -own[p, 0] + recv[p, 0] + extra_force[p, 0]
         force[p, 1] = -own[p, 1] + recv[p, 1] + extra_force[p, 1]
         moment[p] = moment[p] + extra_moment[p]
+
+
+def _own_body(first: np.ndarray, direction: np.ndarray, f: np.ndarray, partner: np.ndarray, wall: np.ndarray,
+              point: np.ndarray, center: np.ndarray, lfirst: np.ndarray, lpartner: np.ndarray,
+              bound: np.ndarray, contact: np.ndarray, s_partner: np.ndarray, s_wall: np.ndarray,
+              own: np.ndarray, slot_sum: np.ndarray, on_wall: np.ndarray) -> None:
+    """Pass 1 of :func:`assemble_gather`, particle ``a`` by particle: what ``a``'s spikes do.
+
+    ``own[a]``: the sum of ``f u`` over ``a``'s spikes in spike order; ``slot_sum[k]``: the force
+    and the moment about the partner's centre that ``a``'s spikes bound to the partner of list
+    slot ``k`` put on it, summed in spike order; the recorded contacts; whether ``a`` touches a wall.
+    """
+    for a in nb.prange(first.shape[0] - 1):
+        ox = 0.0
+        oy = 0.0
+        touches = False
+        for k in range(first[a], first[a + 1]):
+            # Branch-free: adding the +-0 of an unloaded spike leaves a sum that starts at +0 unchanged.
+            i = np.uint64(k)
+            fi = f[i]
+            ox += fi * direction[i, 0]
+            oy += fi * direction[i, 1]
+            loaded = fi > 0.0
+            contact[i, 0] = point[i, 0] if loaded else np.nan
+            contact[i, 1] = point[i, 1] if loaded else np.nan
+            b = partner[i]
+            w = wall[i]
+            s_partner[i] = b if loaded & (b >= 0) else -1
+            s_wall[i] = w if loaded & (w >= 0) else -1
+            touches |= loaded & (w >= 0)
+        own[a, 0] = ox
+        own[a, 1] = oy
+        on_wall[a] = touches
+        fa = first[a]
+        for kk in range(lfirst[a], lfirst[a + 1]):
+            slot = np.uint64(kk)
+            mask = bound[slot]
+            sx = 0.0
+            sy = 0.0
+            sm = 0.0
+            if mask != 0:
+                b = lpartner[slot]
+                cx = center[b, 0]
+                cy = center[b, 1]
+                if mask == ALL_BOUND:
+                    mask = np.uint64(0)
+                    for k in range(fa, first[a + 1]):
+                        i = np.uint64(k)
+                        if partner[i] == b and f[i] > 0.0:
+                            fx = f[i] * direction[i, 0]
+                            fy = f[i] * direction[i, 1]
+                            sx += fx
+                            sy += fy
+                            sm += (point[i, 0] - cx) * fy - (point[i, 1] - cy) * fx
+                # (written out: an inlined helper returning a tuple slows this loop down twofold)
+                while mask != 0:
+                    i = np.uint64(fa + np.int64(trailing_zeros(mask)))
+                    mask &= mask - np.uint64(1)
+                    if f[i] > 0.0:
+                        fx = f[i] * direction[i, 0]
+                        fy = f[i] * direction[i, 1]
+                        sx += fx
+                        sy += fy
+                        sm += (point[i, 0] - cx) * fy - (point[i, 1] - cy) * fx
+            slot_sum[slot, 0] = sx
+            slot_sum[slot, 1] = sy
+            slot_sum[slot, 2] = sm
+
+
+def _receive_body(lfirst: np.ndarray, mirror: np.ndarray, own: np.ndarray, slot_sum: np.ndarray,
+                  extra_force: np.ndarray, extra_moment: np.ndarray, force: np.ndarray, moment: np.ndarray
+                  ) -> None:
+    """Pass 2 of :func:`assemble_gather`, particle ``b`` by particle: ``-own + received + extra``.
+
+    The received forces and moments are the slot sums of ``b``'s partners, the partners ascending.
+    """
+    for b in nb.prange(lfirst.shape[0] - 1):
+        rx = 0.0
+        ry = 0.0
+        m = 0.0
+        for kk in range(lfirst[b], lfirst[b + 1]):
+            j = np.uint64(mirror[np.uint64(kk)])
+            rx += slot_sum[j, 0]
+            ry += slot_sum[j, 1]
+            m += slot_sum[j, 2]
+        force[b, 0] = -own[b, 0] + rx + extra_force[b, 0]
+        force[b, 1] = -own[b, 1] + ry + extra_force[b, 1]
+        moment[b] = m + extra_moment[b]
+
+
+_own = twins(_own_body)
+_receive = twins(_receive_body)
+
+
+@nb.njit(cache=True)
+def _wall_sums(first: np.ndarray, direction: np.ndarray, f: np.ndarray, wall: np.ndarray, on_wall: np.ndarray,
+               wall_force: np.ndarray) -> None:
+    """Forces on the walls, in spike order over the particles that touch one (serial: few particles)."""
+    wall_force[:] = 0.0
+    for p in range(first.shape[0] - 1):
+        if not on_wall[p]:
+            continue
+        for k in range(first[p], first[p + 1]):
+            w = wall[k]
+            if w >= 0 and f[k] > 0.0:
+                wall_force[w, 0] += f[k] * direction[k, 0]
+                wall_force[w, 1] += f[k] * direction[k, 1]
+
+
+def assemble_gather(first: np.ndarray, direction: np.ndarray, f: np.ndarray, partner: np.ndarray,
+                    wall: np.ndarray, point: np.ndarray, center: np.ndarray, extra_force: np.ndarray,
+                    extra_moment: np.ndarray, n_walls: int, lists: PartnerLists,
+                    contact: np.ndarray, s_partner: np.ndarray, s_wall: np.ndarray
+                    ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`assemble` in two passes over the particles (parallel with threads), gathering, no scatter.
+
+    Pass 1: each particle sums its own spikes' forces, and, per partner in its list, the force
+    and moment its spikes bound to that partner put on it (spike order). Pass 2: each particle
+    adds up what its partners' passes left for it, the partners ascending. The sums therefore
+    group each partner's spikes before adding them: the result can differ from :func:`assemble`'s
+    spike-order scatter in the last bits (where a particle receives two or more spikes from one
+    partner), but it is fixed, whatever the threads. Wall forces: spike order, serially over the
+    particles that touch a wall. ``contact`` (S, 2), ``s_partner`` and ``s_wall`` (S,) are filled;
+    returns the particle forces (N, 2), moments (N,) and wall forces (W, 2).
+    """
+    n = len(first) - 1
+    s = len(f)
+    own = np.empty((n, 2))
+    slot_sum = np.empty((len(lists.partner), 3))
+    on_wall = np.empty(n, dtype=np.bool_)
+    pick(_own, s)(first, direction, f, partner, wall, point, center, lists.first, lists.partner, lists.bound,
+                  contact, s_partner, s_wall, own, slot_sum, on_wall)
+    force = np.empty((n, 2))
+    moment = np.empty(n)
+    pick(_receive, s)(lists.first, lists.mirror, own, slot_sum, extra_force, extra_moment, force, moment)
+    wall_force = np.empty((n_walls, 2))
+    _wall_sums(first, direction, f, wall, on_wall, wall_force)
+    return force, moment, wall_force

@@ -40,6 +40,29 @@ class Crossings:
     edge: np.ndarray      #: (S,) crossed edge of the partner (the spike index of its first vertex), or -1
     point: np.ndarray     #: (S, 2) crossing point X (m); NaN where none
     n_tests: int          #: spike-edge tests evaluated (for benchmarks)
+    #: the candidate partners of every particle and which spikes bind each (compiled detection
+    #: only; the compiled assembly gathers a particle's received forces from them), else None
+    lists: PartnerLists | None = None
+
+
+@attrs.frozen(eq=False)
+class PartnerLists:
+    """Every particle's candidate partners (both roles of each pair, ascending) and its spikes bound to each.
+
+    Slot ``k`` in ``first[a]:first[a+1]`` names the partner ``partner[k]``; ``mirror[k]`` is the slot
+    of the same pair in the partner's list; bit ``j`` of ``bound[k]`` is set when spike ``j`` of
+    ``a`` (local index) binds that partner, all bits (:data:`ALL_BOUND`) for particles of more
+    than 64 spikes (the reader then checks every spike).
+    """
+
+    first: np.ndarray    #: (N + 1,) int64 offsets
+    partner: np.ndarray  #: (L,) int64
+    mirror: np.ndarray   #: (L,) int64
+    bound: np.ndarray    #: (L,) uint64
+
+
+#: ``PartnerLists.bound`` of a particle with more spikes than bits: check them all.
+ALL_BOUND = np.uint64(2**64 - 1)
 
 
 def _solve(s1: np.ndarray, s2: np.ndarray, e1: np.ndarray, e2: np.ndarray

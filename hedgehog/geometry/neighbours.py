@@ -20,8 +20,22 @@ from hedgehog.compiled import pick, twins
 
 
 @nb.njit(cache=True)
-def _lists_into(pairs: np.ndarray, n: int, both: bool, first: np.ndarray, out: np.ndarray) -> None:
-    """Compressed lists of ``pairs`` rows ``(p, q)`` under ``p`` (and under ``q`` if ``both``), sorted."""
+def _sorted_rows(pairs: np.ndarray) -> bool:
+    """Whether the rows are strictly ascending, lexicographically."""
+    for k in range(1, pairs.shape[0]):
+        if pairs[k, 0] < pairs[k - 1, 0] or (pairs[k, 0] == pairs[k - 1, 0] and pairs[k, 1] <= pairs[k - 1, 1]):
+            return False
+    return True
+
+
+@nb.njit(cache=True)
+def _lists_into(pairs: np.ndarray, n: int, both: bool, first: np.ndarray, out: np.ndarray,
+                mirror: np.ndarray) -> None:
+    """Compressed lists of sorted ``pairs`` rows ``(p, q)``: ``q`` under ``p`` and, if ``both``, ``p`` under ``q``.
+
+    Filled in row order, so each list is ascending; ``mirror`` (if ``both``) pairs the two slots
+    of each row.
+    """
     first[:] = 0
     for k in range(pairs.shape[0]):
         first[pairs[k, 0] + 1] += 1
@@ -33,34 +47,43 @@ def _lists_into(pairs: np.ndarray, n: int, both: bool, first: np.ndarray, out: n
     for k in range(pairs.shape[0]):
         p = pairs[k, 0]
         q = pairs[k, 1]
-        out[fill[p]] = q
+        sp = fill[p]
+        out[sp] = q
         fill[p] += 1
         if both:
-            out[fill[q]] = p
+            sq = fill[q]
+            out[sq] = p
             fill[q] += 1
-    for p in range(n):
-        for i in range(first[p] + 1, first[p + 1]):
-            v = out[i]
-            j = i - 1
-            while j >= first[p] and out[j] > v:
-                out[j + 1] = out[j]
-                j -= 1
-            out[j + 1] = v
+            mirror[sp] = sq
+            mirror[sq] = sp
 
 
-def neighbour_lists(pairs: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
-    """``(first, nbr)``: every particle's partners in ``pairs`` (rows ``p, q``, both ways), ascending."""
+def _sorted(rows: np.ndarray) -> np.ndarray:
+    if _sorted_rows(rows):
+        return rows
+    rows = np.unique(rows, axis=0)
+    return np.ascontiguousarray(rows, dtype=np.int64)
+
+
+def neighbour_lists(pairs: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """``(first, nbr, mirror)``: every particle's partners in ``pairs`` (rows ``p, q``, both ways), ascending.
+
+    ``mirror[k]`` is the slot of the same pair in the other particle's list.
+    """
+    pairs = _sorted(pairs)
     first = np.empty(n + 1, dtype=np.int64)
     out = np.empty(2 * len(pairs), dtype=np.int64)
-    _lists_into(pairs, n, True, first, out)
-    return first, out
+    mirror = np.empty(2 * len(pairs), dtype=np.int64)
+    _lists_into(pairs, n, True, first, out, mirror)
+    return first, out, mirror
 
 
 def wall_lists(wall_pairs: np.ndarray, n: int) -> tuple[np.ndarray, np.ndarray]:
     """``(first, walls)``: each particle's walls in ``wall_pairs`` (rows ``particle, wall``), ascending."""
+    wall_pairs = _sorted(wall_pairs)
     first = np.empty(n + 1, dtype=np.int64)
     out = np.empty(len(wall_pairs), dtype=np.int64)
-    _lists_into(wall_pairs, n, False, first, out)
+    _lists_into(wall_pairs, n, False, first, out, out[:0])
     return first, out
 
 
