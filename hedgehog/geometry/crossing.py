@@ -15,7 +15,9 @@ results, so particles run in parallel with no shared writes. For every partner `
    The angles are pseudo-angles (:func:`pseudo_angle`, monotone in the true angle, one
    division) of directions built from the cosine of the lens's half-angle, padded so the
    range only ever grows. Without pruning every edge of ``b`` is tested;
-3. each entering spike against each edge of the range by the paper's eq. (3) in the
+3. each entering spike against each edge of the range whose two vertices do not lie on one
+   side of the spike's line, by more than a margin far above rounding (the sides are shared
+   by neighbouring edges, three operations a vertex), then by the paper's eq. (3) in the
    reference's arithmetic, after an exact division-free rejection: ``theta_b = n_b / den``
    lies in ``[0, 1)`` and ``theta_a = n_a / den`` in ``(0, 1]`` only if ``n_b`` and ``n_a``
    (signed by ``den``) lie in those ranges times ``|den|`` (correctly rounded division is
@@ -44,6 +46,10 @@ ANGLE_PAD = 1e-6
 COS_PAD = 1e-9
 #: Ranges wider than about 2 acos(COS_MIN) test every edge (a range must stay below pi).
 COS_MIN = 1e-3
+#: Margin of the side test, relative to the lens's size plus the coordinates' magnitude: a
+#: vertex this far off the spike's line is on that side whatever the rounding of eq. (3)
+#: (about 1e-15 of that size).
+SIDE_PAD = 1e-10
 
 
 @nb.njit(cache=True, inline="always")
@@ -146,6 +152,8 @@ def _crossings_body(center: np.ndarray, cos_rotation: np.ndarray, sin_rotation: 
         esx = np.empty(m)
         esy = np.empty(m)
         eid = np.empty(m, dtype=np.int64)
+        dvx = np.empty(m + 1)
+        dvy = np.empty(m + 1)
         for a in range(chunk * CHUNK, min(n, (chunk + 1) * CHUNK)):
             cax = center[a, 0]
             cay = center[a, 1]
@@ -210,15 +218,29 @@ def _crossings_body(center: np.ndarray, cos_rotation: np.ndarray, sin_rotation: 
                     esx[q] = tip[un, 0] - e1x
                     esy[q] = tip[un, 1] - e1y
                     eid[q] = e
+                    dvx[q] = e1x - cax
+                    dvy[q] = e1y - cay
+                    if q + 1 == count:
+                        dvx[count] = tip[un, 0] - cax
+                        dvy[count] = tip[un, 1] - cay
+                tol = SIDE_PAD * (ra + 2.0 * rb + abs(cax) + abs(cay))
                 for k in range(na):
                     if not enter[k]:
                         continue
                     n_tests += count
+                    ux = ux_[k]
+                    uy = uy_[k]
                     sx1 = s1x_[k]
                     sy1 = s1y_[k]
                     rx = rx_[k]
                     ry = ry_[k]
+                    side = ux * dvy[0] - uy * dvx[0]
                     for q in range(count):
+                        nside = ux * dvy[q + 1] - uy * dvx[q + 1]
+                        same = ((side > tol) & (nside > tol)) | ((side < -tol) & (nside < -tol))
+                        side = nside
+                        if same:
+                            continue
                         sx = esx[q]
                         sy = esy[q]
                         denom = rx * sy - ry * sx
