@@ -45,10 +45,11 @@ def timed_step(sim: Simulation, clock: dict[str, float]) -> None:
     """One explicit step through the same operations as ``Simulation.step``, each phase timed into ``clock``.
 
     Geometry, broad and narrow phase are called one by one (the fused small-N detection is not
-    split), so the phase shares are those of the general path.
+    split), so the phase shares are those of the general path; the compiled calls use the
+    detection's own constants and output pool, as :meth:`Simulation.evaluate` does.
     """
     from hedgehog.constraints import ConstraintInput
-    from hedgehog.geometry import kernels
+    from hedgehog.geometry.crossing import compiled_crossings
     from hedgehog.geometry.narrowphase import binding_crossings
     from hedgehog.step import Evaluation, Increment
 
@@ -58,11 +59,19 @@ def timed_step(sim: Simulation, clock: dict[str, float]) -> None:
     t0 = t()
     g = det.geometry(topo, cfg, s.plastic_strain)
     t1 = t()
-    pairs = sim.broad_phase.particle_pairs(g.center, g.radius)
-    wall_pairs = sim.broad_phase.wall_pairs(g.center, g.radius, cfg.wall_p0, cfg.wall_p1)
+    if sim.compiled:
+        pairs = det._pairs(g.center, g.radius)
+        wall_pairs = det._wall_pairs(g.center, g.radius, cfg.wall_p0, cfg.wall_p1)
+    else:
+        pairs = sim.broad_phase.particle_pairs(g.center, g.radius)
+        wall_pairs = sim.broad_phase.wall_pairs(g.center, g.radius, cfg.wall_p0, cfg.wall_p1)
     t2 = t()
-    find = kernels.compiled_crossings if sim.compiled else binding_crossings
-    cr = find(g, pairs, wall_pairs, cfg.wall_p0, cfg.wall_p1, sector=det.sector)
+    if sim.compiled:
+        pa, most = det.constants(topo)
+        cr = compiled_crossings(g, pairs, wall_pairs, cfg.wall_p0, cfg.wall_p1, sector=det.sector,
+                                pseudo_angles=pa, max_spikes=most, pool=det.pool)
+    else:
+        cr = binding_crossings(g, pairs, wall_pairs, cfg.wall_p0, cfg.wall_p1, sector=det.sector)
     t3 = t()
     spikes = sim.laws.evaluate(cr.distance, s.plastic_strain, s.law_state, s.force, s.strain, sim.dt)
     t4 = t()

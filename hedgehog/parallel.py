@@ -7,6 +7,12 @@ otherwise every core numba may use (``numba.config.NUMBA_NUM_THREADS``, the numb
 unless ``NUMBA_NUM_THREADS`` says otherwise). Results do not depend on it: every kernel
 gathers per particle in spike order and every sum runs over fixed blocks of spikes, so one
 thread and many give the same bits (docs/performance.md).
+
+Importing this module sets ``OMP_WAIT_POLICY=PASSIVE`` unless the environment sets it: numba's
+OpenMP threads otherwise spin between parallel regions, and on a machine whose cores are
+busy with other work the spinning thread keeps the working one waiting (measured: two
+threads five times slower than one at 10^4 particles on a loaded two-core machine; passive:
+as fast as one, and faster once a core is free).
 """
 
 from __future__ import annotations
@@ -17,6 +23,8 @@ from hedgehog.errors import ValidationError
 
 #: The environment variable read when neither the config nor the builder sets the count.
 ENV = "HEDGEHOG_THREADS"
+
+os.environ.setdefault("OMP_WAIT_POLICY", "PASSIVE")
 
 
 def available() -> int:
