@@ -33,7 +33,7 @@ import numba as nb
 import numpy as np
 
 from hedgehog.compiled import pick, twins
-from hedgehog.geometry.narrowphase import _RADIUS_PAD, ALL_BOUND, Crossings, PartnerLists
+from hedgehog.geometry.narrowphase import _RADIUS_PAD, Crossings, PartnerLists
 from hedgehog.geometry.neighbours import neighbour_lists, wall_lists
 from hedgehog.geometry.polygon import FrozenGeometry
 from hedgehog.geometry.pool import Pool
@@ -130,7 +130,7 @@ def _crossings_body(center: np.ndarray, cos_rotation: np.ndarray, sin_rotation: 
                     nfirst: np.ndarray, nbr: np.ndarray, wfirst: np.ndarray, walls: np.ndarray,
                     wall_p0: np.ndarray, wall_p1: np.ndarray, pa: np.ndarray, sector: bool, max_spikes: int,
                     point: np.ndarray, dist: np.ndarray, partner: np.ndarray, wall: np.ndarray,
-                    edge: np.ndarray, tests: np.ndarray, bound: np.ndarray) -> None:
+                    edge: np.ndarray, tests: np.ndarray, slot: np.ndarray) -> None:
     n = first.shape[0] - 1
     m = max(max_spikes, 1)
     for chunk in nb.prange((n + CHUNK - 1) // CHUNK):
@@ -296,12 +296,6 @@ def _crossings_body(center: np.ndarray, cos_rotation: np.ndarray, sin_rotation: 
                         bw[k] = 1
                         bo[k] = w
                         be[k] = -1
-            for kk in range(nfirst[a], nfirst[a + 1]):
-                bound[np.uint64(kk)] = 0
-            for k in range(na):
-                if bd[k] < np.inf and bw[k] == 0:
-                    slot = np.uint64(bs[k])
-                    bound[slot] = ALL_BOUND if na > 64 else bound[slot] | (np.uint64(1) << np.uint64(k))
             for k in range(na):
                 i = np.uint64(fa + k)
                 d = bd[k]
@@ -310,12 +304,14 @@ def _crossings_body(center: np.ndarray, cos_rotation: np.ndarray, sin_rotation: 
                     partner[i] = bo[k] if bw[k] == 0 else -1
                     wall[i] = bo[k] if bw[k] == 1 else -1
                     edge[i] = be[k]
+                    slot[i] = bs[k] if bw[k] == 0 else -1
                     point[i, 0] = cax + d * ux_[k]
                     point[i, 1] = cay + d * uy_[k]
                 else:
                     partner[i] = -1
                     wall[i] = -1
                     edge[i] = -1
+                    slot[i] = -1
                     point[i, 0] = np.nan
                     point[i, 1] = np.nan
             tests[np.uint64(a)] = n_tests
@@ -355,13 +351,12 @@ def compiled_crossings(g: FrozenGeometry, pairs: np.ndarray, wall_pairs: np.ndar
     take = pool.take if pool is not None else np.empty
     point = take((s, 2))
     dist = take(s)
-    ints = take((3, s), np.int64)
+    ints = take((4, s), np.int64)
     tests = np.empty(n, dtype=np.int64)
-    bound = np.empty(len(nbr), dtype=np.uint64)
     pick(crossings_into, s)(g.center, cr, sr, g.first, g.direction, g.probe_length, g.tip, g.radius, nfirst,
                             nbr, wfirst, walls, _rows(wall_p0, np.float64), _rows(wall_p1, np.float64),
                             pseudo_angles, bool(sector), int(max_spikes), point, dist, ints[0], ints[1],
-                            ints[2], tests, bound)
+                            ints[2], tests, ints[3])
     return Crossings(distance=dist, partner=ints[0], wall=ints[1], edge=ints[2], point=point,
                      n_tests=int(tests.sum()),
-                     lists=PartnerLists(first=nfirst, partner=nbr, mirror=mirror, bound=bound))
+                     lists=PartnerLists(first=nfirst, partner=nbr, mirror=mirror, slot=ints[3]))

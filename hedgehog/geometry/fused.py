@@ -41,11 +41,10 @@ def _detect(center: np.ndarray, cos_rotation: np.ndarray, sin_rotation: np.ndarr
     wl = np.empty(walls.shape[0], dtype=np.int64)
     neighbours._lists_into(walls, n, False, wfirst, wl, wl[:0])
     tests = np.empty(n, dtype=np.int64)
-    bound = np.empty(nbr.shape[0], dtype=np.uint64)
     crossing.crossings_serial(center, cos_rotation, sin_rotation, first, direction, probe, tip, radius,
                               nfirst, nbr, wfirst, wl, wall_p0, wall_p1, pa, sector, max_spikes, point, dist,
-                              ints[0], ints[1], ints[2], tests, bound)
-    return probe, radius, pairs, walls, tests.sum(), nfirst, nbr, mirror, bound
+                              ints[0], ints[1], ints[2], tests, ints[3])
+    return probe, radius, pairs, walls, tests.sum(), nfirst, nbr, mirror
 
 
 def detect_all_pairs(center: np.ndarray, rotation: np.ndarray, first: np.ndarray, owner: np.ndarray,
@@ -59,8 +58,8 @@ def detect_all_pairs(center: np.ndarray, rotation: np.ndarray, first: np.ndarray
     s = len(angle)
     direction, tip, point = np.empty((s, 2)), np.empty((s, 2)), np.empty((s, 2))
     dist = np.empty(s)
-    ints = np.empty((3, s), dtype=np.int64)
-    probe, radius, pairs, walls, n_tests, nfirst, nbr, mirror, bound = _detect(
+    ints = np.empty((4, s), dtype=np.int64)
+    probe, radius, pairs, walls, n_tests, nfirst, nbr, mirror = _detect(
         center, cr, sr, first, angle_trig[0], angle_trig[1], ref_length, plastic_strain, length,
         crossing._rows(wall_p0, np.float64), crossing._rows(wall_p1, np.float64), pseudo_angles, bool(sector),
         int(max_spikes), direction, tip, point, dist, ints)
@@ -69,4 +68,5 @@ def detect_all_pairs(center: np.ndarray, rotation: np.ndarray, first: np.ndarray
                        next_spike=next_spike, radius=radius, cos_rotation=cr, sin_rotation=sr)
     return g, pairs, walls, Crossings(distance=dist, partner=ints[0], wall=ints[1], edge=ints[2], point=point,
                                       n_tests=int(n_tests),
-                                      lists=PartnerLists(first=nfirst, partner=nbr, mirror=mirror, bound=bound))
+                                      lists=PartnerLists(first=nfirst, partner=nbr, mirror=mirror,
+                                                         slot=ints[3]))

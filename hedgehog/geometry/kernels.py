@@ -16,12 +16,11 @@ import threading
 
 import numba as nb
 import numpy as np
-from numba.cpython.unsafe.numbers import trailing_zeros
 
 from hedgehog.compiled import pick, twins
 from hedgehog.geometry.crossing import compiled_crossings
 from hedgehog.geometry.fused import detect_all_pairs
-from hedgehog.geometry.narrowphase import ALL_BOUND, PartnerLists
+from hedgehog.geometry.narrowphase import PartnerLists
 from hedgehog.geometry.neighbours import all_pairs, wall_pairs
 from hedgehog.geometry.shape import compiled_geometry
 from hedgehog.laws.kernels import finish_spikes, masked_energy, merge_law_result, spike_strains
@@ -125,9 +124,9 @@ def _assemble_into(owner: np.ndarray, first: np.ndarray, direction: np.ndarray, 
 
 
 def _own_body(first: np.ndarray, direction: np.ndarray, f: np.ndarray, partner: np.ndarray, wall: np.ndarray,
-              point: np.ndarray, center: np.ndarray, lfirst: np.ndarray, lpartner: np.ndarray,
-              bound: np.ndarray, contact: np.ndarray, s_partner: np.ndarray, s_wall: np.ndarray,
-              own: np.ndarray, slot_sum: np.ndarray, on_wall: np.ndarray) -> None:
+              point: np.ndarray, center: np.ndarray, lfirst: np.ndarray, slot: np.ndarray, contact: np.ndarray,
+              s_partner: np.ndarray, s_wall: np.ndarray, own: np.ndarray, slot_sum: np.ndarray,
+              on_wall: np.ndarray) -> None:
     """Pass 1 of :func:`assemble_gather`, particle ``a`` by particle: what ``a``'s spikes do.
 
     ``own[a]``: the sum of ``f u`` over ``a``'s spikes in spike order; ``slot_sum[k]``: the force
@@ -135,60 +134,46 @@ def _own_body(first: np.ndarray, direction: np.ndarray, f: np.ndarray, partner: 
     slot ``k`` put on it, summed in spike order; the recorded contacts; whether ``a`` touches a wall.
     """
     for a in nb.prange(first.shape[0] - 1):
+        for kk in range(lfirst[a], lfirst[a + 1]):
+            q = np.uint64(kk)
+            slot_sum[q, 0] = 0.0
+            slot_sum[q, 1] = 0.0
+            slot_sum[q, 2] = 0.0
         ox = 0.0
         oy = 0.0
         touches = False
         for k in range(first[a], first[a + 1]):
-            # Branch-free: adding the +-0 of an unloaded spike leaves a sum that starts at +0 unchanged.
             i = np.uint64(k)
             fi = f[i]
-            ox += fi * direction[i, 0]
-            oy += fi * direction[i, 1]
-            loaded = fi > 0.0
-            contact[i, 0] = point[i, 0] if loaded else np.nan
-            contact[i, 1] = point[i, 1] if loaded else np.nan
+            contact[i, 0] = np.nan
+            contact[i, 1] = np.nan
+            s_partner[i] = -1
+            s_wall[i] = -1
+            if fi == 0.0:  # most spikes: their data is not even read
+                continue
+            fx = fi * direction[i, 0]
+            fy = fi * direction[i, 1]
+            ox += fx
+            oy += fy
+            if not fi > 0.0:
+                continue
+            contact[i, 0] = point[i, 0]
+            contact[i, 1] = point[i, 1]
             b = partner[i]
             w = wall[i]
-            s_partner[i] = b if loaded & (b >= 0) else -1
-            s_wall[i] = w if loaded & (w >= 0) else -1
-            touches |= loaded & (w >= 0)
+            if w >= 0:
+                s_wall[i] = w
+                touches = True
+            if b >= 0:
+                s_partner[i] = b
+                q = np.uint64(slot[i])
+                ub = np.uint64(b)
+                slot_sum[q, 0] += fx
+                slot_sum[q, 1] += fy
+                slot_sum[q, 2] += (point[i, 0] - center[ub, 0]) * fy - (point[i, 1] - center[ub, 1]) * fx
         own[a, 0] = ox
         own[a, 1] = oy
         on_wall[a] = touches
-        fa = first[a]
-        for kk in range(lfirst[a], lfirst[a + 1]):
-            slot = np.uint64(kk)
-            mask = bound[slot]
-            sx = 0.0
-            sy = 0.0
-            sm = 0.0
-            if mask != 0:
-                b = lpartner[slot]
-                cx = center[b, 0]
-                cy = center[b, 1]
-                if mask == ALL_BOUND:
-                    mask = np.uint64(0)
-                    for k in range(fa, first[a + 1]):
-                        i = np.uint64(k)
-                        if partner[i] == b and f[i] > 0.0:
-                            fx = f[i] * direction[i, 0]
-                            fy = f[i] * direction[i, 1]
-                            sx += fx
-                            sy += fy
-                            sm += (point[i, 0] - cx) * fy - (point[i, 1] - cy) * fx
-                # (written out: an inlined helper returning a tuple slows this loop down twofold)
-                while mask != 0:
-                    i = np.uint64(fa + np.int64(trailing_zeros(mask)))
-                    mask &= mask - np.uint64(1)
-                    if f[i] > 0.0:
-                        fx = f[i] * direction[i, 0]
-                        fy = f[i] * direction[i, 1]
-                        sx += fx
-                        sy += fy
-                        sm += (point[i, 0] - cx) * fy - (point[i, 1] - cy) * fx
-            slot_sum[slot, 0] = sx
-            slot_sum[slot, 1] = sy
-            slot_sum[slot, 2] = sm
 
 
 def _receive_body(lfirst: np.ndarray, mirror: np.ndarray, own: np.ndarray, slot_sum: np.ndarray,
@@ -252,8 +237,8 @@ def assemble_gather(first: np.ndarray, direction: np.ndarray, f: np.ndarray, par
     own = np.empty((n, 2))
     slot_sum = np.empty((len(lists.partner), 3))
     on_wall = np.empty(n, dtype=np.bool_)
-    pick(_own, s)(first, direction, f, partner, wall, point, center, lists.first, lists.partner, lists.bound,
-                  contact, s_partner, s_wall, own, slot_sum, on_wall)
+    pick(_own, s)(first, direction, f, partner, wall, point, center, lists.first, lists.slot, contact, s_partner,
+                  s_wall, own, slot_sum, on_wall)
     force = np.empty((n, 2))
     moment = np.empty(n)
     pick(_receive, s)(lists.first, lists.mirror, own, slot_sum, extra_force, extra_moment, force, moment)

@@ -47,22 +47,17 @@ class Crossings:
 
 @attrs.frozen(eq=False)
 class PartnerLists:
-    """Every particle's candidate partners (both roles of each pair, ascending) and its spikes bound to each.
+    """Every particle's candidate partners (both roles of each pair, ascending) and which one each spike binds.
 
     Slot ``k`` in ``first[a]:first[a+1]`` names the partner ``partner[k]``; ``mirror[k]`` is the slot
-    of the same pair in the partner's list; bit ``j`` of ``bound[k]`` is set when spike ``j`` of
-    ``a`` (local index) binds that partner, all bits (:data:`ALL_BOUND`) for particles of more
-    than 64 spikes (the reader then checks every spike).
+    of the same pair in the partner's list; ``slot[i]`` is the slot (in its particle's list) of
+    the partner spike ``i`` binds, -1 for a spike bound to a wall or to nothing.
     """
 
     first: np.ndarray    #: (N + 1,) int64 offsets
     partner: np.ndarray  #: (L,) int64
     mirror: np.ndarray   #: (L,) int64
-    bound: np.ndarray    #: (L,) uint64
-
-
-#: ``PartnerLists.bound`` of a particle with more spikes than bits: check them all.
-ALL_BOUND = np.uint64(2**64 - 1)
+    slot: np.ndarray     #: (S,) int64
 
 
 def _solve(s1: np.ndarray, s2: np.ndarray, e1: np.ndarray, e2: np.ndarray
