@@ -26,7 +26,7 @@ import numba as nb
 #: Spikes per block of the deterministic sums.
 BLOCK = 4096
 #: Fewer items than this run serially: starting the threads costs more than it saves.
-PARALLEL_MIN = 8192
+PARALLEL_MIN = 50_000
 
 
 def twins(fn: Callable[..., Any], **options: Any) -> tuple[Any, Any]:

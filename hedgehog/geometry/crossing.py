@@ -78,7 +78,7 @@ def cone(pa: np.ndarray, fb: int, nb_: int, x: float) -> int:
     """Local index of the cone ``[alpha_j, alpha_{j+1})`` of spikes ``fb..fb+nb_`` holding ``x``."""
     c = 0
     for j in range(nb_):
-        c += pa[fb + j] <= x
+        c += pa[np.uint64(fb + j)] <= x
     return c - 1 if c > 0 else nb_ - 1
 
 
@@ -95,34 +95,46 @@ def _better(d: float, is_wall: int, other: int, e: int, best_d: float, best_wall
     return e < best_e
 
 
-@nb.njit(cache=True, inline="always")
-def _lens_range(wx: float, wy: float, ww: float, ra: float, rb: float, cb_c: float, cb_s: float,
-                pa: np.ndarray, fb: int, nbe: int) -> tuple[int, int]:
-    """First edge and number of edges of ``b`` whose cones meet the lens seen from ``c_b`` (all if wide)."""
-    if not ww > ra * ra:
-        return 0, nbe
-    dw = np.sqrt(ww)
-    if ww - ra * ra > rb * rb:
-        cg = (ww + rb * rb - ra * ra) / (2.0 * dw * rb)
-    else:
-        cg = np.sqrt(ww - ra * ra) / dw
-    cg -= COS_PAD
-    if not cg > COS_MIN:
-        return 0, nbe
-    sg = np.sqrt(max(1.0 - cg * cg, 0.0))
-    hx = (cb_c * wx + cb_s * wy) / dw
-    hy = (cb_c * wy - cb_s * wx) / dw
-    lo = pseudo_angle(cg * hy - sg * hx, cg * hx + sg * hy) - ANGLE_PAD
-    if lo < 0.0:
-        lo += 4.0
-    hi = pseudo_angle(cg * hy + sg * hx, cg * hx - sg * hy) + ANGLE_PAD
-    if hi >= 4.0:
-        hi -= 4.0
-    j0 = cone(pa, fb, nbe, lo)
-    count = cone(pa, fb, nbe, hi) - j0 + 1
-    if count <= 0:
-        count += nbe
-    return j0, count
+def _lens_body(center: np.ndarray, cos_rotation: np.ndarray, sin_rotation: np.ndarray, radius: np.ndarray,
+               nfirst: np.ndarray, nbr: np.ndarray, lo_out: np.ndarray, hi_out: np.ndarray) -> None:
+    """Per list slot ``(a, b)``: the padded pseudo-angle range (in ``b``'s frame) of the lens seen from ``c_b``.
+
+    ``lo_out`` is -1 where every edge must be tested (``c_b`` inside ``a``'s disc, or a range too
+    wide). A separate pass over the slots, so that the square roots and divisions of different
+    slots overlap instead of waiting in the narrow phase's loop.
+    """
+    for a in nb.prange(nfirst.shape[0] - 1):
+        cax = center[a, 0]
+        cay = center[a, 1]
+        ra = radius[a] * (1.0 + _RADIUS_PAD)
+        for kk in range(nfirst[a], nfirst[a + 1]):
+            q = np.uint64(kk)
+            b = np.uint64(nbr[q])
+            wx = cax - center[b, 0]
+            wy = cay - center[b, 1]
+            ww = wx * wx + wy * wy
+            rb = radius[b] * (1.0 + _RADIUS_PAD)
+            dw = np.sqrt(ww)
+            tangent = np.sqrt(max(ww - ra * ra, 0.0)) / dw
+            cg = (ww + rb * rb - ra * ra) / (2.0 * dw * rb)
+            cg = cg if ww - ra * ra > rb * rb else tangent
+            cg -= COS_PAD
+            wide = (not ww > ra * ra) | (not cg > COS_MIN)
+            sg = np.sqrt(max(1.0 - cg * cg, 0.0))
+            cb_c = cos_rotation[b]
+            cb_s = sin_rotation[b]
+            hx = (cb_c * wx + cb_s * wy) / dw
+            hy = (cb_c * wy - cb_s * wx) / dw
+            lo = pseudo_angle(cg * hy - sg * hx, cg * hx + sg * hy) - ANGLE_PAD
+            lo = lo + 4.0 if lo < 0.0 else lo
+            hi = pseudo_angle(cg * hy + sg * hx, cg * hx - sg * hy) + ANGLE_PAD
+            hi = hi - 4.0 if hi >= 4.0 else hi
+            lo_out[q] = -1.0 if wide else lo
+            hi_out[q] = hi
+
+
+lens_into = twins(_lens_body, error_model="numpy")
+lens_serial = lens_into[0]
 
 
 def _crossings_body(center: np.ndarray, cos_rotation: np.ndarray, sin_rotation: np.ndarray, first: np.ndarray,
@@ -130,7 +142,8 @@ def _crossings_body(center: np.ndarray, cos_rotation: np.ndarray, sin_rotation: 
                     nfirst: np.ndarray, nbr: np.ndarray, wfirst: np.ndarray, walls: np.ndarray,
                     wall_p0: np.ndarray, wall_p1: np.ndarray, pa: np.ndarray, sector: bool, max_spikes: int,
                     point: np.ndarray, dist: np.ndarray, partner: np.ndarray, wall: np.ndarray,
-                    edge: np.ndarray, tests: np.ndarray, slot: np.ndarray) -> None:
+                    edge: np.ndarray, tests: np.ndarray, slot: np.ndarray, lens_lo: np.ndarray,
+                    lens_hi: np.ndarray) -> None:
     n = first.shape[0] - 1
     m = max(max_spikes, 1)
     for chunk in nb.prange((n + CHUNK - 1) // CHUNK):
@@ -201,11 +214,13 @@ def _crossings_body(center: np.ndarray, cos_rotation: np.ndarray, sin_rotation: 
                     continue
                 fb = first[ub]
                 nbe = first[ub + np.uint64(1)] - fb
-                if sector:
-                    j, count = _lens_range(wx, wy, ww, ra, rb, cos_rotation[ub], sin_rotation[ub], pa, fb,
-                                           nbe)
-                else:
-                    j, count = 0, nbe
+                j = 0
+                count = nbe
+                lo = lens_lo[np.uint64(kk)]
+                if sector and lo >= 0.0:
+                    j = cone(pa, fb, nbe, lo)
+                    count = cone(pa, fb, nbe, lens_hi[np.uint64(kk)]) - j + 1
+                    count = count + nbe if count <= 0 else count
                 for q in range(count):
                     e = fb + j
                     j = j + 1 if j + 1 < nbe else 0
@@ -353,10 +368,13 @@ def compiled_crossings(g: FrozenGeometry, pairs: np.ndarray, wall_pairs: np.ndar
     dist = take(s)
     ints = take((4, s), np.int64)
     tests = np.empty(n, dtype=np.int64)
+    lens = np.empty((2, len(nbr)))
+    if sector:
+        pick(lens_into, s)(g.center, cr, sr, g.radius, nfirst, nbr, lens[0], lens[1])
     pick(crossings_into, s)(g.center, cr, sr, g.first, g.direction, g.probe_length, g.tip, g.radius, nfirst,
                             nbr, wfirst, walls, _rows(wall_p0, np.float64), _rows(wall_p1, np.float64),
                             pseudo_angles, bool(sector), int(max_spikes), point, dist, ints[0], ints[1],
-                            ints[2], tests, ints[3])
+                            ints[2], tests, ints[3], lens[0], lens[1])
     return Crossings(distance=dist, partner=ints[0], wall=ints[1], edge=ints[2], point=point,
                      n_tests=int(tests.sum()),
                      lists=PartnerLists(first=nfirst, partner=nbr, mirror=mirror, slot=ints[3]))
