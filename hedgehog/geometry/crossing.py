@@ -96,12 +96,14 @@ def _better(d: float, is_wall: int, other: int, e: int, best_d: float, best_wall
 
 
 def _lens_body(center: np.ndarray, cos_rotation: np.ndarray, sin_rotation: np.ndarray, radius: np.ndarray,
-               nfirst: np.ndarray, nbr: np.ndarray, lo_out: np.ndarray, hi_out: np.ndarray) -> None:
-    """Per list slot ``(a, b)``: the padded pseudo-angle range (in ``b``'s frame) of the lens seen from ``c_b``.
+               nfirst: np.ndarray, nbr: np.ndarray, lens: np.ndarray) -> None:
+    """Per list slot ``(a, b)``: the padded pseudo-angle ranges that prune the slot's tests.
 
-    ``lo_out`` is -1 where every edge must be tested (``c_b`` inside ``a``'s disc, or a range too
-    wide). A separate pass over the slots, so that the square roots and divisions of different
-    slots overlap instead of waiting in the narrow phase's loop.
+    ``lens[0:2]``: the lens seen from ``c_b`` (in ``b``'s frame: the edges of ``b`` to test);
+    ``lens[2:4]``: the cone of directions from ``c_a`` that meet ``b``'s disc (in ``a``'s frame:
+    the spikes of ``a`` to test). A lower bound of -1 means all. A separate pass over the slots,
+    so that the square roots and divisions of different slots overlap instead of waiting in
+    the narrow phase's loop.
     """
     for a in nb.prange(nfirst.shape[0] - 1):
         cax = center[a, 0]
@@ -129,8 +131,21 @@ def _lens_body(center: np.ndarray, cos_rotation: np.ndarray, sin_rotation: np.nd
             lo = lo + 4.0 if lo < 0.0 else lo
             hi = pseudo_angle(cg * hy + sg * hx, cg * hx - sg * hy) + ANGLE_PAD
             hi = hi - 4.0 if hi >= 4.0 else hi
-            lo_out[q] = -1.0 if wide else lo
-            hi_out[q] = hi
+            lens[0, q] = -1.0 if wide else lo
+            lens[1, q] = hi
+            # the tangent cone from c_a to b's disc, axis -w, half-angle asin(rb / |w|)
+            cb = np.sqrt(max(ww - rb * rb, 0.0)) / dw - COS_PAD
+            sb = np.sqrt(max(1.0 - cb * cb, 0.0))
+            ca_c = cos_rotation[a]
+            ca_s = sin_rotation[a]
+            ax = -(ca_c * wx + ca_s * wy) / dw
+            ay = -(ca_c * wy - ca_s * wx) / dw
+            lo = pseudo_angle(cb * ay - sb * ax, cb * ax + sb * ay) - ANGLE_PAD
+            lo = lo + 4.0 if lo < 0.0 else lo
+            hi = pseudo_angle(cb * ay + sb * ax, cb * ax - sb * ay) + ANGLE_PAD
+            hi = hi - 4.0 if hi >= 4.0 else hi
+            lens[2, q] = -1.0 if (not ww > rb * rb) | (not cb > COS_MIN) else lo
+            lens[3, q] = hi
 
 
 lens_into = twins(_lens_body, error_model="numpy")
@@ -142,8 +157,7 @@ def _crossings_body(center: np.ndarray, cos_rotation: np.ndarray, sin_rotation: 
                     nfirst: np.ndarray, nbr: np.ndarray, wfirst: np.ndarray, walls: np.ndarray,
                     wall_p0: np.ndarray, wall_p1: np.ndarray, pa: np.ndarray, sector: bool, max_spikes: int,
                     point: np.ndarray, dist: np.ndarray, partner: np.ndarray, wall: np.ndarray,
-                    edge: np.ndarray, tests: np.ndarray, slot: np.ndarray, lens_lo: np.ndarray,
-                    lens_hi: np.ndarray) -> None:
+                    edge: np.ndarray, tests: np.ndarray, slot: np.ndarray, lens: np.ndarray) -> None:
     n = first.shape[0] - 1
     m = max(max_spikes, 1)
     for chunk in nb.prange((n + CHUNK - 1) // CHUNK):
@@ -154,7 +168,7 @@ def _crossings_body(center: np.ndarray, cos_rotation: np.ndarray, sin_rotation: 
         s1y_ = np.empty(m)
         rx_ = np.empty(m)
         ry_ = np.empty(m)
-        enter = np.empty(m, dtype=np.bool_)
+        idx = np.empty(m, dtype=np.int64)
         bd = np.empty(m)
         bw = np.empty(m, dtype=np.int64)
         bo = np.empty(m, dtype=np.int64)
@@ -200,26 +214,35 @@ def _crossings_body(center: np.ndarray, cos_rotation: np.ndarray, sin_rotation: 
                 ww = wx * wx + wy * wy
                 rb = radius[ub] * (1.0 + _RADIUS_PAD)
                 c0 = ww - rb * rb
-                any_in = False
-                for k in range(na):
+                # the spikes of a pointing into b's disc (a cyclic range), then the circle test
+                k0 = 0
+                n_k = na
+                lo = lens[2, np.uint64(kk)]
+                if lo >= 0.0:
+                    k0 = cone(pa, fa, na, lo) + 1
+                    n_k = cone(pa, fa, na, lens[3, np.uint64(kk)]) + 1 - k0
+                    n_k = n_k + na if n_k < 0 else n_k
+                n_in = 0
+                for t in range(n_k):
+                    k = k0 + t
+                    k = k - na if k >= na else k
                     wu = wx * ux_[k] + wy * uy_[k]
                     disc = wu * wu - c0
                     root = np.sqrt(max(disc, 0.0))
                     t_in = max(-wu - root, 0.0)
                     t_out = min(-wu + root, pl_[k])
-                    e_in = (disc >= 0.0) & (t_in <= t_out)
-                    enter[k] = e_in
-                    any_in |= e_in
-                if not any_in:
+                    idx[n_in] = k
+                    n_in += (disc >= 0.0) & (t_in <= t_out)
+                if n_in == 0:
                     continue
                 fb = first[ub]
                 nbe = first[ub + np.uint64(1)] - fb
                 j = 0
                 count = nbe
-                lo = lens_lo[np.uint64(kk)]
+                lo = lens[0, np.uint64(kk)]
                 if sector and lo >= 0.0:
                     j = cone(pa, fb, nbe, lo)
-                    count = cone(pa, fb, nbe, lens_hi[np.uint64(kk)]) - j + 1
+                    count = cone(pa, fb, nbe, lens[1, np.uint64(kk)]) - j + 1
                     count = count + nbe if count <= 0 else count
                 for q in range(count):
                     e = fb + j
@@ -239,10 +262,9 @@ def _crossings_body(center: np.ndarray, cos_rotation: np.ndarray, sin_rotation: 
                         dvx[count] = tip[un, 0] - cax
                         dvy[count] = tip[un, 1] - cay
                 tol = SIDE_PAD * (ra + 2.0 * rb + abs(cax) + abs(cay))
-                for k in range(na):
-                    if not enter[k]:
-                        continue
-                    n_tests += count
+                n_tests += n_in * count
+                for t in range(n_in):
+                    k = idx[t]
                     ux = ux_[k]
                     uy = uy_[k]
                     sx1 = s1x_[k]
@@ -368,13 +390,12 @@ def compiled_crossings(g: FrozenGeometry, pairs: np.ndarray, wall_pairs: np.ndar
     dist = take(s)
     ints = take((4, s), np.int64)
     tests = np.empty(n, dtype=np.int64)
-    lens = np.empty((2, len(nbr)))
-    if sector:
-        pick(lens_into, s)(g.center, cr, sr, g.radius, nfirst, nbr, lens[0], lens[1])
+    lens = np.empty((4, len(nbr)))
+    pick(lens_into, s)(g.center, cr, sr, g.radius, nfirst, nbr, lens)
     pick(crossings_into, s)(g.center, cr, sr, g.first, g.direction, g.probe_length, g.tip, g.radius, nfirst,
                             nbr, wfirst, walls, _rows(wall_p0, np.float64), _rows(wall_p1, np.float64),
                             pseudo_angles, bool(sector), int(max_spikes), point, dist, ints[0], ints[1],
-                            ints[2], tests, ints[3], lens[0], lens[1])
+                            ints[2], tests, ints[3], lens)
     return Crossings(distance=dist, partner=ints[0], wall=ints[1], edge=ints[2], point=point,
                      n_tests=int(tests.sum()),
                      lists=PartnerLists(first=nfirst, partner=nbr, mirror=mirror, slot=ints[3]))

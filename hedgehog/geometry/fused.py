@@ -41,12 +41,11 @@ def _detect(center: np.ndarray, cos_rotation: np.ndarray, sin_rotation: np.ndarr
     wl = np.empty(walls.shape[0], dtype=np.int64)
     neighbours._lists_into(walls, n, False, wfirst, wl, wl[:0])
     tests = np.empty(n, dtype=np.int64)
-    lens = np.empty((2, nbr.shape[0]))
-    if sector:
-        crossing.lens_serial(center, cos_rotation, sin_rotation, radius, nfirst, nbr, lens[0], lens[1])
+    lens = np.empty((4, nbr.shape[0]))
+    crossing.lens_serial(center, cos_rotation, sin_rotation, radius, nfirst, nbr, lens)
     crossing.crossings_serial(center, cos_rotation, sin_rotation, first, direction, probe, tip, radius,
                               nfirst, nbr, wfirst, wl, wall_p0, wall_p1, pa, sector, max_spikes, point, dist,
-                              ints[0], ints[1], ints[2], tests, ints[3], lens[0], lens[1])
+                              ints[0], ints[1], ints[2], tests, ints[3], lens)
     return probe, radius, pairs, walls, tests.sum(), nfirst, nbr, mirror
 
 
