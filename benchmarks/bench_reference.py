@@ -58,9 +58,9 @@ def locate_data(arg: str | None) -> Path:
 
 def run_reference(hhref: Path, state: Path, steps: int, out_csv: Path) -> dict:
     """One hhref run: its ``timing:`` and ``phases:`` lines as numbers."""
-    res = subprocess.run([str(hhref), str(state), "-steps", str(steps), "-every", "1", "-q", "-o", str(out_csv),
-                          "-f", os.devnull],
-                         capture_output=True, text=True, check=True)
+    cmd = [str(hhref), str(state), "-steps", str(steps), "-every", "1", "-q", "-o", str(out_csv),
+           "-f", os.devnull]
+    res = subprocess.run(cmd, capture_output=True, text=True, check=True)
     info: dict[str, float] = {}
     for line in res.stderr.splitlines():
         if line.startswith(("timing:", "phases:")):
@@ -84,7 +84,6 @@ def reference_wall_forces(path: Path) -> tuple[list[str], list[list[float]]]:
 def run_case(state: str, steps: int, threads: int) -> dict:
     """hedgehog on one scenario file (in this process): build, warm up, time ``steps`` steps."""
     import numpy as np
-
     import scenario
 
     sc = scenario.load(state)
@@ -110,7 +109,8 @@ def run_case(state: str, steps: int, threads: int) -> dict:
 
 def _subprocess(args: list[str], threads: int) -> dict:
     env = {**os.environ, "HEDGEHOG_THREADS": str(threads)}
-    out = subprocess.run([sys.executable, __file__, *args], env=env, capture_output=True, text=True, check=False)
+    out = subprocess.run([sys.executable, __file__, *args], env=env, capture_output=True, text=True,
+                         check=False)
     if out.returncode != 0:
         raise RuntimeError(f"benchmark case {args} failed:\n{out.stderr}")
     return json.loads(out.stdout.strip().splitlines()[-1])
@@ -118,8 +118,8 @@ def _subprocess(args: list[str], threads: int) -> dict:
 
 def _commit() -> str:
     try:
-        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=HERE, capture_output=True, text=True,
-                              check=True).stdout.strip()
+        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=HERE, capture_output=True,
+                              text=True, check=True).stdout.strip()
     except (OSError, subprocess.CalledProcessError):
         return "unknown"
 
@@ -166,7 +166,8 @@ def main() -> None:
                 ours = _subprocess(["--case", str(state), "--steps", str(a.steps), "--threads", "1"], 1)
                 names, ref_f = reference_wall_forces(out_csv)
                 first, worst = compare(names, ref_f, ours.pop("wall_forces"))
-                row = {"round": r + 1, "state": name, "N": ours["N"], "spikes": ours["spikes"], "steps": a.steps,
+                row = {"round": r + 1, "state": name, "N": ours["N"], "spikes": ours["spikes"],
+                       "steps": a.steps,
                        "ref_particle_steps_per_s": ref["particle_steps_per_s"], "ref_wall_s": ref["wall_s"],
                        "ref_cpu_s": ref["cpu_s"], "ref_tests_per_step": ref["tests"] / a.steps,
                        "hh_particle_steps_per_s": ours["particle_steps_per_s"], "hh_wall_s": ours["wall_s"],
@@ -191,8 +192,8 @@ def main() -> None:
 
 
 def markdown(rows: list[dict], meta: dict) -> str:
-    lines = [f"Commit `{meta['commit']}`, {meta['date']}, one thread each, load average {meta['load']} at the "
-             f"start and {meta['load_end']} at the end.", "",
+    lines = [f"Commit `{meta['commit']}`, {meta['date']}, one thread each, load average {meta['load']} "
+             f"at the start and {meta['load_end']} at the end.", "",
              "| round | state | N | spikes | hhref particle-steps/s | hedgehog particle-steps/s | ratio | "
              "CPU-time ratio | spike-edge tests/step hhref / hedgehog | wall-force difference step 0 / all |",
              "|---|---|---|---|---|---|---|---|---|---|"]
@@ -200,7 +201,8 @@ def markdown(rows: list[dict], meta: dict) -> str:
         lines.append(f"| {r['round']} | {r['state']} | {r['N']:,} | {r['spikes']} | "
                      f"{r['ref_particle_steps_per_s']:.3g} | {r['hh_particle_steps_per_s']:.3g} | "
                      f"{r['ratio']:.2f} | {r['cpu_ratio']:.2f} | {r['ref_tests_per_step']:.3g} / "
-                     f"{r['hh_tests_per_step']:.3g} | {r['force_diff_first']:.1e} / {r['force_diff_all']:.1e} |")
+                     f"{r['hh_tests_per_step']:.3g} | {r['force_diff_first']:.1e} / "
+                     f"{r['force_diff_all']:.1e} |")
     states = sorted({r["state"] for r in rows})
     lines.append("")
     for s in states:

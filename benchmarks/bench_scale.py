@@ -65,12 +65,14 @@ def run_case(data: Path, n: int, steps: int, threads: int) -> dict:
         checkpoint.save(Path(tmp) / "state.ckpt", sim)
         ckpt = time.perf_counter() - t0
         ckpt_mib = (Path(tmp) / "state.ckpt").stat().st_size / 2**20
-    return {"N": sim.n_particles, "spikes": int(sim.topology.count[0]), "threads": sim.threads, "steps": steps,
+    return {"N": sim.n_particles, "spikes": int(sim.topology.count[0]), "threads": sim.threads,
+            "steps": steps,
             "build_s": build, "first_steps_s": first, "step_s": wall / steps, "steps_per_s": steps / wall,
             "particle_steps_per_s": sim.n_particles * steps / wall, "cpu_s_per_step": cpu / steps,
             "us_per_particle_step": 1e6 * wall / steps / sim.n_particles, "frame_s": frame,
             "checkpoint_s": ckpt, "checkpoint_mib": ckpt_mib, "rss_input_mib": rss_input,
-            "rss_built_mib": rss_built, "peak_rss_mib": _rss_mib(), "cell_list_builds": sim.broad_phase.n_builds}
+            "rss_built_mib": rss_built, "peak_rss_mib": _rss_mib(),
+            "cell_list_builds": sim.broad_phase.n_builds}
 
 
 def main() -> None:
@@ -128,8 +130,9 @@ def markdown(rows: list[dict], meta: dict) -> str:
              "| N | spikes | threads | build s | steps/s | particle-steps/s | us/particle-step | frame s | "
              "checkpoint s (MiB) | peak RSS MiB |", "|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
-        lines.append(f"| {r['N']:,} | {r['spikes']} | {r['threads']} | {r['build_s']:.1f} | {r['steps_per_s']:.3g} | "
-                     f"{r['particle_steps_per_s']:.3g} | {r['us_per_particle_step']:.3g} | {r['frame_s']:.2f} | "
+        lines.append(f"| {r['N']:,} | {r['spikes']} | {r['threads']} | {r['build_s']:.1f} | "
+                     f"{r['steps_per_s']:.3g} | {r['particle_steps_per_s']:.3g} | "
+                     f"{r['us_per_particle_step']:.3g} | {r['frame_s']:.2f} | "
                      f"{r['checkpoint_s']:.2f} ({r['checkpoint_mib']:.0f}) | {r['peak_rss_mib']:.0f} |")
     by = {r["N"]: r for r in rows}
     if len(by) > 1:

@@ -28,7 +28,7 @@ sys.path.insert(0, str(HERE))
 TILES = {10_000: (1, 1), 100_000: (5, 2), 1_000_000: (10, 10)}
 
 
-def state_hash(sim) -> str:  # noqa: ANN001 - a Simulation
+def state_hash(sim) -> str:
     """SHA-256 of every array the step writes, and of the energies."""
     s = sim.state
     h = hashlib.sha256()

@@ -103,7 +103,8 @@ def load(path: str | Path) -> Scenario:
     sc = read(p)
     CACHE.mkdir(exist_ok=True)
     (CACHE / ".gitignore").write_text("*\n")
-    np.savez(key, param_names=np.array(list(sc.params)), param_values=np.array(list(sc.params.values()), float),
+    np.savez(key, param_names=np.array(list(sc.params)),
+             param_values=np.array(list(sc.params.values()), float),
              walls=sc.walls, wall_names=np.array(sc.wall_names), particles=sc.particles, first=sc.first,
              spikes=sc.spikes)
     return sc

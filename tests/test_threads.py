@@ -22,7 +22,8 @@ def _die(threads: int | None, rows: int = 14, cols: int = 16, spikes: int = 16) 
     rng = np.random.default_rng(4)
     a = 1.75
     b = (hh.SimulationBuilder().allow_overlaps().broad_phase("cell_list")
-         .add_die(hh.Die(cols * a + 0.5 * a, rows * a * np.sqrt(3) / 2 + 0.4, punch_velocity=2.0, overhang=0.5))
+         .add_die(hh.Die(cols * a + 0.5 * a, rows * a * np.sqrt(3) / 2 + 0.4, punch_velocity=2.0,
+                         overhang=0.5))
          .integrator("overdamped_euler", dt=0.05, translational_resistance=1.0, rotational_resistance=1.0,
                      background="die"))
     if threads is not None:
@@ -103,7 +104,8 @@ def test_config_key_run_threads(monkeypatch: pytest.MonkeyPatch) -> None:
     assert cfg.threads == 1 and cfg.to_dict()["threads"] == 1
     monkeypatch.setenv(parallel.ENV, str(parallel.available()))
     assert build_simulation(cfg).threads == 1, "the config wins over the environment"
-    for bad, allowed in ((0, ">= 1"), (parallel.available() + 1, f"<= {parallel.available()}"), (1.5, "integer")):
+    most = parallel.available()
+    for bad, allowed in ((0, ">= 1"), (most + 1, f"<= {most}"), (1.5, "integer")):
         data["run"] = {"threads": bad}
         with pytest.raises(ConfigError) as info:
             parse_config(data)

@@ -124,9 +124,9 @@ def _assemble_into(owner: np.ndarray, first: np.ndarray, direction: np.ndarray, 
 
 
 def _own_body(first: np.ndarray, direction: np.ndarray, f: np.ndarray, partner: np.ndarray, wall: np.ndarray,
-              point: np.ndarray, center: np.ndarray, lfirst: np.ndarray, slot: np.ndarray, contact: np.ndarray,
-              s_partner: np.ndarray, s_wall: np.ndarray, own: np.ndarray, slot_sum: np.ndarray,
-              on_wall: np.ndarray) -> None:
+              point: np.ndarray, center: np.ndarray, lfirst: np.ndarray, slot: np.ndarray,
+              contact: np.ndarray, s_partner: np.ndarray, s_wall: np.ndarray, own: np.ndarray,
+              slot_sum: np.ndarray, on_wall: np.ndarray) -> None:
     """Pass 1 of :func:`assemble_gather`, particle ``a`` by particle: what ``a``'s spikes do.
 
     ``own[a]``: the sum of ``f u`` over ``a``'s spikes in spike order; ``slot_sum[k]``: the force
@@ -237,8 +237,8 @@ def assemble_gather(first: np.ndarray, direction: np.ndarray, f: np.ndarray, par
     own = np.empty((n, 2))
     slot_sum = np.empty((len(lists.partner), 3))
     on_wall = np.empty(n, dtype=np.bool_)
-    pick(_own, s)(first, direction, f, partner, wall, point, center, lists.first, lists.slot, contact, s_partner,
-                  s_wall, own, slot_sum, on_wall)
+    pick(_own, s)(first, direction, f, partner, wall, point, center, lists.first, lists.slot, contact,
+                  s_partner, s_wall, own, slot_sum, on_wall)
     force = np.empty((n, 2))
     moment = np.empty(n)
     pick(_receive, s)(lists.first, lists.mirror, own, slot_sum, extra_force, extra_moment, force, moment)

@@ -47,7 +47,7 @@ class Crossings:
 
 @attrs.frozen(eq=False)
 class PartnerLists:
-    """Every particle's candidate partners (both roles of each pair, ascending) and which one each spike binds.
+    """Every particle's candidate partners (both roles of each pair, ascending), and which one a spike binds.
 
     Slot ``k`` in ``first[a]:first[a+1]`` names the partner ``partner[k]``; ``mirror[k]`` is the slot
     of the same pair in the partner's list; ``slot[i]`` is the slot (in its particle's list) of

@@ -23,7 +23,8 @@ from hedgehog.compiled import pick, twins
 def _sorted_rows(pairs: np.ndarray) -> bool:
     """Whether the rows are strictly ascending, lexicographically."""
     for k in range(1, pairs.shape[0]):
-        if pairs[k, 0] < pairs[k - 1, 0] or (pairs[k, 0] == pairs[k - 1, 0] and pairs[k, 1] <= pairs[k - 1, 1]):
+        p, q, p0, q0 = pairs[k, 0], pairs[k, 1], pairs[k - 1, 0], pairs[k - 1, 1]
+        if p < p0 or (p == p0 and q <= q0):
             return False
     return True
 
@@ -31,7 +32,7 @@ def _sorted_rows(pairs: np.ndarray) -> bool:
 @nb.njit(cache=True)
 def _lists_into(pairs: np.ndarray, n: int, both: bool, first: np.ndarray, out: np.ndarray,
                 mirror: np.ndarray) -> None:
-    """Compressed lists of sorted ``pairs`` rows ``(p, q)``: ``q`` under ``p`` and, if ``both``, ``p`` under ``q``.
+    """Lists of sorted ``pairs`` rows ``(p, q)``: ``q`` under ``p``, and ``p`` under ``q`` if ``both``.
 
     Filled in row order, so each list is ascending; ``mirror`` (if ``both``) pairs the two slots
     of each row.

@@ -330,7 +330,7 @@ def _candidates(x: np.ndarray, y: np.ndarray, reach: np.ndarray, tol: float
 # -- compiled twins of the per-step work: the raw skin test and the exact filter ------------------
 def _raw_fits_body(centers: np.ndarray, ref: np.ndarray, radii: np.ndarray, ref_radius: np.ndarray,
                    budget: float) -> bool:
-    """:func:`_fits` of ``|c_p - c_p^build| + (R_p - R_p^build)`` (m): the two largest sum to <= ``budget``."""
+    """:func:`_fits` of ``|c_p - c_p^build| + (R_p - R_p^build)`` (m): the two largest sum to <= budget."""
     n = centers.shape[0]
     block = 4096
     n_blocks = (n + block - 1) // block
