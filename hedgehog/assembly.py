@@ -94,7 +94,7 @@ class CompiledAssembly(Assembly):
             ints = self.pool.take((2, s), np.int64)
             partner, wall = ints[0], ints[1]
             force, moment, wall_force = kernels.assemble_gather(
-                topology.first, direction, f, cr.partner, cr.wall, cr.point, center, extra_force,
+                topology.first, direction, f, cr.partner, cr.wall, cr.distance, center, extra_force,
                 extra_moment, n_walls, cr.lists, contact, partner, wall)
         else:
             force, moment, wall_force, partner, wall = kernels.assemble(

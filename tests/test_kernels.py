@@ -343,8 +343,8 @@ def test_gathering_assembly_equals_the_scattering_kernel(seed: int, n: int, max_
     c2 = np.empty((t.n_spikes, 2))
     sp, sw = np.empty(t.n_spikes, dtype=np.int64), np.empty(t.n_spikes, dtype=np.int64)
     force, moment, wall_force = kernels.assemble_gather(t.first, g.direction, f, cr.partner, cr.wall,
-                                                        cr.point, g.center, extra_f, extra_m, w, cr.lists, c2,
-                                                        sp, sw)
+                                                        cr.distance, g.center, extra_f, extra_m, w, cr.lists,
+                                                        c2, sp, sw)
     for got, want in ((wall_force, ref[2]), (sp, ref[3]), (sw, ref[4]), (c2, c1)):
         np.testing.assert_array_equal(got, want)
     scale = 1.0 + np.abs(ref[0]).max() + np.abs(extra_f).max()

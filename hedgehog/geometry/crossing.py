@@ -156,7 +156,7 @@ def _crossings_body(center: np.ndarray, cos_rotation: np.ndarray, sin_rotation: 
                     direction: np.ndarray, probe: np.ndarray, tip: np.ndarray, radius: np.ndarray,
                     nfirst: np.ndarray, nbr: np.ndarray, wfirst: np.ndarray, walls: np.ndarray,
                     wall_p0: np.ndarray, wall_p1: np.ndarray, pa: np.ndarray, sector: bool, max_spikes: int,
-                    point: np.ndarray, dist: np.ndarray, partner: np.ndarray, wall: np.ndarray,
+                    dist: np.ndarray, partner: np.ndarray, wall: np.ndarray,
                     edge: np.ndarray, tests: np.ndarray, slot: np.ndarray, lens: np.ndarray) -> None:
     n = first.shape[0] - 1
     m = max(max_spikes, 1)
@@ -342,15 +342,11 @@ def _crossings_body(center: np.ndarray, cos_rotation: np.ndarray, sin_rotation: 
                     wall[i] = bo[k] if bw[k] == 1 else -1
                     edge[i] = be[k]
                     slot[i] = bs[k] if bw[k] == 0 else -1
-                    point[i, 0] = cax + d * ux_[k]
-                    point[i, 1] = cay + d * uy_[k]
                 else:
                     partner[i] = -1
                     wall[i] = -1
                     edge[i] = -1
                     slot[i] = -1
-                    point[i, 0] = np.nan
-                    point[i, 1] = np.nan
             tests[np.uint64(a)] = n_tests
 
 
@@ -386,7 +382,6 @@ def compiled_crossings(g: FrozenGeometry, pairs: np.ndarray, wall_pairs: np.ndar
     cr = g.cos_rotation if g.cos_rotation is not None else np.cos(g.rotation)
     sr = g.sin_rotation if g.sin_rotation is not None else np.sin(g.rotation)
     take = pool.take if pool is not None else np.empty
-    point = take((s, 2))
     dist = take(s)
     ints = take((4, s), np.int64)
     tests = np.empty(n, dtype=np.int64)
@@ -394,8 +389,8 @@ def compiled_crossings(g: FrozenGeometry, pairs: np.ndarray, wall_pairs: np.ndar
     pick(lens_into, s)(g.center, cr, sr, g.radius, nfirst, nbr, lens)
     pick(crossings_into, s)(g.center, cr, sr, g.first, g.direction, g.probe_length, g.tip, g.radius, nfirst,
                             nbr, wfirst, walls, _rows(wall_p0, np.float64), _rows(wall_p1, np.float64),
-                            pseudo_angles, bool(sector), int(max_spikes), point, dist, ints[0], ints[1],
+                            pseudo_angles, bool(sector), int(max_spikes), dist, ints[0], ints[1],
                             ints[2], tests, ints[3], lens)
-    return Crossings(distance=dist, partner=ints[0], wall=ints[1], edge=ints[2], point=point,
+    return Crossings(distance=dist, partner=ints[0], wall=ints[1], edge=ints[2], point=None, geometry=g,
                      n_tests=int(tests.sum()),
                      lists=PartnerLists(first=nfirst, partner=nbr, mirror=mirror, slot=ints[3]))

@@ -20,7 +20,7 @@ from hedgehog.geometry.polygon import FrozenGeometry
 def _detect(center: np.ndarray, cos_rotation: np.ndarray, sin_rotation: np.ndarray, first: np.ndarray,
             cos_angle: np.ndarray, sin_angle: np.ndarray, ref_length: np.ndarray, plastic_strain: np.ndarray,
             length: np.ndarray, wall_p0: np.ndarray, wall_p1: np.ndarray, pa: np.ndarray, sector: bool,
-            max_spikes: int, direction: np.ndarray, tip: np.ndarray, point: np.ndarray, dist: np.ndarray,
+            max_spikes: int, direction: np.ndarray, tip: np.ndarray, dist: np.ndarray,
             ints: np.ndarray) -> tuple:
     n = first.shape[0] - 1
     s = ref_length.shape[0]
@@ -44,7 +44,7 @@ def _detect(center: np.ndarray, cos_rotation: np.ndarray, sin_rotation: np.ndarr
     lens = np.empty((4, nbr.shape[0]))
     crossing.lens_serial(center, cos_rotation, sin_rotation, radius, nfirst, nbr, lens)
     crossing.crossings_serial(center, cos_rotation, sin_rotation, first, direction, probe, tip, radius,
-                              nfirst, nbr, wfirst, wl, wall_p0, wall_p1, pa, sector, max_spikes, point, dist,
+                              nfirst, nbr, wfirst, wl, wall_p0, wall_p1, pa, sector, max_spikes, dist,
                               ints[0], ints[1], ints[2], tests, ints[3], lens)
     return probe, radius, pairs, walls, tests.sum(), nfirst, nbr, mirror
 
@@ -58,17 +58,18 @@ def detect_all_pairs(center: np.ndarray, rotation: np.ndarray, first: np.ndarray
     """Steps 1-2 with the NSquared broad phase and the default wall test, in one compiled call."""
     cr, sr = np.cos(rotation), np.sin(rotation)
     s = len(angle)
-    direction, tip, point = np.empty((s, 2)), np.empty((s, 2)), np.empty((s, 2))
+    direction, tip = np.empty((s, 2)), np.empty((s, 2))
     dist = np.empty(s)
     ints = np.empty((4, s), dtype=np.int64)
     probe, radius, pairs, walls, n_tests, nfirst, nbr, mirror = _detect(
         center, cr, sr, first, angle_trig[0], angle_trig[1], ref_length, plastic_strain, length,
         crossing._rows(wall_p0, np.float64), crossing._rows(wall_p1, np.float64), pseudo_angles, bool(sector),
-        int(max_spikes), direction, tip, point, dist, ints)
+        int(max_spikes), direction, tip, dist, ints)
     g = FrozenGeometry(center=center, rotation=rotation, first=first, owner=owner, angle=angle,
                        sector_key=sector_key, direction=direction, probe_length=probe, tip=tip,
                        next_spike=next_spike, radius=radius, cos_rotation=cr, sin_rotation=sr)
-    return g, pairs, walls, Crossings(distance=dist, partner=ints[0], wall=ints[1], edge=ints[2], point=point,
+    return g, pairs, walls, Crossings(distance=dist, partner=ints[0], wall=ints[1], edge=ints[2], point=None,
+                                      geometry=g,
                                       n_tests=int(n_tests),
                                       lists=PartnerLists(first=nfirst, partner=nbr, mirror=mirror,
                                                          slot=ints[3]))

@@ -124,14 +124,15 @@ def _assemble_into(owner: np.ndarray, first: np.ndarray, direction: np.ndarray, 
 
 
 def _own_body(first: np.ndarray, direction: np.ndarray, f: np.ndarray, partner: np.ndarray, wall: np.ndarray,
-              point: np.ndarray, center: np.ndarray, lfirst: np.ndarray, slot: np.ndarray,
+              distance: np.ndarray, center: np.ndarray, lfirst: np.ndarray, slot: np.ndarray,
               contact: np.ndarray, s_partner: np.ndarray, s_wall: np.ndarray, own: np.ndarray,
               slot_sum: np.ndarray, on_wall: np.ndarray) -> None:
     """Pass 1 of :func:`assemble_gather`, particle ``a`` by particle: what ``a``'s spikes do.
 
     ``own[a]``: the sum of ``f u`` over ``a``'s spikes in spike order; ``slot_sum[k]``: the force
     and the moment about the partner's centre that ``a``'s spikes bound to the partner of list
-    slot ``k`` put on it, summed in spike order; the recorded contacts; whether ``a`` touches a wall.
+    slot ``k`` put on it, summed in spike order; the recorded contacts (the crossing points
+    ``c_a + d u``, the reference's arithmetic); whether ``a`` touches a wall.
     """
     for a in nb.prange(first.shape[0] - 1):
         for kk in range(lfirst[a], lfirst[a + 1]):
@@ -139,6 +140,8 @@ def _own_body(first: np.ndarray, direction: np.ndarray, f: np.ndarray, partner: 
             slot_sum[q, 0] = 0.0
             slot_sum[q, 1] = 0.0
             slot_sum[q, 2] = 0.0
+        cax = center[a, 0]
+        cay = center[a, 1]
         ox = 0.0
         oy = 0.0
         touches = False
@@ -157,8 +160,11 @@ def _own_body(first: np.ndarray, direction: np.ndarray, f: np.ndarray, partner: 
             oy += fy
             if not fi > 0.0:
                 continue
-            contact[i, 0] = point[i, 0]
-            contact[i, 1] = point[i, 1]
+            d = distance[i]
+            px = cax + d * direction[i, 0]
+            py = cay + d * direction[i, 1]
+            contact[i, 0] = px
+            contact[i, 1] = py
             b = partner[i]
             w = wall[i]
             if w >= 0:
@@ -170,7 +176,7 @@ def _own_body(first: np.ndarray, direction: np.ndarray, f: np.ndarray, partner: 
                 ub = np.uint64(b)
                 slot_sum[q, 0] += fx
                 slot_sum[q, 1] += fy
-                slot_sum[q, 2] += (point[i, 0] - center[ub, 0]) * fy - (point[i, 1] - center[ub, 1]) * fx
+                slot_sum[q, 2] += (px - center[ub, 0]) * fy - (py - center[ub, 1]) * fx
         own[a, 0] = ox
         own[a, 1] = oy
         on_wall[a] = touches
@@ -217,7 +223,7 @@ def _wall_sums(first: np.ndarray, direction: np.ndarray, f: np.ndarray, wall: np
 
 
 def assemble_gather(first: np.ndarray, direction: np.ndarray, f: np.ndarray, partner: np.ndarray,
-                    wall: np.ndarray, point: np.ndarray, center: np.ndarray, extra_force: np.ndarray,
+                    wall: np.ndarray, distance: np.ndarray, center: np.ndarray, extra_force: np.ndarray,
                     extra_moment: np.ndarray, n_walls: int, lists: PartnerLists,
                     contact: np.ndarray, s_partner: np.ndarray, s_wall: np.ndarray
                     ) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
@@ -228,7 +234,8 @@ def assemble_gather(first: np.ndarray, direction: np.ndarray, f: np.ndarray, par
     adds up what its partners' passes left for it, the partners ascending. The sums therefore
     group each partner's spikes before adding them: the result can differ from :func:`assemble`'s
     spike-order scatter in the last bits (where a particle receives two or more spikes from one
-    partner), but it is fixed, whatever the threads. Wall forces: spike order, serially over the
+    partner), but it is fixed, whatever the threads. The crossing points come from ``distance``
+    (m) and the directions, as the narrow phase's reference computes them. Wall forces: spike order, serially over the
     particles that touch a wall. ``contact`` (S, 2), ``s_partner`` and ``s_wall`` (S,) are filled;
     returns the particle forces (N, 2), moments (N,) and wall forces (W, 2).
     """
@@ -237,7 +244,7 @@ def assemble_gather(first: np.ndarray, direction: np.ndarray, f: np.ndarray, par
     own = np.empty((n, 2))
     slot_sum = np.empty((len(lists.partner), 3))
     on_wall = np.empty(n, dtype=np.bool_)
-    pick(_own, s)(first, direction, f, partner, wall, point, center, lists.first, lists.slot, contact,
+    pick(_own, s)(first, direction, f, partner, wall, distance, center, lists.first, lists.slot, contact,
                   s_partner, s_wall, own, slot_sum, on_wall)
     force = np.empty((n, 2))
     moment = np.empty(n)

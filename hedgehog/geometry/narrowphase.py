@@ -32,17 +32,36 @@ _RADIUS_PAD = 1e-9
 
 @attrs.frozen(eq=False)
 class Crossings:
-    """The binding crossing of every spike (``inf`` / ``-1`` where the spike crosses nothing)."""
+    """The binding crossing of every spike (``inf`` / ``-1`` where the spike crosses nothing).
+
+    ``point`` is given, or (compiled detection) computed on first use from the distances and
+    the frozen geometry, ``X = c + d u`` as the reference computes it: most evaluations never
+    read it, and not writing it saves memory traffic of the narrow phase.
+    """
 
     distance: np.ndarray  #: (S,) d, distance from the spike's centre to the crossing (m)
     partner: np.ndarray   #: (S,) edge-owning particle, or -1
     wall: np.ndarray      #: (S,) wall, or -1
     edge: np.ndarray      #: (S,) crossed edge of the partner (the spike index of its first vertex), or -1
-    point: np.ndarray     #: (S, 2) crossing point X (m); NaN where none
-    n_tests: int          #: spike-edge tests evaluated (for benchmarks)
+    _point: np.ndarray | None = attrs.field(alias="point")  #: (S, 2) crossing points, or None: from geometry
+    n_tests: int = 0      #: spike-edge tests evaluated (for benchmarks)
     #: the candidate partners of every particle and which spikes bind each (compiled detection
     #: only; the compiled assembly gathers a particle's received forces from them), else None
     lists: PartnerLists | None = None
+    #: the frozen geometry the crossings were found in (to compute ``point`` when not given)
+    geometry: FrozenGeometry | None = attrs.field(default=None, repr=False)
+
+    @property
+    def point(self) -> np.ndarray:
+        """(S, 2) crossing point X (m) of every spike, ``c + d u``; NaN where none."""
+        if self._point is None:
+            g = self.geometry
+            d = self.distance
+            hit = np.isfinite(d)
+            p = np.full((len(d), 2), np.nan)
+            p[hit] = g.center[g.owner[hit]] + d[hit, None] * g.direction[hit]
+            object.__setattr__(self, "_point", p)
+        return self._point
 
 
 @attrs.frozen(eq=False)
