@@ -235,9 +235,10 @@ def assemble_gather(first: np.ndarray, direction: np.ndarray, f: np.ndarray, par
     group each partner's spikes before adding them: the result can differ from :func:`assemble`'s
     spike-order scatter in the last bits (where a particle receives two or more spikes from one
     partner), but it is fixed, whatever the threads. The crossing points come from ``distance``
-    (m) and the directions, as the narrow phase's reference computes them. Wall forces: spike order, serially over the
-    particles that touch a wall. ``contact`` (S, 2), ``s_partner`` and ``s_wall`` (S,) are filled;
-    returns the particle forces (N, 2), moments (N,) and wall forces (W, 2).
+    (m) and the directions, as the narrow phase's reference computes them. Wall forces: spike
+    order, serially over the particles that touch a wall. ``contact`` (S, 2), ``s_partner`` and
+    ``s_wall`` (S,) are filled; returns the particle forces (N, 2), moments (N,) and wall
+    forces (W, 2).
     """
     n = len(first) - 1
     s = len(f)
