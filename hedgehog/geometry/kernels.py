@@ -1,8 +1,9 @@
 """Compiled (numba) kernels of the hot path: the force assembly here, the rest in their own modules.
 
-Every kernel repeats, operation for operation, the floating-point arithmetic of the numpy
-reference it replaces, so results agree bit for bit (no ``fastmath``). Kernels are compiled
-on first use and cached on disk (``cache=True``); see ``docs/performance.md`` for the cost.
+Every kernel repeats the floating-point arithmetic of the numpy reference it replaces (no
+``fastmath``), so results agree bit for bit, except where a kernel's docstring names a
+different but fixed summation order. Kernels are compiled on first use and cached on disk
+(``cache=True``); see ``docs/performance.md`` for the cost.
 The frozen geometry is :mod:`hedgehog.geometry.shape`, the narrow phase
 :mod:`hedgehog.geometry.crossing`, the pair lists and exact pair tests
 :mod:`hedgehog.geometry.neighbours`, the spike bookkeeping :mod:`hedgehog.laws.kernels`;
@@ -10,9 +11,6 @@ their names are re-exported here.
 """
 
 from __future__ import annotations
-
-import sys
-import threading
 
 import numba as nb
 import numpy as np
@@ -25,35 +23,8 @@ from hedgehog.geometry.neighbours import all_pairs, wall_pairs
 from hedgehog.geometry.shape import compiled_geometry
 from hedgehog.laws.kernels import finish_spikes, masked_energy, merge_law_result, spike_strains
 
-__all__ = ["all_pairs", "assemble", "buffer", "compiled_crossings", "compiled_geometry", "detect_all_pairs",
-           "finish_spikes", "masked_energy", "merge_law_result", "spike_strains", "wall_pairs"]
-
-#: (S, 2) outputs at least this large come from the pool: the C allocator maps such blocks
-#: afresh for every request (above its 32 MiB mmap limit) and each step would pay the page faults.
-_POOL_MIN_BYTES = 32 * 2**20
-_POOL_SIZE = 16
-_pool: list[np.ndarray] = []
-_pool_lock = threading.Lock()
-
-
-def buffer(shape: tuple[int, int]) -> np.ndarray:
-    """An uninitialised float64 array for a kernel to fill.
-
-    Large arrays are taken from a small pool when no one else references them any more (the
-    pool's own references only), so that a long run reuses the same memory; every other
-    request is a plain ``np.empty``.
-    """
-    if shape[0] * shape[1] * 8 < _POOL_MIN_BYTES:
-        return np.empty(shape)
-    with _pool_lock:
-        for a in _pool:
-            if a.shape == shape and sys.getrefcount(a) <= 3:  # the pool, ``a`` and the call's argument
-                return a
-        a = np.empty(shape)
-        _pool.append(a)
-        if len(_pool) > _POOL_SIZE:
-            _pool.pop(0)
-        return a
+__all__ = ["all_pairs", "assemble", "assemble_gather", "compiled_crossings", "compiled_geometry",
+           "detect_all_pairs", "finish_spikes", "masked_energy", "merge_law_result", "spike_strains", "wall_pairs"]
 
 
 @nb.njit(cache=True)
