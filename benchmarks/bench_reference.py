@@ -101,7 +101,13 @@ def run_case(state: str, steps: int, threads: int) -> dict:
         forces[k] = ev.forces.wall_force
         tests += ev.crossings.n_tests
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
-    return {"state": Path(state).stem.replace(".dense", ""), "N": sim.n_particles,
+    from bench_step import PHASES, timed_step
+
+    clock: dict[str, float] = {}
+    for _ in range(steps):
+        timed_step(sim, clock)
+    phases = {f"phase_{k}_ms": 1e3 * clock.get(k, 0.0) / steps for k in PHASES if k != "output"}
+    return {"state": Path(state).stem.replace(".dense", ""), "N": sim.n_particles, **phases,
             "spikes": int(sim.topology.count[0]), "steps": steps, "threads": sim.threads, "wall_s": wall,
             "cpu_s": cpu, "build_s": build, "particle_steps_per_s": sim.n_particles * steps / wall,
             "tests_per_step": tests / steps, "wall_forces": forces.reshape(steps, -1).tolist()}
@@ -174,7 +180,11 @@ def main() -> None:
                        "hh_cpu_s": ours["cpu_s"], "hh_tests_per_step": ours["tests_per_step"],
                        "ratio": ours["particle_steps_per_s"] / ref["particle_steps_per_s"],
                        "cpu_ratio": ref["cpu_s"] / ours["cpu_s"], "force_diff_first": first,
-                       "force_diff_all": worst, "load": _load()}
+                       "force_diff_all": worst, "load": _load(),
+                       "ref_geometry_ms": 1e3 * ref["geometry_s"] / a.steps,
+                       "ref_narrow_ms": 1e3 * (ref["pp_broad_narrow_s"] + ref["wall_narrow_s"]) / a.steps,
+                       "ref_other_ms": 1e3 * ref["other_s"] / a.steps,
+                       **{k: v for k, v in ours.items() if k.startswith("phase_")}}
                 rows.append(row)
                 print(f"round {r + 1} {name}: hhref {row['ref_particle_steps_per_s']:.3g}, hedgehog "
                       f"{row['hh_particle_steps_per_s']:.3g} particle-steps/s, ratio {row['ratio']:.2f} "
@@ -204,6 +214,16 @@ def markdown(rows: list[dict], meta: dict) -> str:
                      f"{r['hh_tests_per_step']:.3g} | {r['force_diff_first']:.1e} / "
                      f"{r['force_diff_all']:.1e} |")
     states = sorted({r["state"] for r in rows})
+    lines += ["", "Phases (ms per step, the last round; hedgehog's from a second pass of the same number of "
+              "steps with a clock around each operation, hhref's from its `phases:` line; wall clock):", "",
+              "| state | hhref geometry | hhref broad + narrow | hhref rest | hedgehog geometry | broad | "
+              "narrow | laws | constraint | forces | integration |", "|---|" + "---|" * 10]
+    names = ("geometry", "broad", "narrow", "laws", "constraint", "forces", "integration")
+    for s in states:
+        r = [x for x in rows if x["state"] == s][-1]
+        ours = " | ".join(f"{r['phase_' + k + '_ms']:.2f}" for k in names)
+        ref = f"{r['ref_geometry_ms']:.2f} | {r['ref_narrow_ms']:.2f} | {r['ref_other_ms']:.2f}"
+        lines.append(f"| {s} | {ref} | {ours} |")
     lines.append("")
     for s in states:
         rs = [r["ratio"] for r in rows if r["state"] == s]

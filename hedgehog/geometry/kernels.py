@@ -24,7 +24,8 @@ from hedgehog.geometry.shape import compiled_geometry
 from hedgehog.laws.kernels import finish_spikes, masked_energy, merge_law_result, spike_strains
 
 __all__ = ["all_pairs", "assemble", "assemble_gather", "compiled_crossings", "compiled_geometry",
-           "detect_all_pairs", "finish_spikes", "masked_energy", "merge_law_result", "spike_strains", "wall_pairs"]
+           "detect_all_pairs", "finish_spikes", "masked_energy", "merge_law_result", "spike_strains",
+           "wall_pairs"]
 
 
 @nb.njit(cache=True)
