@@ -23,12 +23,13 @@ from typing import Any
 import numpy as np
 
 from hedgehog import parallel
-from hedgehog.assembly import make_assembly
+from hedgehog.assembly import make_assembly, with_tangential
 from hedgehog.boundary import Boundary
 from hedgehog.broadphase import BroadPhase
-from hedgehog.callbacks import Callback, as_callback
+from hedgehog.callbacks import Callback, as_callbacks
 from hedgehog.constraints import Constraint, ConstraintInput
 from hedgehog.errors import ValidationError
+from hedgehog.friction import FrictionModel
 from hedgehog.geometry.detection import BACKENDS, Detected, make_detection
 from hedgehog.geometry.polygon import FrozenGeometry
 from hedgehog.integrators import Integrator, Problem
@@ -79,7 +80,7 @@ class Simulation:
                  broad_phase: BroadPhase, integrator: Integrator, constraint: Constraint,
                  external_force: np.ndarray | None = None, sector_pruning: bool = True,
                  metadata: dict[str, Any] | None = None, narrow_phase: str = "numba",
-                 threads: int | None = None) -> None:
+                 friction: FrictionModel | None = None, threads: int | None = None) -> None:
         if narrow_phase not in NARROW_PHASES:
             raise ValidationError("narrow_phase", f"must be one of {NARROW_PHASES}, got {narrow_phase!r}")
         self.topology = topology
@@ -90,6 +91,8 @@ class Simulation:
         self.integrator = integrator
         self.constraint = constraint
         self.external_force = external_force
+        #: Coulomb friction at spike contacts (docs/model.md §7), None for the frictionless model
+        self.friction = friction
         #: "numba": compiled kernels for geometry, narrow phase and assembly; "numpy": the reference.
         self.narrow_phase = narrow_phase
         self.sector_pruning = sector_pruning
@@ -108,7 +111,7 @@ class Simulation:
                                external_force=external_force,
                                reference_force=reference_forces(self.groups, topology),
                                spike_stiffness=spike_stiffness(self.groups, topology),
-                               length_tolerance=length_scale(self.groups, topology))
+                               length_tolerance=length_scale(self.groups, topology), tangent=self.tangent)
         #: the last committed evaluation (None before the first step)
         self.last: Evaluation | None = None
         #: the last committed increment (None before the first step)
@@ -259,11 +262,21 @@ class Simulation:
             t, g.center, g.direction, f, cr, len(self.boundary),
             self._no_force if adj.force is None else adj.force,
             self._no_moment if adj.moment is None else adj.moment, self.external_force)
+        fr = None
+        if self.friction is not None:
+            fr = self.friction.evaluate(t, g, cr, f, cfg, s)
+            forces = with_tangential(forces, t, g.center, cr, fr.force[:, None] * fr.tangent)
         return Evaluation(configuration=cfg, geometry=g, pairs=pairs, wall_pairs=wall_pairs, crossings=cr,
                           spikes=spikes, adjustment=adj, force=f,
                           length=spikes.length if adj.length is None else adj.length,
                           plastic_strain=spikes.plastic_strain if adj.plastic_strain is None
-                          else adj.plastic_strain, forces=forces)
+                          else adj.plastic_strain, forces=forces, friction=fr)
+
+    def tangent(self, ev: Evaluation, dt: float | None = None) -> np.ndarray:
+        """(S,) the spike laws' tangent ``ds/deps`` (Pa) at ``ev``'s strains, from the committed state."""
+        s = self.state
+        return self.laws.tangent(ev.strain, ev.active, s.plastic_strain, s.law_state,
+                                 self.dt if dt is None else dt)
 
     def commit(self, inc: Increment) -> None:
         """Write an increment: the one place where the state, the boundary's positions and forces change."""
@@ -278,6 +291,11 @@ class Simulation:
         s.strain = ev.spikes.strain
         s.plastic_work += ev.spikes.plastic_work
         s.elastic_energy = ev.spikes.elastic_energy
+        cfg = ev.configuration
+        s.ref_center, s.ref_rotation, s.ref_wall_p0 = cfg.center, cfg.rotation, cfg.wall_p0
+        if ev.friction is not None:
+            s.xi = ev.friction.xi
+            s.friction_work += ev.friction.work
         s.time += inc.dt
         s.timestep += 1
         b = self.boundary
@@ -299,9 +317,13 @@ class Simulation:
         """Advance ``n_steps`` steps, calling each callback on its period (after the step).
 
         A callback returning ``True`` (or raising :class:`StopIteration`) ends the run early.
+        ``n_steps`` must be an integer >= 0 (:class:`~hedgehog.errors.ValidationError` otherwise).
         """
-        cbs = [as_callback(c) for c in callbacks]
-        for _ in range(int(n_steps)):
+        from hedgehog._validate import integer_at_least
+
+        n_steps = integer_at_least("n_steps", n_steps, 0)
+        cbs = as_callbacks(callbacks)
+        for _ in range(n_steps):
             self.step()
             stop = False
             for cb in cbs:

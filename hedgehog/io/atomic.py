@@ -5,13 +5,15 @@ The new content goes to a temporary file in the same directory, is flushed and
 POSIX and Windows for paths on one file system). The directory is then
 ``fsync``-ed where the platform allows it, so the rename itself survives a
 power cut. A failure at any point removes the temporary file and leaves the
-old target untouched.
+old target untouched. An ``OSError`` that names no file (a ``write`` on a full disk) is
+raised again naming the target, so that the message says which file could not be written.
 """
 
 from __future__ import annotations
 
 import contextlib
 import os
+import re
 import tempfile
 from collections.abc import Iterator
 from pathlib import Path
@@ -51,6 +53,21 @@ def fsync_path(path: str | os.PathLike[str]) -> None:
         os.close(fd)
 
 
+_TEMP = re.compile(r"^\.(?P<name>.+)\.[A-Za-z0-9_]{8}\.tmp$")
+
+
+def target_of(path: str | os.PathLike[str]) -> Path:
+    """The file a temporary file of :func:`atomic_path` stands in for (``path`` itself for any other name)."""
+    p = Path(os.fsdecode(path))
+    m = _TEMP.match(p.name)
+    return p.with_name(m.group("name")) if m else p
+
+
+def is_temporary(name: str) -> bool:
+    """Whether ``name`` is that of a temporary file :func:`atomic_path` makes (``.<name>.XXXXXXXX.tmp``)."""
+    return _TEMP.match(name) is not None
+
+
 def _temp_name(target: Path) -> Path:
     """A fresh hidden file ``.<name>.XXXX.tmp`` beside ``target``, with ordinary permissions."""
     fd, name = tempfile.mkstemp(prefix=f".{target.name}.", suffix=TMP_SUFFIX, dir=target.parent)
@@ -74,9 +91,11 @@ def atomic_path(path: str | os.PathLike[str], *, fsync: bool = True) -> Iterator
         if fsync:
             fsync_path(tmp)
         os.replace(tmp, target)
-    except BaseException:
+    except BaseException as exc:
         with contextlib.suppress(OSError):
             tmp.unlink()
+        if isinstance(exc, OSError) and exc.filename is None and exc.errno is not None:
+            raise OSError(exc.errno, exc.strerror, str(target)) from exc
         raise
     if fsync:
         _fsync_dir(target.parent)

@@ -9,6 +9,7 @@ times, the stages with their wall-clock times, the diagnostics and the final sta
 from __future__ import annotations
 
 import datetime as _dt
+import functools
 import platform
 from pathlib import Path
 from typing import TYPE_CHECKING, Any
@@ -50,14 +51,21 @@ def provenance(sim: Simulation, writers: dict[str, Writer]) -> dict[str, Any]:
     return out
 
 
+@functools.cache
+def _installed_packages() -> Any:
+    """The installed hedgehog distributions (read once per process: a scan of every distribution's files)."""
+    from hedgehog.plugin_info import installed_packages
+
+    return installed_packages()
+
+
 def start_info(cfg: Config, sim: Simulation, writers: dict[str, Writer], started: str) -> dict[str, Any]:
     """The ``run.json`` of a run that starts: what it is (status ``running``)."""
     import hedgehog
-    from hedgehog.plugin_info import installed_packages
 
     return {
         "status": "running", "hedgehog_version": hedgehog.__version__, "python": platform.python_version(),
-        "numpy": np.__version__, "packages": installed_packages(), "config_file": cfg.source,
+        "numpy": np.__version__, "packages": _installed_packages(), "config_file": cfg.source,
         "config": cfg.to_dict(), "seed": cfg.particles.seed, "n_particles": sim.n_particles,
         "n_spikes": sim.state.n_spikes,
         "die": {"width": cfg.die.width, "height": measures.punch_position(sim)},
@@ -92,7 +100,7 @@ class RunResult:
     sim: Simulation
     stages: list[StageRecord]
     diagnostics: Summary
-    outputs: list[Path]                #: the files the writers point to (frames.pvd, figures, ...)
+    outputs: list[Path]                #: the files the writers point to (particles.pvd, figures, ...)
     wall_clock: float                  #: s
     error: str | None = None
 
@@ -113,14 +121,38 @@ class RunResult:
                          f"punch force {_f(r.end_punch_force)} N/m ({r.wall_clock:.1f} s)")
         lines.append(f"  final: relative density {measures.relative_density(sim):.4g}, area ratio "
                      f"{measures.area_ratio(sim):.4g}, punch force {measures.punch_force(sim):.4g} N/m")
+        heckel = _heckel_line(self.out_dir)
+        if heckel:
+            lines.append(f"  {heckel}")
         lines.append(self.diagnostics.format())
         lines.append(f"output: {self.out_dir}")
+        series = [f.name for f in self.outputs if f.suffix == ".pvd"]
+        if series:
+            lines.append(f"  ParaView: hedgehog paraview {self.out_dir}   ({', '.join(series)})")
         for f in self.outputs:
-            label = {".pvd": "ParaView: open", ".png": "figure:"}.get(f.suffix, "file:")
-            lines.append(f"  {label} {f}")
+            if f.suffix != ".pvd":
+                lines.append(f"  {'figure:' if f.suffix == '.png' else 'file:'} {f}")
         if self.error:
             lines.append(f"ERROR: {self.error}")
         return "\n".join(lines)
+
+
+def _heckel_line(out_dir: Path) -> str:
+    """The Heckel fit of the run's compaction (:mod:`hedgehog.analysis`), or "" without a die history."""
+    from hedgehog.analysis import HECKEL_MIN_FRACTION, heckel_fit, read_curve
+    from hedgehog.errors import ValidationError
+
+    try:
+        d, s, _ = read_curve(out_dir).loading_branch()
+    except (OSError, ValidationError):
+        return ""
+    fit = heckel_fit(d, s)
+    where = f"compaction above {HECKEL_MIN_FRACTION:.0%} of the peak stress"
+    if not np.isfinite(fit.slope):
+        return f"Heckel fit: not enough {where} ({fit.n_points} lines)"
+    return (f"Heckel fit ln(1/(1-D)) = k sigma_a + A ({where}, {fit.n_points} lines): "
+            f"k = {fit.slope:.4g} 1/Pa (yield pressure 1/k = {fit.yield_pressure:.4g} Pa), "
+            f"A = {fit.intercept:.4g}, R^2 = {fit.r2:.4f}")
 
 
 def _f(x: float | None) -> str:

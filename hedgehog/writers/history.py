@@ -12,8 +12,8 @@ from typing import TYPE_CHECKING
 
 import attrs
 
-from hedgehog.io.history import HistoryWriter
-from hedgehog.writers import Writer, check_period, not_open
+from hedgehog.io.history import HistoryWriter, columns_for, history_damage, repair_history, scan_history
+from hedgehog.writers import Damage, Writer, check_period, not_open
 
 if TYPE_CHECKING:
     from hedgehog.simulation import Simulation
@@ -34,11 +34,17 @@ class HistoryCSV(Writer):
     fsync: bool = attrs.field(default=False, validator=attrs.validators.instance_of(bool))
     _path: Path | None = attrs.field(default=None, init=False)
     _walls: list[str] = attrs.field(factory=list, init=False)
+    _equilibrium: bool = attrs.field(default=False, init=False)
+    _friction: bool = attrs.field(default=False, init=False)
     _file: HistoryWriter | None = attrs.field(default=None, init=False)
 
     def open(self, sim: Simulation, out_dir: Path) -> None:
+        from hedgehog.regime import explicit
+
         self._path = Path(out_dir) / FILE
         self._walls = list(sim.walls.names)
+        self._equilibrium = not explicit(sim)
+        self._friction = sim.friction is not None
         self._file = None
 
     def _writer(self, **kwargs: object) -> HistoryWriter:
@@ -46,11 +52,29 @@ class HistoryCSV(Writer):
             raise not_open("output.history")
         return HistoryWriter(self._path, self.period, fsync=self.fsync, **kwargs)  # type: ignore[arg-type]
 
+    def files(self) -> tuple[str, ...]:
+        return (FILE,)
+
+    def check(self, step: int) -> list[Damage]:
+        """Damage of ``history.csv`` up to ``step``: unparsable lines, missing lines, another header."""
+        if self._path is None:
+            raise not_open("output.history")
+        scan = scan_history(self._path, columns_for(self._walls, self._equilibrium, self._friction), step)
+        found = history_damage(scan, self.period, step)
+        return [Damage(self._path, problem, repair) for problem, repair in found]
+
+    def repair(self, step: int) -> None:
+        """Keep this run's header and the intact lines up to ``step`` (the original as "
+          "``history.csv.damaged``)."""
+        if self._path is None:
+            raise not_open("output.history")
+        repair_history(self._path, columns_for(self._walls, self._equilibrium, self._friction), step)
+
     def resume(self, step: int) -> None:
         """Keep the lines up to ``step`` (the line at ``step`` only if it is in the period)."""
         keep_to = step if step % self.period == 0 else step - 1
         self._file = self._writer(append=True, resume_step=keep_to)
-        self._file.open(self._walls)
+        self._file.open(self._walls, self._equilibrium, self._friction)
 
     def write(self, sim: Simulation) -> None:
         if self._file is None:
