@@ -15,6 +15,7 @@ from collections.abc import Mapping
 from pathlib import Path
 from typing import Any
 
+from hedgehog import parallel
 from hedgehog.config.derived import check_scales
 from hedgehog.config.output import parse_output
 from hedgehog.config.reader import Table, type_name
@@ -33,7 +34,7 @@ from hedgehog.errors import ConfigError
 
 #: The tables (and keys) of a config document.
 TOP_LEVEL = ("description", "particles", "material", "die", "integrator", "broad_phase", "constraint",
-             "output", "guards", "friction")
+             "output", "guards", "friction", "run")
 
 
 def _document(data: Mapping[str, Any]) -> str:
@@ -80,6 +81,9 @@ def parse_config(data: Mapping[str, Any], source: str | None = None) -> Config:
     output = parse_output(top.table("output"))
     guards = parse_guards(top.table("guards"))
     friction = parse_friction(top.table("friction"), len(materials))
+    run = top.table("run")
+    threads = run.number("threads", None, ge=1, le=parallel.available(), integer=True)
+    run.done()
     top.done()
 
     check_params("integrator", iname, iparams, "integrator",
@@ -87,6 +91,7 @@ def parse_config(data: Mapping[str, Any], source: str | None = None) -> Config:
     cfg = Config(particles=particles, materials=materials, die=die, integrator=integ,
                  broad_phase=OperationConfig(bname, bparams), constraint=OperationConfig(cname, cparams),
                  output=output, description=description, source=source, guards=guards, friction=friction,
+                 threads=threads,
                  document=_document(data))
     instantiate("integrator", iname, cfg.integrator_params(), "integrator")
     check_scales(cfg)

@@ -31,6 +31,7 @@ def build_simulation(cfg: Config, *, force: bool = False) -> Simulation:
              .broad_phase(cfg.broad_phase.name, **dict(cfg.broad_phase.params))
              .constraint(cfg.constraint.name, **dict(cfg.constraint.params))
              .friction(cfg.friction.create())
+             .threads(cfg.threads)
              .metadata(stage="", config=cfg.source or ""))
         return b.build()
     except ValidationError as exc:
