@@ -10,7 +10,7 @@ the three runs on one plot, plus the worst particle), ``docs/figures/compaction_
 (axial stress against relative density) and a JSON summary next to them.
 
 Units: lengths in m (particle radius 1 mm), stresses in Pa, forces per unit depth.
-Dimensionless numbers (MODEL.md section 5): ``kappa = 0.5``; the 1,000 case uses the
+Dimensionless numbers (docs/model.md §5): ``kappa = 0.5``; the 1,000 case uses the
 die's affine background flow so that the compaction is homogeneous.
 
 The ``poc`` case is ``examples/paper_poc.toml`` (the paper's 15 particles against a fixed
@@ -67,7 +67,7 @@ CASES: dict[str, dict[str, Any]] = {
 
 
 def _star_area(p: hh.Particle) -> float:
-    """Stress-free polygon area (m^2), MODEL.md section 1."""
+    """Stress-free polygon area (m^2), docs/model.md §1."""
     gaps = np.diff(np.append(p.angles, p.angles[0] + 2.0 * np.pi))
     return float(0.5 * np.sum(p.ref_lengths * np.roll(p.ref_lengths, -1) * np.sin(gaps)))
 

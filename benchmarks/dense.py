@@ -6,7 +6,7 @@ in a die that just holds them, then (2) compacting it isotropically by affine st
 every centre and every wall is mapped by ``x -> x0 + s (x - x0)`` with ``s = 0.995``
 (an instantaneous homogeneous flow, the broad phase is reset), and the engine relaxes
 the assembly for ``RELAX`` steps; this repeats until the relative density (particle
-area over die area, MODEL.md section 4) reaches ``packing``. The arrays of the final
+area over die area, docs/model.md §4) reaches ``packing``. The arrays of the final
 state are cached in ``benchmarks/.cache/`` (git-ignored by the ``.gitignore`` written
 there), keyed by every parameter, so each state is computed once per machine.
 
@@ -35,7 +35,7 @@ E = 1.0                 #: Young's modulus (Pa)
 YIELD = 0.02            #: yield stress (Pa)
 R_T = 1.0               #: translational resistance (N s/m^2)
 R_R = 1.0               #: rotational resistance (N s)
-KAPPA = 0.5             #: kappa = 2 pi E dt / r_t for A = 2 pi r / n (MODEL.md section 5)
+KAPPA = 0.5             #: kappa = 2 pi E dt / r_t for A = 2 pi r / n (docs/model.md §5)
 DT = KAPPA * R_T / (2.0 * math.pi * E)  #: time step (s)
 SCALE = 0.995           #: affine map factor of one compaction stage
 RELAX = 4               #: relaxation steps after each affine stage
@@ -109,7 +109,7 @@ def simulation(parts: list[hh.Particle], die: tuple[float, float], *, punch_velo
 
 
 def packing_fraction(sim: hh.Simulation) -> float:
-    """Relative density: total polygon area over the die's current area (MODEL.md section 4)."""
+    """Relative density: total polygon area over the die's current area (docs/model.md §4)."""
     w = sim.walls
     width = float(w.p0[w.index("right"), 0] - w.p0[w.index("left"), 0])
     height = float(w.p0[w.index("top"), 1] - w.p0[w.index("bottom"), 1])

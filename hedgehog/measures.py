@@ -1,4 +1,4 @@
-"""Measured quantities of a running simulation (MODEL.md section 4), as written to ``history.csv``.
+"""Measured quantities of a running simulation (docs/model.md §4), as written to ``history.csv``.
 
 A die is the boundary's :attr:`~hedgehog.boundary.Boundary.die` (the walls
 ``bottom``, ``right``, ``top`` (the punch) and ``left`` that :class:`hedgehog.Die`
@@ -98,7 +98,7 @@ def _polygon_areas(sim: Simulation) -> np.ndarray:
 
 
 def total_area(sim: Simulation) -> float:
-    """Sum of all particle polygon areas (m^2), MODEL.md section 1."""
+    """Sum of all particle polygon areas (m^2), docs/model.md §1."""
     return float(np.sum(_polygon_areas(sim)))
 
 
@@ -108,7 +108,7 @@ def area_ratio(sim: Simulation) -> float:
 
 
 def relative_density(sim: Simulation) -> float:
-    """Total particle area over die area (dimensionless), MODEL.md section 4; NaN without a die."""
+    """Total particle area over die area (dimensionless), docs/model.md §4; NaN without a die."""
     return total_area(sim) / die_area(sim)
 
 
@@ -130,7 +130,7 @@ _BOUND_MARGIN = 1e-6  #: relative safety margin of the bound, far above its roun
 def relative_density_below(sim: Simulation, target: float) -> bool:
     """True only when ``relative_density(sim) < target`` is certain from a bound, without the areas.
 
-    With ``r = max |l_i| / L_i`` every triangle of MODEL.md section 1 obeys
+    With ``r = max |l_i| / L_i`` every triangle of docs/model.md §1 obeys
     ``|l_i l_j sin| <= r^2 L_i L_j |sin|``, so the particle area is at most ``r^2 A_L`` with
     ``A_L = 1/2 sum L_i L_j |sin(gap)|`` (reference lengths, computed once). The bound,
     widened by :data:`_BOUND_MARGIN` on each side to cover the rounding of both this test

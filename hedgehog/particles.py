@@ -57,7 +57,7 @@ def _seed(value: object) -> object:
 
 @attrs.frozen(eq=False)
 class Particle:
-    """One hedgehog: a star of ``n >= 3`` radial spikes about ``center`` (MODEL.md section 1).
+    """One hedgehog: a star of ``n >= 3`` radial spikes about ``center`` (docs/model.md §1).
 
     Attributes:
         center: centre ``c_p`` (m), shape (2,).
@@ -95,7 +95,7 @@ class Particle:
         """A regular ``n``-gon of circumradius ``radius`` (m).
 
         The default cross-section ``A = 2 pi r / n`` (m) is the particle's perimeter share
-        of one spike, the unit of MODEL.md section 5.
+        of one spike, the unit of docs/model.md §5.
         """
         n = integer_at_least("n", n, 3)
         radius = _positive("radius", radius)

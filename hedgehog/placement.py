@@ -8,7 +8,7 @@ each centre is jittered within a disc of radius ``(a - 2 R_max) / 2`` around its
 touches a wall. Where even the lattice of spacing ``2 R_max`` has too few sites (dense
 packings), the spacing is reduced and only the polygons are kept apart: the particles
 whose spikes cross a neighbour's edge get new random rotations, repeated until none
-overlap (MODEL.md section 2's crossing test, as the builder checks it) or a
+overlap (docs/model.md §2's crossing test, as the builder checks it) or a
 :class:`~hedgehog.errors.ConfigError` says it cannot be done.
 """
 
@@ -28,7 +28,7 @@ SQRT3_2 = math.sqrt(3.0) / 2.0
 
 
 def star_area(p: Particle) -> float:
-    """Polygon area (m^2) of the stress-free particle, MODEL.md section 1."""
+    """Polygon area (m^2) of the stress-free particle, docs/model.md §1."""
     a = p.angles
     gaps = np.diff(np.append(a, a[0] + 2.0 * np.pi))
     ln = p.ref_lengths

@@ -7,14 +7,14 @@ keeps the current stage's name in
 history writer records. Stage kinds (keys in ``docs/config.md``):
 
 - ``compact``: the punch moves towards the bottom wall at ``velocity`` (m/s) until the
-  relative density (particle area over die area, MODEL.md section 4) reaches
+  relative density (particle area over die area, docs/model.md §4) reaches
   ``until_density`` or the punch force (N/m) reaches ``until_force``;
 - ``hold``: the punch rests for ``steps`` steps or ``duration`` seconds;
 - ``unload``: the punch retracts at ``velocity`` until the punch force has stayed at or
   below ``force_fraction`` times its value at the start of the stage (the larger of the
   force then and the peak force of the stage before, so a jittery zero does not count) for
   ``settle_steps`` consecutive steps: the compact has sprung back. With the
-  integrator's affine die flow (``background = "die"``, MODEL.md section 2.5) the
+  integrator's affine die flow (``background = "die"``, docs/model.md §2.5) the
   flow expands with the retracting punch, so the compact springs back homogeneously
   (top and bottom forces decay together); a stage ``background = "none"`` switches
   the flow off for the unload (the punch then leaves the compact at its own pace and

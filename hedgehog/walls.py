@@ -1,4 +1,4 @@
-"""Walls: rigid segments with a prescribed velocity; the die helper (MODEL.md section 2, steps 2 and 6)."""
+"""Walls: rigid segments with a prescribed velocity; the die helper (docs/model.md §2.2 and 6)."""
 
 from __future__ import annotations
 
@@ -32,7 +32,7 @@ class Wall:
     """A wall segment from ``p0`` to ``p1`` (m) moving at ``velocity`` (m/s).
 
     Walls are edges without spikes: particle spikes cross them and the wall
-    records the force the particles exert on it (MODEL.md section 2, step 4).
+    records the force the particles exert on it (docs/model.md §2.4).
     """
 
     p0: np.ndarray = attrs.field(converter=attrs.Converter(_point, takes_field=True))

@@ -66,7 +66,7 @@ def test_base_config_parses_with_documented_defaults() -> None:
 
 
 def test_derived_defaults_hit_the_kappa_and_lambda_targets() -> None:
-    """MODEL.md section 5: kappa = n (E A / r) dt / r_t and Lambda = r_t v / (sigma_y A) as configured."""
+    """docs/model.md §5: kappa = n (E A / r) dt / r_t and Lambda = r_t v / (sigma_y A) as configured."""
     cfg = parse_config(cfg_with(integrator={"kappa": 0.4, "lambda": 2.0}))
     p = cfg.integrator_params()
     n, r, e, sy, v = 12, 1.0, 100.0, 5.0, 0.01

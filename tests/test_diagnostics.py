@@ -1,4 +1,4 @@
-"""Quasi-static diagnostics (MODEL.md section 5): closed forms, escape detection, warnings."""
+"""Quasi-static diagnostics (docs/model.md §5): closed forms, escape detection, warnings."""
 
 from __future__ import annotations
 

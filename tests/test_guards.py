@@ -83,7 +83,7 @@ def test_indentation_per_step_is_bounded(sim) -> None:
 
 
 def test_suggested_dt_is_the_stability_limit(sim) -> None:
-    """dt_max = r_t r / (n E A) of MODEL.md section 5, i.e. kappa = 1."""
+    """dt_max = r_t r / (n E A) of docs/model.md §5, i.e. kappa = 1."""
     s = sim.state
     n = s.n_spikes / s.n_particles
     r, area = float(np.mean(s.ref_length)), float(np.mean(s.cross_section))

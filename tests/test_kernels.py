@@ -1,4 +1,4 @@
-"""The compiled kernels give the numpy reference's results (MODEL.md section 2, steps 1-4)."""
+"""The compiled kernels give the numpy reference's results (docs/model.md §2.1-2.4)."""
 
 from __future__ import annotations
 
@@ -295,7 +295,7 @@ def test_pool_never_reuses_an_array_still_referenced(monkeypatch: pytest.MonkeyP
 
 
 def test_whole_simulation_does_not_depend_on_particle_order() -> None:
-    """The same die with its particles listed in another order: same motion (MODEL.md section 2)."""
+    """The same die with its particles listed in another order: same motion (docs/model.md §2)."""
     rng = np.random.default_rng(21)
     parts = [hh.Particle.random_star(int(rng.integers(6, 20)), 1.0,
                                      (1.2 + 2.0 * (k % 5), 1.2 + 1.9 * (k // 5)), LAW, seed=rng)

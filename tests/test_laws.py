@@ -1,4 +1,4 @@
-"""Spike laws against closed forms (issue 2, test 1; MODEL.md section 3; docs/laws.md).
+"""Spike laws against closed forms (issue 2, test 1; docs/model.md §3; docs/laws.md).
 
 The hysteresis loops of the strain cycle ``0 -> 3 eps_y -> 0 -> -3 eps_y -> 0`` are derived
 by hand, leg by leg, as the vertices of a piecewise-linear stress-strain curve: elastic

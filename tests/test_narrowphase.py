@@ -1,4 +1,4 @@
-"""The spike-edge test of MODEL.md section 2, step 2 on hand-made cases."""
+"""The spike-edge test of docs/model.md §2.2 on hand-made cases."""
 
 from __future__ import annotations
 
@@ -67,7 +67,7 @@ def test_the_binding_crossing_is_the_one_nearest_the_spike_centre() -> None:
 
 
 def test_probe_uses_the_reference_length_not_the_current_one() -> None:
-    # A spike shortened plastically (l = 0.7) still probes with L = 1 (MODEL.md section 1).
+    # A spike shortened plastically (l = 0.7) still probes with L = 1 (docs/model.md §1).
     eps_p = np.array([0.3, 0, 0, 0])
     p = hh.Particle(center=(0, 0), angles=[0, math.pi / 2, math.pi, 3 * math.pi / 2],
                     ref_lengths=[1, 1, 1, 1], cross_sections=[1, 1, 1, 1], law=LAW, plastic_strain=eps_p)

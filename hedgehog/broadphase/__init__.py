@@ -1,4 +1,4 @@
-"""Broad phase: candidate particle pairs and particle-wall pairs (MODEL.md section 2, step 1).
+"""Broad phase: candidate particle pairs and particle-wall pairs (docs/model.md §2.1).
 
 The interface
 -------------

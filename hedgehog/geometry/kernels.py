@@ -33,7 +33,7 @@ def assemble(owner: np.ndarray, first: np.ndarray, direction: np.ndarray, f: np.
              partner: np.ndarray, wall: np.ndarray, point: np.ndarray, center: np.ndarray,
              extra_force: np.ndarray, extra_moment: np.ndarray, n_walls: int, contact: np.ndarray
              ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
-    """Particle forces and moments, wall forces and the recorded contacts (MODEL.md section 2, step 4).
+    """Particle forces and moments, wall forces and the recorded contacts (docs/model.md §2.4).
 
     Sums run in spike order, as numpy's ``bincount`` does, so the result equals the numpy path.
     """

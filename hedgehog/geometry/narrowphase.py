@@ -1,4 +1,4 @@
-"""Spike-edge narrow phase: the binding crossing of every spike (MODEL.md section 2, step 2).
+"""Spike-edge narrow phase: the binding crossing of every spike (docs/model.md §2.2).
 
 For every candidate pair, in both roles, each spike of the spike owner ``a``
 (the segment from its probe tip ``s1 = c_a + l_probe u`` to its centre

@@ -1,4 +1,4 @@
-"""Per-step derived geometry of all particles at once (MODEL.md section 1)."""
+"""Per-step derived geometry of all particles at once (docs/model.md §1)."""
 
 from __future__ import annotations
 
@@ -8,7 +8,7 @@ import numpy as np
 
 @attrs.frozen(eq=False)
 class FrozenGeometry:
-    """Geometry read by the broad and narrow phases of one step (frozen, MODEL.md section 2).
+    """Geometry read by the broad and narrow phases of one step (frozen, docs/model.md §2).
 
     All arrays are views of one step's state; spikes are stored particle by particle.
     """

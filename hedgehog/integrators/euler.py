@@ -1,4 +1,4 @@
-"""Explicit overdamped Euler, the paper's eq. (7), with the background flow of MODEL.md section 2.5."""
+"""Explicit overdamped Euler, the paper's eq. (7), with the background flow of docs/model.md §2.5."""
 
 from __future__ import annotations
 
@@ -26,7 +26,7 @@ def _check_background(instance: object, attribute: attrs.Attribute, value: str) 
 
 @attrs.frozen
 class OverdampedEuler(ExplicitIntegrator):
-    """``c += (v_bg(c) + F / r_t) dt`` and ``phi += m / r_r dt`` (eq. (7), MODEL.md section 2.5).
+    """``c += (v_bg(c) + F / r_t) dt`` and ``phi += m / r_r dt`` (eq. (7), docs/model.md §2.5).
 
     Attributes:
         dt: time step (s).

@@ -1,4 +1,4 @@
-"""Spike laws: the one-dimensional constitutive behaviour of a spike (MODEL.md section 3).
+"""Spike laws: the one-dimensional constitutive behaviour of a spike (docs/model.md §3).
 
 The interface
 -------------
@@ -6,7 +6,7 @@ A :class:`SpikeLaw` maps the total compressive strain ``eps`` of many spikes at
 once (compression positive, dimensionless) and their state to the compressive
 stress (Pa, or any consistent unit) and a new state. It is *pure*: it returns a
 new state dict and never mutates its inputs. The spike force is ``f = A * s``
-(MODEL.md section 3), applied by the engine, not by the law.
+(docs/model.md §3), applied by the engine, not by the law.
 
 Parameters are attrs fields listed in ``parameters``; each is a float or a 1-D
 array with one value per spike. The engine groups every particle that uses the
@@ -29,12 +29,12 @@ State = dict[str, np.ndarray]
 
 
 class SpikeLaw(abc.ABC):
-    """Interface of every spike law (MODEL.md section 3).
+    """Interface of every spike law (docs/model.md §3).
 
     Subclasses are frozen attrs classes. Every law has an initial Young's
     modulus ``E`` (Pa) and an initial yield stress ``yield_stress`` (Pa): the
     engine uses them for stored energy and the quasi-static diagnostics of
-    MODEL.md section 5.
+    docs/model.md §5.
     """
 
     #: Names of the per-spike numeric parameters (attrs fields).
@@ -62,7 +62,7 @@ class SpikeLaw(abc.ABC):
         """
 
     def relax(self, state: State, dt: float) -> State:
-        """State evolution of free spikes (zero stress) over ``dt`` (MODEL.md section 2, step 3).
+        """State evolution of free spikes (zero stress) over ``dt`` (docs/model.md §2.3).
 
         Rate-independent laws leave the state unchanged, which is the default.
         """
@@ -78,7 +78,7 @@ class SpikeLaw(abc.ABC):
         return np.ones(np.shape(stress), dtype=bool)
 
     def stored_energy_density(self, strain: np.ndarray, state: State) -> np.ndarray:
-        """Stored elastic energy per unit volume (J/m^3): ``1/2 E (eps - eps_p)^2`` (MODEL.md section 3)."""
+        """Stored elastic energy per unit volume (J/m^3): ``1/2 E (eps - eps_p)^2`` (docs/model.md §3)."""
         elastic = strain - state["plastic_strain"]
         return 0.5 * np.asarray(self.E) * elastic * elastic
 

@@ -1,4 +1,4 @@
-"""Perfectly plastic spring-friction element, the paper's Prandtl body (MODEL.md section 3)."""
+"""Perfectly plastic spring-friction element, the paper's Prandtl body (docs/model.md §3)."""
 
 from __future__ import annotations
 
@@ -21,7 +21,7 @@ if TYPE_CHECKING:
 class Prandtl(SpikeLaw):
     """Linear spring in series with a rigid-perfectly-plastic friction slider.
 
-    Return mapping (Simo and Hughes, ch. 1; MODEL.md section 3):
+    Return mapping (Simo and Hughes, ch. 1; docs/model.md §3):
     ``s_tr = E (eps - eps_p)``; elastic if ``|s_tr| <= sigma_y``, else
     ``eps_p += (|s_tr| - sigma_y) / E * sign(s_tr)`` and ``s = sigma_y sign(s_tr)``.
     """

@@ -1,4 +1,4 @@
-"""Conformance kit for any :class:`~hedgehog.broadphase.BroadPhase` (MODEL.md section 2, step 1).
+"""Conformance kit for any :class:`~hedgehog.broadphase.BroadPhase` (docs/model.md §2.1).
 
 A broad phase must return, for frozen centres ``c`` (m) and enveloping radii
 ``R`` (m), every particle pair with ``|c_p - c_q| <= R_p + R_q`` as int64 rows

@@ -1,4 +1,4 @@
-"""Conformance kit for any :class:`~hedgehog.constraints.Constraint` (MODEL.md section 2, steps 3-4).
+"""Conformance kit for any :class:`~hedgehog.constraints.Constraint` (docs/model.md §2.3-2.4).
 
 A constraint corrects the step's spike state after the laws and before the
 forces. The checks run real simulations (random dense configurations from

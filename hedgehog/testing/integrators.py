@@ -1,4 +1,4 @@
-"""Conformance kit for any :class:`~hedgehog.integrators.Integrator` (MODEL.md section 2, step 5).
+"""Conformance kit for any :class:`~hedgehog.integrators.Integrator` (docs/model.md §2.5).
 
 An integrator maps centres (m), rotations (rad), forces (N/m) and moments (N)
 to new centres and rotations over its step ``dt`` (s). The checks:
@@ -6,8 +6,7 @@ to new centres and rotations over its step ``dt`` (s). The checks:
 * :func:`check_zero_force` -- zero force and moment give no motion when the walls
   are still; with a moving punch, no motion either unless the integrator has
   ``background == "die"``, in which case every centre moves by exactly the die's
-  affine flow ``v_punch (y - y_bottom) / (y_punch - y_bottom) dt`` (MODEL.md
-  section 2, step 5) and no rotation changes;
+  affine flow ``v_punch (y - y_bottom) / (y_punch - y_bottom) dt`` (docs/model.md §2.5) and no rotation changes;
 * :func:`check_order_independence` -- permuting the particles permutes the result
   and changes nothing else (the paper: no particle is preferred);
 * :func:`check_pure_and_shapes` -- inputs are not mutated; outputs are fresh finite
@@ -56,7 +55,7 @@ def die_walls(width: float = 10.0, height: float = 8.0, punch_velocity: float = 
 
 
 def affine_die_flow(center: np.ndarray, walls: Boundary) -> np.ndarray:
-    """The die's affine background velocity (m/s) at ``center`` (MODEL.md section 2, step 5).
+    """The die's affine background velocity (m/s) at ``center`` (docs/model.md §2.5).
 
     ``v_bg(c) = v_punch * s / gap`` with ``s`` the distance of ``c`` from the bottom wall
     along the pressing direction and ``gap`` the punch-bottom distance; zero for a still punch.

@@ -1,4 +1,4 @@
-"""Conformance kit for any :class:`~hedgehog.laws.SpikeLaw` (MODEL.md section 3; docs/laws.md).
+"""Conformance kit for any :class:`~hedgehog.laws.SpikeLaw` (docs/model.md §3; docs/laws.md).
 
 A spike law maps the total compressive strain of many spikes and their state
 to stresses (Pa) and a new state, vectorised and pure. This module checks, for
@@ -26,7 +26,7 @@ a rate-independent law is converged after every step; a rate-dependent one (Perz
 relaxes its over-stress during the hold, done with the long step ``hold_dt``.
 
 Dissipation: a law may define ``dissipation_density(stress, state, new_state)`` (J/m^3 per
-step); otherwise the kit uses the plastic work ``s * d(eps_p)`` of MODEL.md section 3.
+step); otherwise the kit uses the plastic work ``s * d(eps_p)`` of docs/model.md §3.
 
 Use from a plugin's test suite::
 
@@ -455,7 +455,7 @@ def check_dissipation(law: SpikeLaw | LawFactory, paths: Paths | None = None, dt
     """The energy dissipated per unit volume in every step is >= 0 (to rounding).
 
     It is ``law.dissipation_density(stress, state, new_state)`` if the law defines it,
-    else the plastic work density ``s d(eps_p)`` (MODEL.md section 3, per unit ``A L``).
+    else the plastic work density ``s d(eps_p)`` (docs/model.md §3, per unit ``A L``).
     """
     law = _as_law(law)
     count = 0

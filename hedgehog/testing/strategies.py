@@ -2,7 +2,7 @@
 
 Lengths are in m, angles in rad, law parameters in any consistent unit (the
 default law is ``Prandtl(E=100, yield_stress=1)``, yield strain 0.01). Every
-particle drawn satisfies MODEL.md section 1: ``n >= 3`` spikes, angles strictly
+particle drawn satisfies docs/model.md §1: ``n >= 3`` spikes, angles strictly
 increasing in ``[0, 2 pi)``, every cyclic gap ``< pi`` (star-shaped, non-convex
 allowed). A configuration's particles never overlap: their enveloping circles
 are apart, so a simulation built from them needs no ``allow_overlaps``.
@@ -77,7 +77,7 @@ def star_particles(draw: st.DrawFn, *, law: SpikeLaw | None = None,
 
     ``n_spikes`` spikes at :func:`star_angles`; reference lengths ``radius (1 + u)`` (m) with
     ``u`` uniform in ``[-length_jitter, length_jitter]`` (``radius`` default 1 m); a random
-    rotation (rad); cross-sections ``2 pi radius / n`` (m), the unit of MODEL.md section 5.
+    rotation (rad); cross-sections ``2 pi radius / n`` (m), the unit of docs/model.md §5.
     ``plastic_strain > 0`` prepares each spike with a uniform ``eps_p`` in
     ``[0, plastic_strain]`` (lengths ``L (1 - eps_p)``).
     """
@@ -95,7 +95,7 @@ def star_particles(draw: st.DrawFn, *, law: SpikeLaw | None = None,
 
 
 def envelope_radius(p: Particle) -> float:
-    """Enveloping radius ``R_p = max_i l_probe_i`` (m) of a particle description (MODEL.md section 1)."""
+    """Enveloping radius ``R_p = max_i l_probe_i`` (m) of a particle description (docs/model.md §1)."""
     eps = p.plastic_strain if p.plastic_strain is not None else np.zeros(p.n_spikes)
     free = p.ref_lengths * (1.0 - eps)
     current = p.lengths if p.lengths is not None else free

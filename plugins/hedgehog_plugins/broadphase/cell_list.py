@@ -1,4 +1,4 @@
-"""Uniform-grid cell list with a Verlet skin: O(N) broad phase (MODEL.md section 2, step 1).
+"""Uniform-grid cell list with a Verlet skin: O(N) broad phase (docs/model.md §2.1).
 
 See ``docs/broadphase.md`` for the algorithm, the skin rule and the guarantees.
 """

@@ -1,6 +1,6 @@
 """Area-preservation constraints (issue 6, ``docs/isochoric.md``): plastic projection and internal pressure.
 
-Both rest on the polygon area of MODEL.md section 1,
+Both rest on the polygon area of docs/model.md §1,
 ``A(l) = 1/2 sum_j l_j l_{j+1} sin(g_j)`` with the cyclic gap ``g_j = alpha_{j+1} - alpha_j``,
 which is quadratic in the spike lengths. Its gradient is
 ``dA/dl_i = 1/2 (l_{i+1} sin g_i + l_{i-1} sin g_{i-1})`` (m): the length of the
@@ -148,7 +148,7 @@ class PlasticAreaConstraint(Constraint):
     value ``A0`` by ``D`` gets ``D`` back through the exact quadratic projection of
     :func:`restore_area` applied to its free spikes (those not indented and loaded this
     step, ``~trial.spikes.active``). The new length of a free spike becomes its free length,
-    ``eps_p = 1 - l / L`` (negative where ``l > L``, MODEL.md section 1). A particle with no
+    ``eps_p = 1 - l / L`` (negative where ``l > L``, docs/model.md §1). A particle with no
     free spike keeps its deficit, reported in :attr:`deficit`, and gets it back as soon
     as a spike frees up (the target stays ``A0``).
 
@@ -253,7 +253,7 @@ class PressureAreaConstraint(Constraint):
     A fully confined particle thus resists further compression with ``K`` instead of
     losing area. Limits: an explicit step is stable only while the pressure stiffness
     ``K (dA/dl)^2 / A0`` per spike stays of the order of the spike stiffness ``E A / L``
-    (``kappa`` of MODEL.md section 5); the pressure is never tensile.
+    (``kappa`` of docs/model.md §5); the pressure is never tensile.
 
     Attributes:
         bulk_modulus: ``K`` (Pa, > 0).

@@ -1,4 +1,4 @@
-"""Combined isotropic/kinematic linear hardening (MODEL.md section 3; Simo and Hughes, ch. 1, box 1.5)."""
+"""Combined isotropic/kinematic linear hardening (docs/model.md §3; Simo and Hughes, ch. 1, box 1.5)."""
 
 from __future__ import annotations
 
@@ -17,7 +17,7 @@ ADMISSIBLE_RTOL = 1e-9
 class LinearHardening(SpikeLaw):
     """Elastic spring in series with a friction slider whose yield surface grows and moves.
 
-    Yield function (Simo and Hughes, ch. 1, box 1.5; MODEL.md section 3)
+    Yield function (Simo and Hughes, ch. 1, box 1.5; docs/model.md §3)
     ``f = |s - q| - (sigma_y + K alpha)`` with back stress ``q`` (Pa) and equivalent
     plastic strain ``alpha``. Backward-Euler return mapping, exact for linear hardening:
     trial ``s_tr = E (eps - eps_p)``, ``xi_tr = s_tr - q``, ``f_tr = |xi_tr| - (sigma_y + K alpha)``;
@@ -72,7 +72,7 @@ class LinearHardening(SpikeLaw):
         strain). Then the stress-controlled return at ``s = 0`` flows in reverse:
         ``dgamma = (|q| - sigma_y - K alpha) / (K + H)``, ``eps_p -= dgamma sign(q)``,
         ``q -= H dgamma sign(q)``, ``alpha += dgamma``. Otherwise the state is unchanged
-        (MODEL.md section 2, step 3: the state evolves as the law says for zero force).
+        (docs/model.md §2.3: the state evolves as the law says for zero force).
         """
         eps_p, alpha, q = state["plastic_strain"], state["alpha"], state["back_stress"]
         K, H = self.isotropic_modulus, self.kinematic_modulus
@@ -98,7 +98,7 @@ class LinearHardening(SpikeLaw):
     def dissipation_density(self, stress: np.ndarray, state: State, new_state: State) -> np.ndarray:
         """Energy dissipated per unit volume in the step (J/m^3): ``sigma_y dgamma >= 0``.
 
-        ``s d(eps_p)`` (MODEL.md section 3's plastic work) also contains the energy put
+        ``s d(eps_p)`` (docs/model.md §3's plastic work) also contains the energy put
         into hardening, ``K alpha dalpha + q d(eps_p)``; with kinematic hardening it is
         negative during reverse yielding at positive stress, the dissipation is not.
         """

@@ -1,4 +1,4 @@
-"""Perzyna viscoplasticity on the Prandtl yield surface (MODEL.md section 3; Simo and Hughes, ch. 1)."""
+"""Perzyna viscoplasticity on the Prandtl yield surface (docs/model.md §3; Simo and Hughes, ch. 1)."""
 
 from __future__ import annotations
 
@@ -19,7 +19,7 @@ ADMISSIBLE_RTOL = 1e-9
 class Viscoplastic(SpikeLaw):
     """Spring in series with a friction slider and a parallel dashpot (Perzyna over-stress).
 
-    Flow rule (Perzyna; Simo and Hughes, ch. 1, one-dimensional viscoplasticity; MODEL.md section 3):
+    Flow rule (Perzyna; Simo and Hughes, ch. 1, one-dimensional viscoplasticity; docs/model.md §3):
     ``d(eps_p)/dt = <|s| - sigma_y> / eta * sign(s)``, ``<x> = max(x, 0)``: the stress may
     exceed the yield stress, by ``eta`` times the plastic strain rate. Backward Euler over
     the step ``dt``: trial ``s_tr = E (eps - eps_p)``, ``f_tr = |s_tr| - sigma_y``,
