@@ -85,6 +85,9 @@ def execute(spec: RunSpec, heckel_min_fraction: float) -> dict[str, Any]:
     from hedgehog.config import parse_config
     from hedgehog.runner import run
 
+    # One Dask worker, one run, one thread: the step would otherwise take every core of the
+    # machine in every worker (the config's [run] threads still wins).
+    os.environ.setdefault("HEDGEHOG_THREADS", "1")
     clock = time.perf_counter()
     out = Path(spec.run_dir)
     out.mkdir(parents=True, exist_ok=True)
