@@ -11,6 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import hedgehog as hh
+from hedgehog import measures
 from hedgehog.integrators.quasistatic import ConvergenceError, QuasiStatic, residuals
 from hedgehog.state import Configuration
 from hedgehog.stiffness import jacobian
@@ -202,3 +203,54 @@ def test_every_first_party_operation_reaches_equilibrium(case: str) -> None:
     assert loaded >= 2
     if case == "viscoplastic":  # the rate-dependent law saw the increment: over-stress above yield
         assert np.max(sim.state.force) > SY * 2 * math.pi / 16 * (1 + 1e-9)
+
+
+def _load_unload_reload(law: hh.SpikeLaw) -> list[tuple[str, float, float, float]]:
+    """A 2 x 2 die: compaction to 0.78, unload until the punch is free, reload to 0.79 (stage, D, stress, eps_p)."""
+    from hedgehog.config.schema import StageConfig
+    from hedgehog.stages import StageController
+
+    sim = _die(n_side=2, speed=0.1, integrator=_qs(1.0, background="die"), law=law)
+    ctl = StageController([StageConfig("compact", "c", velocity=0.1, until_density=0.78),
+                           StageConfig("unload", "u", velocity=0.1, settle_steps=3),
+                           StageConfig("compact", "r", velocity=0.1, until_density=0.79)])
+    ctl.start(sim)
+    rows = []
+    for _ in range(200):
+        sim.step()
+        assert sim.last_increment.residual <= 1e-6
+        done = ctl(sim)
+        rows.append((str(sim.metadata["stage"]), measures.relative_density(sim), measures.axial_stress(sim),
+                     float(sim.plastic_strain.sum())))
+        if done:
+            break
+    return rows
+
+
+def test_path_dependence_spring_back_and_a_stiffer_reload_with_hardening() -> None:
+    """Loaded to 0.78 and unloaded, the compact springs back elastically (the plastic strain stays);
+    reloaded, it retraces the unloading curve, stiffer than the virgin curve at the same stresses,
+    until it nears the stress it had reached (measured: from D = 0.788 the punch is free at D = 0.681, a
+    spring-back of 0.106; the reload secant between 0.1 and 2 Pa is 35.3 Pa against the virgin 25.1, 1.40x)."""
+    from hedgehog_plugins.laws.hardening import LinearHardening
+
+    rows = _load_unload_reload(LinearHardening(E=E, yield_stress=SY, isotropic_modulus=50.0))
+    stage = np.array([r[0] for r in rows])
+    d, s, eps = (np.array([r[k] for r in rows]) for k in (1, 2, 3))
+    load, unload, reload = stage == "c", stage == "u", stage == "r"
+    peak = int(np.flatnonzero(load)[-1]) + 1          # the first unload increment starts from the peak
+    free = np.flatnonzero(unload & (s == 0.0))[0]
+    assert d[peak] - d[free] > 0.05                       # spring-back in relative density
+    assert abs(eps[free] - eps[peak]) <= 0.01 * eps[peak]  # elastic: the plastic strain stays
+
+    def secant(mask: np.ndarray, lo: float, hi: float) -> float:
+        """d(stress)/dD between the first increments of ``mask`` above ``lo`` and above ``hi`` (Pa)."""
+        k = np.flatnonzero(mask)
+        a, b = k[np.argmax(s[k] > lo)], k[np.argmax(s[k] > hi)]
+        return (s[b] - s[a]) / (d[b] - d[a])
+
+    virgin, again = secant(load, 0.1, 2.0), secant(reload, 0.1, 2.0)
+    assert again > 1.3 * virgin > 0.0
+    elastic = reload & (s > 0.0) & (s < 0.7 * s[peak])
+    back = np.interp(d[elastic], d[unload][::-1], s[unload][::-1])
+    np.testing.assert_allclose(s[elastic], back, rtol=0.1, atol=0.05 * s[peak])  # retraces the unloading
