@@ -206,7 +206,8 @@ def test_every_first_party_operation_reaches_equilibrium(case: str) -> None:
 
 
 def _load_unload_reload(law: hh.SpikeLaw) -> list[tuple[str, float, float, float]]:
-    """A 2 x 2 die: compaction to 0.78, unload until the punch is free, reload to 0.79 (stage, D, stress, eps_p)."""
+    """A 2 x 2 die: compaction to 0.78, unload until the punch is free, reload to 0.79 (stage, D,
+    stress, eps_p)."""
     from hedgehog.config.schema import StageConfig
     from hedgehog.stages import StageController
 
