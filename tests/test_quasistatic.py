@@ -232,7 +232,8 @@ def test_path_dependence_spring_back_and_a_stiffer_reload_with_hardening() -> No
     """Loaded to 0.78 and unloaded, the compact springs back elastically (the plastic strain stays);
     reloaded, it retraces the unloading curve, stiffer than the virgin curve at the same stresses,
     until it nears the stress it had reached (measured: from D = 0.788 the punch is free at D = 0.681, a
-    spring-back of 0.106; the reload secant between 0.1 and 2 Pa is 35.3 Pa against the virgin 25.1, 1.40x)."""
+    spring-back of 0.106; the reload secant between 0.1 and 2 Pa is 35.3 Pa against the virgin 25.1,
+    1.40x)."""
     from hedgehog_plugins.laws.hardening import LinearHardening
 
     rows = _load_unload_reload(LinearHardening(E=E, yield_stress=SY, isotropic_modulus=50.0))

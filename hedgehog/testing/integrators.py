@@ -6,7 +6,8 @@ to new centres and rotations over its step ``dt`` (s). The checks:
 * :func:`check_zero_force` -- zero force and moment give no motion when the walls
   are still; with a moving punch, no motion either unless the integrator has
   ``background == "die"``, in which case every centre moves by exactly the die's
-  affine flow ``v_punch (y - y_bottom) / (y_punch - y_bottom) dt`` (docs/model.md §2.5) and no rotation changes;
+  affine flow ``v_punch (y - y_bottom) / (y_punch - y_bottom) dt`` (docs/model.md §2.5) and no
+  rotation changes;
 * :func:`check_order_independence` -- permuting the particles permutes the result
   and changes nothing else (the paper: no particle is preferred);
 * :func:`check_pure_and_shapes` -- inputs are not mutated; outputs are fresh finite
