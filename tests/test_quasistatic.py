@@ -256,3 +256,27 @@ def test_path_dependence_spring_back_and_a_stiffer_reload_with_hardening() -> No
     elastic = reload & (s > 0.0) & (s < 0.7 * s[peak])
     back = np.interp(d[elastic], d[unload][::-1], s[unload][::-1])
     np.testing.assert_allclose(s[elastic], back, rtol=0.1, atol=0.05 * s[peak])  # retraces the unloading
+
+
+def test_a_failed_run_names_the_increment_and_keeps_the_last_converged_state(tmp_path) -> None:
+    """Through the runner: the error names the increment, the particle and its residual, and
+    the checkpoint holds the last converged increment, from which a run can be resumed."""
+    import tomllib
+    from pathlib import Path
+
+    from hedgehog.config import parse_config
+    from hedgehog.io import checkpoint
+    from hedgehog.runner import run
+    from hedgehog.sweeps.overrides import apply
+
+    root = Path(__file__).resolve().parents[1]
+    doc = tomllib.loads((root / "examples" / "paper_poc_qs.toml").read_text())
+    doc = apply(doc, {"integrator.max_iterations": 2, "integrator.max_cuts": 1,
+                      "integrator.newton_iterations": 1, "output.formats": ["history"]})
+    with pytest.raises(hh.SimulationError) as info:
+        run(parse_config(doc, source="test"), tmp_path / "run", progress=False)
+    msg = str(info.value)
+    increment = int(msg.split("load increment ")[1].split()[0])
+    assert "found no equilibrium" in msg and "particle " in msg and "f_ref" in msg
+    assert f"the last good state (step {increment - 1})" in msg
+    assert checkpoint.load(tmp_path / "run" / "checkpoint.npz").step == increment - 1
