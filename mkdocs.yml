@@ -27,6 +27,8 @@ nav:
       - Installing and packaging: packaging.md
   - The model:
       - Model: model.md
+      - Quasi-static increments: quasistatic.md
+      - Friction: friction.md
       - Spike laws: laws.md
       - Broad phase: broadphase.md
       - Area constraints: isochoric.md

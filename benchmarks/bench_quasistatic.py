@@ -1,0 +1,147 @@
+"""The quasi-static integrator's cost per iteration against the explicit step, on the same dense state.
+
+    python benchmarks/bench_quasistatic.py                 # 1,000 x 16 spikes, packing 0.8
+    python benchmarks/bench_quasistatic.py --n 200 --increments 5
+
+On a dense die state of ``benchmarks/dense.py`` (every particle in contact), one thread
+(``HEDGEHOG_THREADS=1``), in one process:
+
+1. the explicit step (``overdamped_euler``, background ``die``): time per ``Simulation.step``;
+2. the pieces of one quasi-static iteration at that state: one trial evaluation
+   (``Simulation.evaluate``, docs/model.md §2.1-§2.4, commits nothing), the exact Jacobian
+   (``hedgehog.stiffness.jacobian``) and its sparse LU solve (SciPy) -- a relaxation
+   iteration is one evaluation, a Newton iteration one of each;
+3. after ``--warm`` untimed increments (the dense state, relaxed by the explicit scheme, is
+   not in equilibrium: the first increment finds it), ``--increments`` quasi-static load
+   increments (``quasi_static``, the punch moving a
+   quarter of a spike's yield displacement per increment): iterations per increment, time
+   per increment, and time per iteration (the increments' time over their evaluations).
+
+The result is printed and written to ``benchmarks/results/quasistatic_cost.json``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import json
+import os
+import sys
+import time
+from pathlib import Path
+
+os.environ.setdefault("HEDGEHOG_THREADS", "1")
+
+import numpy as np
+
+import hedgehog as hh
+
+HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+import dense  # noqa: E402
+
+
+def _best(fn, repeat: int) -> float:
+    """Median wall time (s) of ``repeat`` calls of ``fn``."""
+    times = []
+    for _ in range(repeat):
+        t0 = time.perf_counter()
+        fn()
+        times.append(time.perf_counter() - t0)
+    return float(np.median(times))
+
+
+def _quasi_static(st: dense.DenseState, spikes: int, dt: float, velocity: float) -> hh.Simulation:
+    parts = dense.particles(st, spikes)
+    return (hh.SimulationBuilder().add_particles(parts)
+            .add_die(hh.Die(float(st.die[0]), float(st.die[1]), punch_velocity=velocity, overhang=0.5))
+            .integrator("quasi_static", dt=dt, background="die")
+            .broad_phase("nsquared" if len(parts) <= 200 else "cell_list")
+            .allow_overlaps().build())
+
+
+def measure(n: int, spikes: int, increments: int, steps: int, warm_increments: int) -> dict:
+    import scipy.sparse as sp
+    import scipy.sparse.linalg as spla
+
+    from hedgehog.stiffness import jacobian
+
+    st = dense.dense_state(n, spikes, packing=0.8)
+    yield_disp = dense.YIELD / dense.E * dense.RADIUS
+    velocity = 1e-3
+    explicit = dense.simulation(dense.particles(st, spikes), (float(st.die[0]), float(st.die[1])),
+                                punch_velocity=velocity)
+    explicit.run(5)
+    t_step = _best(explicit.step, steps)
+
+    qs = _quasi_static(st, spikes, dt=0.25 * yield_disp / velocity, velocity=velocity)
+    ev = qs.evaluate()
+    t_eval = _best(lambda: qs.evaluate(), 10)
+    tangent = qs.tangent(ev)
+    t_jac = _best(lambda: jacobian(qs.topology, ev, tangent), 5)
+    jac = jacobian(qs.topology, ev, tangent)
+    k = 1e-4 * np.abs(jac.diagonal()).max()
+    system = (sp.identity(jac.shape[0], format="csc") * k - jac).tocsc()
+    rhs = np.ones(jac.shape[0])
+    t_solve = _best(lambda: spla.spsolve(system, rhs), 3)
+
+    warm = []
+    for _ in range(warm_increments):
+        t0 = time.perf_counter()
+        qs.step()
+        warm.append({"seconds": time.perf_counter() - t0, "iterations": int(qs.last_increment.iterations)})
+    rows = []
+    for _ in range(increments):
+        t0 = time.perf_counter()
+        qs.step()
+        inc = qs.last_increment
+        rows.append({"seconds": time.perf_counter() - t0, "iterations": int(inc.iterations),
+                     "cuts": int(inc.cuts), "residual": float(inc.residual)})
+    its = np.array([r["iterations"] for r in rows], dtype=float)
+    secs = np.array([r["seconds"] for r in rows])
+    return {
+        "N": n, "spikes": spikes, "packing": round(float(st.packing), 3), "threads": 1,
+        "load_average": [round(x, 2) for x in os.getloadavg()],
+        "explicit_step_s": t_step, "evaluation_s": t_eval, "jacobian_s": t_jac, "lu_solve_s": t_solve,
+        "newton_iteration_s": t_eval + t_jac + t_solve,
+        "relaxation_iteration_over_step": t_eval / t_step,
+        "newton_iteration_over_step": (t_eval + t_jac + t_solve) / t_step,
+        "warm_increments": warm, "increments": rows,
+        "iterations_per_increment_median": float(np.median(its)),
+        "iterations_per_increment_max": float(its.max()),
+        "seconds_per_increment_median": float(np.median(secs)),
+        "seconds_per_iteration": float(secs.sum() / its.sum()),
+        "iteration_over_step": float(secs.sum() / its.sum()) / t_step,
+    }
+
+
+def main() -> None:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--n", type=int, default=1000)
+    ap.add_argument("--spikes", type=int, default=16)
+    ap.add_argument("--increments", type=int, default=5)
+    ap.add_argument("--warm", type=int, default=2,
+                    help="increments first run untimed (the dense state is not in equilibrium)")
+    ap.add_argument("--steps", type=int, default=50, help="explicit steps timed")
+    args = ap.parse_args()
+    res = measure(args.n, args.spikes, args.increments, args.steps, args.warm)
+    out = HERE / "results" / "quasistatic_cost.json"
+    out.parent.mkdir(exist_ok=True)
+    out.write_text(json.dumps(res, indent=1))
+    print(f"N = {res['N']} x {res['spikes']} spikes, packing {res['packing']}, one thread, "
+          f"load {res['load_average']}")
+    print(f"  explicit step            {1e3 * res['explicit_step_s']:9.2f} ms")
+    print(f"  trial evaluation         {1e3 * res['evaluation_s']:9.2f} ms  "
+          f"({res['relaxation_iteration_over_step']:.2f} x step)")
+    print(f"  Jacobian                 {1e3 * res['jacobian_s']:9.2f} ms")
+    print(f"  sparse LU solve          {1e3 * res['lu_solve_s']:9.2f} ms")
+    print(f"  Newton iteration         {1e3 * res['newton_iteration_s']:9.2f} ms  "
+          f"({res['newton_iteration_over_step']:.2f} x step)")
+    print(f"  increments: median {res['iterations_per_increment_median']:.0f} iterations "
+          f"(max {res['iterations_per_increment_max']:.0f}), "
+          f"{res['seconds_per_increment_median']:.2f} s each, "
+          f"{1e3 * res['seconds_per_iteration']:.2f} ms per iteration "
+          f"({res['iteration_over_step']:.2f} x step)")
+
+
+if __name__ == "__main__":
+    main()
