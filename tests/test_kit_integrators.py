@@ -142,3 +142,67 @@ def test_kit_catches_a_write_that_changes_no_value() -> None:
 def test_kit_catches_rotation_without_moment() -> None:
     with pytest.raises(AssertionError, match="rotated"):
         check_integrator(TouchesRotations(), max_examples=10)
+
+
+# check_increment: any integrator through increment(problem), equilibrium solvers included.
+
+from hedgehog.integrators import Integrator, Problem  # noqa: E402
+from hedgehog.integrators.quasistatic import QuasiStatic  # noqa: E402
+from hedgehog.step import Increment  # noqa: E402
+from hedgehog.testing.integrators import check_increment  # noqa: E402
+
+
+def test_the_quasi_static_integrator_passes() -> None:
+    check_integrator(lambda: QuasiStatic(dt=0.2), max_examples=20)
+
+
+@attrs.define
+class OneEvaluation(Integrator):
+    """Claims a tolerance but stops after one evaluation: not in equilibrium."""
+
+    dt: float = 0.2
+    tolerance: float = 1e-6
+
+    def increment(self, problem: Problem) -> Increment:
+        cfg = problem.configuration
+        p0, p1 = problem.boundary.moved(cfg.wall_p0, cfg.wall_p1, self.dt)
+        ev = problem.evaluate(cfg, self.dt)
+        return Increment(evaluation=ev, center=cfg.center.copy(), rotation=cfg.rotation.copy(),
+                         wall_p0=p0, wall_p1=p1, dt=self.dt)
+
+
+@attrs.define
+class WritesTheState(OneEvaluation):
+    """Moves the committed centres itself instead of returning them."""
+
+    def increment(self, problem: Problem) -> Increment:
+        inc = super().increment(problem)
+        problem.state.center[:] += 1e-3
+        return inc
+
+
+@attrs.define
+class TooLong(OneEvaluation):
+    def increment(self, problem: Problem) -> Increment:
+        return attrs.evolve(super().increment(problem), dt=2 * self.dt)
+
+
+@attrs.define
+class FirstParticleSpecial(OneEvaluation):
+    """Out-of-equilibrium aside, moves whichever particle comes first."""
+
+    tolerance: float = 1e9
+
+    def increment(self, problem: Problem) -> Increment:
+        inc = super().increment(problem)
+        center = inc.center.copy()
+        center[0, 0] += 1e-3
+        return attrs.evolve(inc, center=center)
+
+
+@pytest.mark.parametrize(("integrator", "message"), [
+    (OneEvaluation, "relative residual"), (WritesTheState, "increment wrote state.center"),
+    (TooLong, "Increment.dt"), (FirstParticleSpecial, "order dependence")])
+def test_check_increment_catches(integrator: type, message: str) -> None:
+    with pytest.raises(AssertionError, match=message):
+        check_increment(integrator, max_examples=4)

@@ -11,7 +11,11 @@ to new centres and rotations over its step ``dt`` (s). The checks:
 * :func:`check_order_independence` -- permuting the particles permutes the result
   and changes nothing else (the paper: no particle is preferred);
 * :func:`check_pure_and_shapes` -- inputs are not mutated; outputs are fresh finite
-  float arrays of shapes ``(N, 2)`` and ``(N,)``.
+  float arrays of shapes ``(N, 2)`` and ``(N,)``;
+* :func:`check_increment` -- any integrator, explicit or an equilibrium solver, through
+  ``increment(problem)`` on real simulations: it writes nothing, returns a finite
+  :class:`~hedgehog.step.Increment`, reaches docs/model.md §6.4's equilibrium when it has a
+  ``tolerance`` and is not explicit, and does not depend on the order of the particles.
 
 Use from a plugin's test suite::
 
@@ -30,7 +34,9 @@ value (a zero force).
 from __future__ import annotations
 
 from collections.abc import Callable
+from typing import TYPE_CHECKING
 
+import attrs
 import numpy as np
 from hypothesis import HealthCheck, given, settings
 from hypothesis import strategies as st
@@ -38,6 +44,10 @@ from hypothesis import strategies as st
 from hedgehog.boundary import Boundary, DieRoles
 from hedgehog.integrators import Integrator
 from hedgehog.walls import Die
+
+if TYPE_CHECKING:
+    from hedgehog.simulation import Simulation
+    from hedgehog.testing.strategies import Configuration as StrategyConfiguration
 
 IntegratorFactory = Callable[[], Integrator]
 
@@ -225,15 +235,129 @@ def check_pure_and_shapes(integrator: Integrator | IntegratorFactory, *, max_exa
     run()
 
 
+def _snapshot(sim: Simulation) -> dict[str, np.ndarray]:
+    """Copies of every array of the simulation's state and boundary (what ``increment`` must not write)."""
+    out: dict[str, np.ndarray] = {}
+    for owner, obj in (("state", sim.state), ("boundary", sim.walls)):
+        for f in attrs.fields(type(obj)):
+            value = getattr(obj, f.name)
+            if isinstance(value, np.ndarray):
+                out[f"{owner}.{f.name}"] = value.copy()
+    return out
+
+
+def _compressed(config: StrategyConfiguration, factor: float) -> StrategyConfiguration:
+    """``config`` with every centre and the die scaled by ``factor`` (< 1) about the die's origin."""
+    die = config.die
+    assert die is not None
+    parts = [attrs.evolve(p, center=factor * np.asarray(p.center, dtype=float)) for p in config.particles]
+    return attrs.evolve(config, particles=parts,
+                        die=attrs.evolve(die, width=factor * die.width, height=factor * die.height))
+
+
+def check_increment(integrator: Integrator | IntegratorFactory, *, max_examples: int = 6,
+                    increments: int = 2, atol: float = 1e-6, shrink: bool = False) -> None:
+    """Any integrator, through :meth:`Integrator.increment` on real simulations (docs/model.md §2.6, §6).
+
+    Random dense dies with a moving punch, compressed affinely (centres and die) into
+    overlaps, so that particles stay loaded at equilibrium. Each of ``increments`` increments
+    must (1) write nothing (the state and the walls
+    are bitwise as before ``increment``; the simulation commits), (2) return finite centres
+    ``(N, 2)``, rotations ``(N,)`` and walls ``(W, 2)`` with ``0 < dt <= integrator.dt``,
+    (3) for an integrator with a ``tolerance`` that is not an
+    :class:`~hedgehog.integrators.ExplicitIntegrator` (an equilibrium integrator), return an
+    evaluation whose every particle meets docs/model.md §6.4: ``|F_p| <= tol f_ref`` and
+    ``|m_p| <= tol f_ref R_p``, and (4) not depend on the order of the particles: the permuted
+    run gives the permuted centres and rotations to ``atol`` (m, rad; an iterative solver's
+    rounding differs with the order). Each example builds and solves real simulations, so a
+    failure is reported unshrunk unless ``shrink``.
+    """
+    from hypothesis import Phase, assume
+
+    from hedgehog.integrators import ExplicitIntegrator
+    from hedgehog.integrators.quasistatic import residuals
+    from hedgehog.testing._factory import fresh
+    from hedgehog.testing.strategies import dense_configurations
+
+    def make() -> Integrator:
+        return fresh(integrator, Integrator)
+
+    probe = make()
+    equilibrium = not isinstance(probe, ExplicitIntegrator) and hasattr(probe, "tolerance")
+
+    phases = [Phase.explicit, Phase.reuse, Phase.generate] + ([Phase.shrink] if shrink else [])
+
+    @settings(_settings(max_examples), phases=phases)
+    @given(dense_configurations(die=True, punch_velocity=0.05, n_particles=st.integers(3, 7)),
+           st.floats(0.88, 0.95), st.randoms(use_true_random=False))
+    def run(config: object, factor: float, rnd: object) -> None:
+        tight = _compressed(config, factor)  # type: ignore[arg-type]
+        n = len(tight.particles)
+        perm = rnd.sample(range(n), n)  # type: ignore[attr-defined]
+        shuffled = attrs.evolve(tight, particles=[tight.particles[i] for i in perm])
+        sims = [tight.builder().integrator(make()).allow_overlaps().build(),
+                shuffled.builder().integrator(make()).allow_overlaps().build()]
+        loaded = False
+        for k in range(increments):
+            incs = []
+            for sim in sims:
+                before = _snapshot(sim)
+                inc = sim.integrator.increment(sim.problem)
+                for name, value in _snapshot(sim).items():
+                    if not np.array_equal(value, before[name], equal_nan=True):
+                        raise AssertionError(f"increment wrote {name} (increment {k + 1}): an "
+                                             "integrator returns an Increment, the simulation commits it")
+                w = len(sim.walls.p0)
+                for name, a, shape in (("center", inc.center, (n, 2)), ("rotation", inc.rotation, (n,)),
+                                       ("wall_p0", inc.wall_p0, (w, 2)), ("wall_p1", inc.wall_p1, (w, 2))):
+                    a = np.asarray(a)
+                    if a.shape != shape or not np.all(np.isfinite(a)):
+                        raise AssertionError(f"Increment.{name}: shape {a.shape} (expected {shape}) or "
+                                             f"not finite (increment {k + 1})")
+                if not (0.0 < inc.dt <= sim.integrator.dt * (1 + 1e-12)):
+                    raise AssertionError(f"Increment.dt = {inc.dt!r}, expected in "
+                                         f"(0, {sim.integrator.dt!r}]")
+                if equilibrium:
+                    worst = residuals(inc.evaluation, sim.problem.reference_force)
+                    tol = float(sim.integrator.tolerance)  # type: ignore[attr-defined]
+                    if len(worst) and float(worst.max()) > tol * (1 + 1e-9):
+                        p = int(np.argmax(worst))
+                        raise AssertionError(f"increment {k + 1}: particle {p} keeps a relative "
+                                             f"residual {float(worst[p]):.3g} > tolerance {tol:g} "
+                                             "(docs/model.md §6.4)")
+                loaded = loaded or bool(np.any(inc.evaluation.force > 0))
+                sim.commit(inc)
+                incs.append(inc)
+            a, b = incs
+            bad = ((np.abs(b.center - a.center[perm]).max(axis=1) > atol)
+                   | (np.abs(b.rotation - a.rotation[perm]) > atol))
+            if np.any(bad):
+                q = int(np.flatnonzero(bad)[0])
+                raise AssertionError(f"order dependence, increment {k + 1}: particle {perm[q]} (at {q} "
+                                     f"after permuting) goes to {b.center[q].tolist()}, {b.rotation[q]!r}; "
+                                     f"unpermuted {a.center[perm[q]].tolist()}, {a.rotation[perm[q]]!r}")
+        assume(loaded)
+
+    run()
+
+
 def check_integrator(integrator: Integrator | IntegratorFactory, *, max_examples: int = 30) -> None:
-    """Run every check of this module on ``integrator`` (an instance or a factory of one)."""
+    """Run every check of this module on ``integrator`` (an instance or a factory of one).
+
+    An :class:`~hedgehog.integrators.ExplicitIntegrator` gets the checks of ``advance`` and
+    :func:`check_increment`; any other integrator (an equilibrium solver) :func:`check_increment`.
+    """
+    from hedgehog.integrators import ExplicitIntegrator
+
     integ = _as_integrator(integrator)
     if not (np.isfinite(integ.dt) and integ.dt > 0):
         raise AssertionError(f"dt must be finite and > 0, got {integ.dt!r}")
-    check_pure_and_shapes(integ, max_examples=max(5, max_examples // 2))
-    check_zero_force(integ, max_examples=max_examples)
-    check_order_independence(integ, max_examples=max_examples)
+    if isinstance(integ, ExplicitIntegrator):
+        check_pure_and_shapes(integ, max_examples=max(5, max_examples // 2))
+        check_zero_force(integ, max_examples=max_examples)
+        check_order_independence(integ, max_examples=max_examples)
+    check_increment(integrator, max_examples=max(3, max_examples // 5))
 
 
-__all__ = ["affine_die_flow", "check_integrator", "check_order_independence", "check_pure_and_shapes",
-           "check_zero_force", "die_walls", "integrator_inputs"]
+__all__ = ["affine_die_flow", "check_increment", "check_integrator", "check_order_independence",
+           "check_pure_and_shapes", "check_zero_force", "die_walls", "integrator_inputs"]
