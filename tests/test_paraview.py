@@ -124,10 +124,23 @@ CHECK = textwrap.dedent("""
 """)
 
 
+def _display_alive(name: str) -> bool:
+    """Whether ``name`` (``:N`` or ``host:N.S``) names an X server: a local one by its socket."""
+    if not name:
+        return False
+    host, _, rest = name.partition(":")
+    if host not in ("", "unix"):
+        return True
+    number = rest.split(".")[0]
+    return number.isdigit() and Path(f"/tmp/.X11-unix/X{number}").exists()
+
+
 @pytest.fixture(scope="module")
 def display() -> Iterator[str]:
-    """An X display for ParaView's renderer: $DISPLAY, else a private Xvfb on a display it picks itself."""
-    if os.environ.get("DISPLAY"):
+    """An X display for ParaView's renderer: $DISPLAY if its server is there, else a private Xvfb
+    on a display it picks itself (a $DISPLAY left over from a server that is gone would abort
+    ParaView)."""
+    if _display_alive(os.environ.get("DISPLAY", "")):
         yield os.environ["DISPLAY"]
         return
     xvfb = shutil.which("Xvfb")
