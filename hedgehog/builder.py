@@ -267,7 +267,7 @@ class SimulationBuilder:
             _check_particle(i, p, law)
         boundary = self._boundary()
         topology = self._topology()
-        groups, law_state = make_groups(laws, topology.first)  # type: ignore[arg-type]
+        groups, law_state = make_groups(laws, topology.first)
         state = self._state(topology, law_state, boundary)
         ext = None
         if self._external is not None:

@@ -55,7 +55,7 @@ def as_callback(obj: Callback | Callable[[Simulation], Any], field: str = "callb
                                      f"__call__), got {type(obj).__name__} {obj!r}")
     period = getattr(obj, "period", None)
     if period is None:
-        return Every(1, obj)
+        return Every(1, obj)  # type: ignore[return-value]
     if isinstance(period, bool) or not isinstance(period, int) or period < 1:
         raise ValidationError(f"{field}.period", f"must be an integer >= 1 (steps), got {period!r}")
     return obj  # type: ignore[return-value]

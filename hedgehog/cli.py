@@ -38,7 +38,7 @@ class UsageError(HedgehogError):
 class _Parser(argparse.ArgumentParser):
     """An argument parser whose errors are :class:`UsageError` (one line, exit status 1), not SystemExit 2."""
 
-    def error(self, message: str) -> NoReturn:  # type: ignore[override]
+    def error(self, message: str) -> NoReturn:
         raise UsageError(f"{self.prog}: {message}", self.prog)
 
 

@@ -82,7 +82,7 @@ def _ratio(instance: object, attribute: attrs.Attribute, value: float) -> None:
 
 
 @attrs.frozen
-class Friction:
+class Friction:  # type: ignore[no-untyped-def]
     """Coulomb friction parameters (docs/model.md §7).
 
     Attributes:

@@ -31,7 +31,7 @@ def available() -> int:
     """The most threads numba may run (``NUMBA_NUM_THREADS``, fixed when numba is imported)."""
     import numba
 
-    return int(numba.config.NUMBA_NUM_THREADS)
+    return int(numba.config.NUMBA_NUM_THREADS)  # type: ignore[attr-defined]
 
 
 def check(field: str, value: object) -> int:

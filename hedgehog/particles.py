@@ -47,7 +47,7 @@ def _jitter(field: str, value: object) -> float:
     return x
 
 
-def _seed(value: object) -> object:
+def _seed(value: object) -> int | np.random.Generator | None:
     if value is None or isinstance(value, np.random.Generator):
         return value
     if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 0:
@@ -56,7 +56,7 @@ def _seed(value: object) -> object:
 
 
 @attrs.frozen(eq=False)
-class Particle:
+class Particle:  # type: ignore[no-untyped-def]
     """One hedgehog: a star of ``n >= 3`` radial spikes about ``center`` (docs/model.md §1).
 
     Attributes:
@@ -73,16 +73,16 @@ class Particle:
             pair of materials (docs/model.md §7).
     """
 
-    center: np.ndarray = attrs.field(converter=attrs.Converter(_vec, takes_field=True))
-    angles: np.ndarray = attrs.field(converter=attrs.Converter(_vec, takes_field=True))
-    ref_lengths: np.ndarray = attrs.field(converter=attrs.Converter(_vec, takes_field=True))
-    cross_sections: np.ndarray = attrs.field(converter=attrs.Converter(_vec, takes_field=True))
+    center: np.ndarray = attrs.field(converter=attrs.Converter(_vec, takes_field=True))  # type: ignore[misc]
+    angles: np.ndarray = attrs.field(converter=attrs.Converter(_vec, takes_field=True))  # type: ignore[misc]
+    ref_lengths: np.ndarray = attrs.field(converter=attrs.Converter(_vec, takes_field=True))  # type: ignore[misc]
+    cross_sections: np.ndarray = attrs.field(converter=attrs.Converter(_vec, takes_field=True))  # type: ignore[misc]
     law: SpikeLaw = attrs.field(validator=_law)
     rotation: float = attrs.field(default=0.0, converter=_rotation)
     plastic_strain: np.ndarray | None = attrs.field(default=None,
-                                                    converter=attrs.Converter(_opt_vec, takes_field=True))
+                                                    converter=attrs.Converter(_opt_vec, takes_field=True))  # type: ignore[misc]
     lengths: np.ndarray | None = attrs.field(default=None,
-                                             converter=attrs.Converter(_opt_vec, takes_field=True))
+                                             converter=attrs.Converter(_opt_vec, takes_field=True))  # type: ignore[misc]
     material: int = attrs.field(default=0, converter=lambda v: integer_at_least("particle.material", v, 0))
 
     @property

@@ -16,6 +16,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
+from typing import Any
 
 import attrs
 import numpy as np
@@ -171,6 +172,7 @@ def place(particles: list[Particle], width: float, height: float, rng: np.random
             raise ConfigError("particles.packing_fraction",
                               f"{n} particles (packing fraction {fraction:.3g}) do not fit in the die "
                               f"{width:g} x {height:g} m; lower the packing fraction or enlarge the die")
+    assert a is not None  # dense: checked above; not dense: a is not None by definition
     sites = _lattice_sites(a, box_w, box_h)
     sites -= 0.5 * (sites.max(axis=0) - np.array([box_w, box_h]))
     chosen = sites[rng.choice(len(sites), size=n, replace=False)]
@@ -248,7 +250,7 @@ def particles_from_config(cfg: object) -> tuple[list[Particle], float]:
                                length_jitter=pc.length_jitter, rng=rng)
         out = []
         for p, e, k in zip(shapes, pc.explicit, mat, strict=True):
-            changes: dict[str, object] = {"center": e.center, "material": int(k)}
+            changes: dict[str, Any] = {"center": e.center, "material": int(k)}
             if e.rotation is not None:
                 changes["rotation"] = e.rotation
             out.append(attrs.evolve(p, **changes))

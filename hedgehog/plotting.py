@@ -150,9 +150,9 @@ def draw_snapshot(snap: Snapshot, ax: Axes, *, vmin: float = 0.0, vmax: float | 
     if spikes is None:
         spikes = snap.spikes is not None and len(snap.spikes) <= MAX_SPIKES_DRAWN
     if spikes and snap.spikes is not None:
-        ax.add_collection(LineCollection(snap.spikes, colors="0.1", linewidths=0.3, alpha=0.6))
+        ax.add_collection(LineCollection(snap.spikes, colors="0.1", linewidths=0.3, alpha=0.6))  # type: ignore[arg-type]
     if len(snap.walls):
-        ax.add_collection(LineCollection(snap.walls, colors="0.45", linewidths=2.0))
+        ax.add_collection(LineCollection(snap.walls, colors="0.45", linewidths=2.0))  # type: ignore[arg-type]
     if limits is None:
         pts = np.concatenate([*snap.polygons, snap.walls.reshape(-1, 2)]) if n or len(snap.walls) \
             else np.zeros((1, 2))

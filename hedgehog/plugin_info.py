@@ -101,7 +101,7 @@ def parameters_of(cls: type) -> tuple[ParameterInfo, ...]:
             if required:
                 default = None
             elif isinstance(default, attrs.Factory):  # type: ignore[arg-type]
-                default = default.factory() if not default.takes_self else "<computed>"  # type: ignore[union-attr]
+                default = default.factory() if not default.takes_self else "<computed>"
             unit = str(f.metadata.get("unit", units.get(key, units.get(f.name, ""))))
             doc = str(f.metadata.get("doc", docs.get(key, docs.get(f.name, ""))))
             out.append(ParameterInfo(key, default, required, unit, doc))
@@ -140,7 +140,7 @@ def list_plugins(kind: str | None = None) -> list[PluginInfo]:
         regs = registry.registrations(k)
         dups = registry.duplicates(regs)
         for r in regs:
-            base = dict(group=r.group, kind=k, name=r.name, distribution=r.distribution,
+            base: dict[str, Any] = dict(group=r.group, kind=k, name=r.name, distribution=r.distribution,
                         version=r.version, class_path=r.value)
             if r.name in dups:
                 others = [f"{o.distribution} {o.version} ({o.value})" for o in dups[r.name] if o != r]

@@ -35,10 +35,10 @@ class Wall:
     records the force the particles exert on it (docs/model.md §2.4).
     """
 
-    p0: np.ndarray = attrs.field(converter=attrs.Converter(_point, takes_field=True))
-    p1: np.ndarray = attrs.field(converter=attrs.Converter(_point, takes_field=True))
+    p0: np.ndarray = attrs.field(converter=attrs.Converter(_point, takes_field=True))  # type: ignore[misc]
+    p1: np.ndarray = attrs.field(converter=attrs.Converter(_point, takes_field=True))  # type: ignore[misc]
     velocity: np.ndarray = attrs.field(factory=lambda: np.zeros(2),
-                                       converter=attrs.Converter(_point, takes_field=True))
+                                       converter=attrs.Converter(_point, takes_field=True))  # type: ignore[misc]
     name: str = attrs.field(default="", validator=_name)
 
 
@@ -52,11 +52,11 @@ class Die:
     times the height above the die so that a rising punch still meets them.
     """
 
-    width: float = attrs.field(converter=attrs.Converter(_die_number, takes_field=True))
-    height: float = attrs.field(converter=attrs.Converter(_die_number, takes_field=True))
-    punch_velocity: float = attrs.field(default=0.0, converter=attrs.Converter(_die_number, takes_field=True))
+    width: float = attrs.field(converter=attrs.Converter(_die_number, takes_field=True))  # type: ignore[misc]
+    height: float = attrs.field(converter=attrs.Converter(_die_number, takes_field=True))  # type: ignore[misc]
+    punch_velocity: float = attrs.field(default=0.0, converter=attrs.Converter(_die_number, takes_field=True))  # type: ignore[misc]
     origin: tuple[float, float] = attrs.field(default=(0.0, 0.0), converter=_origin)
-    overhang: float = attrs.field(default=0.0, converter=attrs.Converter(_die_number, takes_field=True))
+    overhang: float = attrs.field(default=0.0, converter=attrs.Converter(_die_number, takes_field=True))  # type: ignore[misc]
 
     def walls(self) -> list[Wall]:
         """The four walls: bottom, right, top (punch), left."""

@@ -86,7 +86,7 @@ class Objective:
 
     def evaluate(self, xs: Sequence[np.ndarray], purpose: str, *, force: bool = False) -> list[Evaluation]:
         """The evaluations of ``xs`` (cached ones reused; the new ones run together on Dask)."""
-        new = []
+        new: list[np.ndarray] = []
         for x in xs:
             if tuple(x) not in self.cache and all(tuple(x) != tuple(n) for n in new):
                 new.append(np.array(x, dtype=float))

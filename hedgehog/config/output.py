@@ -62,7 +62,7 @@ def parse_output(t: Table) -> OutputConfig:
     for name in ALWAYS:
         classes.setdefault(name, _writer_class(name, t.key("formats")))
     for name, cls in classes.items():
-        for needed in cls.requires:
+        for needed in cls.requires:  # type: ignore[attr-defined]
             if needed not in classes:
                 raise ConfigError(t.key("formats"), f"{name!r} reads what {needed!r} writes: add {needed!r}")
     writers = {name: _writer_params(t, name, shorthand) for name in classes}

@@ -43,7 +43,7 @@ def check_params(kind: str, name: str, params: dict[str, Any], prefix: str, *,
             raise ConfigError(f"{prefix}.{key}", f"must be a number, string or boolean, got "
                                                  f"{type_name(value)}")
         _check_typed(cls, key, value, f"{prefix}.{key}")
-    for key, required in names.items():
+    for key, required in names.items():  # type: ignore[assignment]
         if required and key not in params and key not in provided:
             raise ConfigError(f"{prefix}.{key}", f"is required by {kind} {name!r}; parameters: {describe()}")
     return cls

@@ -179,7 +179,7 @@ class IntegratorConfig(OperationConfig):
 
 
 @attrs.frozen
-class OutputConfig:
+class OutputConfig:  # type: ignore[no-untyped-def]
     """``[output]``: folder, writers and their parameters, progress-bar period.
 
     ``formats`` are the writer names the config lists; ``writers`` maps every writer the run
@@ -221,7 +221,7 @@ def _frozen_rows(value: Any) -> Any:
 
 
 @attrs.frozen
-class FrictionConfig:
+class FrictionConfig:  # type: ignore[no-untyped-def]
     """``[friction]`` (docs/model.md §7, :class:`hedgehog.friction.Friction`): coefficients are dimensionless.
 
     ``particle`` is ``mu`` between particles (one number, or a symmetric matrix with one row per

@@ -52,7 +52,8 @@ def _detect(center: np.ndarray, cos_rotation: np.ndarray, sin_rotation: np.ndarr
 def detect_all_pairs(center: np.ndarray, rotation: np.ndarray, first: np.ndarray, owner: np.ndarray,
                      angle: np.ndarray, sector_key: np.ndarray, next_spike: np.ndarray,
                      ref_length: np.ndarray, plastic_strain: np.ndarray, length: np.ndarray,
-                     angle_trig: tuple[np.ndarray, np.ndarray], wall_p0: np.ndarray, wall_p1: np.ndarray,
+                     angle_trig: np.ndarray | tuple[np.ndarray, np.ndarray],
+                     wall_p0: np.ndarray, wall_p1: np.ndarray,
                      sector: bool, pseudo_angles: np.ndarray, max_spikes: int
                      ) -> tuple[FrozenGeometry, np.ndarray, np.ndarray, Crossings]:
     """Steps 1-2 with the NSquared broad phase and the default wall test, in one compiled call."""

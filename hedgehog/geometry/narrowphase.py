@@ -59,9 +59,9 @@ class Crossings:
             d = self.distance
             hit = np.isfinite(d)
             p = np.full((len(d), 2), np.nan)
-            p[hit] = g.center[g.owner[hit]] + d[hit, None] * g.direction[hit]
+            p[hit] = g.center[g.owner[hit]] + d[hit, None] * g.direction[hit]  # type: ignore[union-attr]
             object.__setattr__(self, "_point", p)
-        return self._point
+        return self._point  # type: ignore[return-value]
 
 
 @attrs.frozen(eq=False)

@@ -51,7 +51,7 @@ def spike_directions(cos_rotation: np.ndarray, sin_rotation: np.ndarray, owner: 
 def frozen_geometry(center: np.ndarray, rotation: np.ndarray, first: np.ndarray, owner: np.ndarray,
                     angle: np.ndarray, sector_key: np.ndarray, next_spike: np.ndarray,
                     ref_length: np.ndarray, plastic_strain: np.ndarray,
-                    length: np.ndarray, angle_trig: tuple[np.ndarray, np.ndarray] | None = None
+                    length: np.ndarray, angle_trig: np.ndarray | tuple[np.ndarray, np.ndarray] | None = None
                     ) -> FrozenGeometry:
     """Directions, probe lengths, tips and enveloping radii from the state left by the last step.
 

@@ -58,7 +58,8 @@ geometry_serial = geometry_into[0]
 def compiled_geometry(center: np.ndarray, rotation: np.ndarray, first: np.ndarray, owner: np.ndarray,
                       angle: np.ndarray, sector_key: np.ndarray, next_spike: np.ndarray,
                       ref_length: np.ndarray, plastic_strain: np.ndarray,
-                      length: np.ndarray, angle_trig: tuple[np.ndarray, np.ndarray] | None = None,
+                      length: np.ndarray,
+                      angle_trig: np.ndarray | tuple[np.ndarray, np.ndarray] | None = None,
                       pool: Pool | None = None) -> FrozenGeometry:
     """:func:`~hedgehog.geometry.polygon.frozen_geometry` in one compiled pass over the spikes.
 

@@ -37,6 +37,7 @@ square roots have positive real parts) and never settle.
 from __future__ import annotations
 
 import math
+from collections.abc import Callable
 from typing import ClassVar, Literal
 
 import attrs
@@ -68,7 +69,7 @@ def _optional_positive(instance: object, attribute: attrs.Attribute, value: floa
         positive_finite(f"integrator.{attribute.name}", value)
 
 
-def _count(lo: int) -> object:
+def _count(lo: int) -> Callable[[object, attrs.Attribute, int], None]:
     def check(instance: object, attribute: attrs.Attribute, value: int) -> None:
         if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < lo:
             raise ValidationError(f"integrator.{attribute.name}",

@@ -131,7 +131,7 @@ def _integrator_params(sim: Simulation) -> dict[str, Any]:
     if not attrs.has(type(integ)):
         return {}
     out = {}
-    for f in attrs.fields(type(integ)):
+    for f in attrs.fields(type(integ)):  # type: ignore[arg-type]
         v = getattr(integ, f.name)
         if f.init and isinstance(v, bool | int | float | str):
             out[f.alias] = v
@@ -198,7 +198,7 @@ def _encode(arrays: Mapping[str, np.ndarray], meta: Mapping[str, Any]) -> bytes:
               "sha256": _digest(payload)}
     payload["header"] = np.frombuffer(json.dumps(header).encode(), dtype=np.uint8).copy()
     buf = io.BytesIO()
-    np.savez(buf, **payload)
+    np.savez(buf, **payload)  # type: ignore[arg-type]
     return buf.getvalue()
 
 

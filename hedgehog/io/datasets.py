@@ -36,7 +36,7 @@ from __future__ import annotations
 
 from collections.abc import Callable
 from functools import cached_property
-from typing import TYPE_CHECKING
+from typing import TYPE_CHECKING, Any
 
 import attrs
 import numpy as np
@@ -370,7 +370,7 @@ def frame_grid(d: FrameData, name: str) -> Grid:
         owner = d.state.owner
         values = {k: v[owner] for k, v in values.items()}
     comps = {a.name: a.components for a in arrays if a.components}
-    data = {"point_data": values, "active_point": ACTIVE[name]} if where == "point" \
+    data: dict[str, Any] = {"point_data": values, "active_point": ACTIVE[name]} if where == "point" \
         else {"cell_data": values, "active_cell": ACTIVE[name]}
     return Grid(points=points, connectivity=conn, offsets=offsets, types=types,
                 field_data=_field_data(d, name), component_names=comps, **data)

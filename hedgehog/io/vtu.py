@@ -24,7 +24,7 @@ import xml.etree.ElementTree as ET
 import zlib
 from collections.abc import Iterable, Mapping, Sequence
 from pathlib import Path
-from typing import BinaryIO
+from typing import Any, BinaryIO
 from xml.sax.saxutils import quoteattr
 
 import attrs
@@ -42,8 +42,9 @@ BLOCK = 1 << 20
 #: zlib's level: 1 compresses these frames almost as well as the default 6, several times faster.
 ZLIB_LEVEL = 1
 
-_TYPES = {np.dtype(np.float64): "Float64", np.dtype(np.float32): "Float32", np.dtype(np.int64): "Int64",
-          np.dtype(np.int32): "Int32", np.dtype(np.int8): "Int8", np.dtype(np.uint8): "UInt8"}
+_TYPES: dict[np.dtype[Any], str] = {
+    np.dtype(np.float64): "Float64", np.dtype(np.float32): "Float32", np.dtype(np.int64): "Int64",
+    np.dtype(np.int32): "Int32", np.dtype(np.int8): "Int8", np.dtype(np.uint8): "UInt8"}
 _DTYPES = {v: k for k, v in _TYPES.items()}
 _HEADER = np.dtype("<u8")
 _MARK = b'<AppendedData encoding="raw">'
@@ -122,7 +123,7 @@ def _bytes(a: np.ndarray) -> memoryview:
     a = np.ascontiguousarray(a)
     if a.dtype.byteorder == ">" or (a.dtype.byteorder == "=" and sys.byteorder == "big"):
         a = a.astype(a.dtype.newbyteorder("<"))
-    return memoryview(a).cast("B")
+    return memoryview(a).cast("B")  # type: ignore[arg-type]
 
 
 def _strings(values: Sequence[str]) -> bytes:
@@ -299,6 +300,10 @@ def _read(path: Path, arrays: Iterable[str] | None, geometry: bool) -> Grid:
                                        range(int(a.get("NumberOfComponents", "1"))))
              for a in piece.iter("DataArray") if a.get("ComponentName0") is not None}
     empty = np.zeros(0)
+    points: np.ndarray | list[str]
+    connectivity: np.ndarray | list[str]
+    offsets: np.ndarray | list[str]
+    types: np.ndarray | list[str]
     points = connectivity = offsets = types = empty
     if geometry:
         points = _read_array(piece.find("Points/DataArray"), data, compressor)  # type: ignore[arg-type]

@@ -115,7 +115,7 @@ class SpikeLaw(abc.ABC):
         """Laws with equal keys are evaluated together; by default the class and non-parameter fields."""
         others = tuple(
             (f.name, getattr(self, f.name))
-            for f in attrs.fields(type(self))
+            for f in attrs.fields(type(self))  # type: ignore[arg-type]
             if f.name not in self.parameters
         )
         return (type(self), others)
@@ -131,13 +131,13 @@ class SpikeLaw(abc.ABC):
         first = laws[0]
         params = {p: np.concatenate([law.broadcast(n)[p] for law, n in zip(laws, sizes, strict=True)])
                   for p in cls.parameters}
-        return attrs.evolve(first, **params)
+        return attrs.evolve(first, **params)  # type: ignore[misc]
 
     def take(self, index: np.ndarray) -> SpikeLaw:
         """The law restricted to the spikes ``index`` (array parameters are indexed)."""
         changes = {p: np.asarray(getattr(self, p))[index]
                    for p in self.parameters if np.ndim(getattr(self, p)) > 0}
-        return attrs.evolve(self, **changes) if changes else self
+        return attrs.evolve(self, **changes) if changes else self  # type: ignore[misc]
 
 
 def _convert_parameter(value: Any, instance: Any, field: attrs.Attribute) -> float | np.ndarray:

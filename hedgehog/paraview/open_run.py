@@ -21,6 +21,7 @@ import argparse
 import os
 import sys
 from pathlib import Path
+from typing import Any
 
 #: The series a run folder holds, in the order they are loaded.
 SERIES = ("particles", "centres", "spikes", "walls")
@@ -46,7 +47,7 @@ def load(run_dir: Path) -> dict:
     return sources
 
 
-def densest_time(source: object) -> float:
+def densest_time(source: Any) -> float:
     """The time (s) of the frame with the largest relative density (field data), else the last one."""
     times = list(getattr(source, "TimestepValues", []) or [0.0])
     best, best_t = -1.0, times[-1]
@@ -59,7 +60,7 @@ def densest_time(source: object) -> float:
     return best_t
 
 
-def show(sources: dict, view: object) -> dict:
+def show(sources: dict, view: Any) -> dict:
     """Display every source in ``view`` with the defaults of the module docstring; returns the displays."""
     from paraview import simple as pv
 
@@ -95,7 +96,7 @@ def show(sources: dict, view: object) -> dict:
     return displays
 
 
-def frame_camera(view: object, sources: dict) -> None:
+def frame_camera(view: Any, sources: dict) -> None:
     """A 2D view (parallel projection, looking down z) that fits the walls and particles."""
     from paraview import simple as pv
 

@@ -32,6 +32,7 @@ from pathlib import Path
 from typing import Any
 
 from hedgehog import measures
+from hedgehog.callbacks import Callback
 from hedgehog.config import Config
 from hedgehog.diagnostics import Monitor, summarize
 from hedgehog.errors import (
@@ -397,10 +398,11 @@ def _execute_steps(cfg: Config, sim: Simulation, controller: StageController, mo
     snapshots = Snapshots(cfg.guards.snapshot_period, lambda: ckpt.capture(sim, controller, monitor))
     guard = [Guard(cfg.guards.max_indentation)] if cfg.guards.enabled else []
     bar = Progress(sim, cfg, controller, progress)
-    callbacks = [*guard, *(w for w in others if w.period), monitor, controller,
-                 StageEnds(controller, checkpoint),
-                 *([PeriodicCheckpoint(controller, checkpoint)] if checkpoint.period else []), snapshots,
-                 *([bar] if progress else []), stopper]
+    callbacks: list[Callback | Callable[[Simulation], Any]] = [
+        *guard, *(w for w in others if w.period), monitor, controller,
+        StageEnds(controller, checkpoint),
+        *([PeriodicCheckpoint(controller, checkpoint)] if checkpoint.period else []), snapshots,
+        *([bar] if progress else []), stopper]
     error: str | None = None
     failure: HedgehogError | None = None
     interrupted: int | None = None

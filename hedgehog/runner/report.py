@@ -44,7 +44,7 @@ def provenance(sim: Simulation, writers: dict[str, Writer]) -> dict[str, Any]:
                      ("constraint", sim.constraint)):
         out[key] = of(obj)
         if attrs.has(type(obj)):
-            out[key]["parameters"] = {f.name: getattr(obj, f.name) for f in attrs.fields(type(obj))
+            out[key]["parameters"] = {f.name: getattr(obj, f.name) for f in attrs.fields(type(obj))  # type: ignore[arg-type]
                                       if f.init and not f.name.startswith("_")}
     out["spike_laws"] = [of(g.law) for g in sim.groups]
     out["writers"] = {name: of(w) for name, w in writers.items()}

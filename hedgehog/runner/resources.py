@@ -93,7 +93,7 @@ def _steps(cfg: Config, n: int) -> float | None:
     r = cfg.particles.mean_radius
     area = n * math.pi * r * r * 0.9
     width = cfg.die.width
-    height = cfg.die.height if cfg.die.height is not None else area / (cfg.particles.packing_fraction * width)
+    height = cfg.die.height if cfg.die.height is not None else area / (cfg.particles.packing_fraction * width)  # type: ignore[operator]
     total = 0.0
     for st in cfg.die.stages:
         if st.kind == "compact":

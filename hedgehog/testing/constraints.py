@@ -54,7 +54,7 @@ _FIELDS: tuple[tuple[str, str, bool], ...] = (
 
 
 def _fresh(constraint: Constraint | ConstraintFactory) -> Constraint:
-    return fresh(constraint, Constraint)
+    return fresh(constraint, Constraint)  # type: ignore[type-abstract]
 
 
 def _settings(max_examples: int, shrink: bool) -> settings:
@@ -146,7 +146,7 @@ def check_satisfied_unchanged(constraint: Constraint | ConstraintFactory, *, max
         sim.step()
         ref.step()
         quiet = ~(_contact_particles(ref) | _contact_particles(sim))
-        for p in np.flatnonzero(quiet):
+        for p in np.flatnonzero(quiet):  # type: ignore[assignment]
             _compare_particle(sim, int(p), ref, int(p), 0.0,
                               "particle without contact next to squeezed ones, step 1")
 

@@ -93,7 +93,7 @@ def integrator_inputs(draw: st.DrawFn, min_particles: int = 1, max_particles: in
 
 def _run(integ: Integrator, center: np.ndarray, rotation: np.ndarray, force: np.ndarray,
          moment: np.ndarray, walls: Boundary) -> tuple[np.ndarray, np.ndarray]:
-    out = integ.advance(center.copy(), rotation.copy(), force.copy(), moment.copy(), walls)
+    out = integ.advance(center.copy(), rotation.copy(), force.copy(), moment.copy(), walls)  # type: ignore[attr-defined]
     if not (isinstance(out, tuple) and len(out) == 2):
         raise AssertionError(f"advance must return (center, rotation), got {type(out).__name__}")
     return np.asarray(out[0]), np.asarray(out[1])
@@ -197,7 +197,7 @@ def check_pure_and_shapes(integrator: Integrator | IntegratorFactory, *, max_exa
         args = [_read_only(a) for a in (center, rotation, force, moment)]
         wall_before = (walls.p0.copy(), walls.p1.copy(), walls.velocity.copy())
         try:
-            c, r = integ.advance(*args, walls)
+            c, r = integ.advance(*args, walls)  # type: ignore[attr-defined]
         except ValueError as exc:
             if "read-only" not in str(exc):
                 raise

@@ -214,7 +214,7 @@ def _where(name: str, ip: int, k: int, mask: np.ndarray | None = None) -> str:
 
 
 def _law_params(law: SpikeLaw) -> dict[str, Any]:
-    return {f.name: copy.deepcopy(getattr(law, f.name)) for f in attrs.fields(type(law))}
+    return {f.name: copy.deepcopy(getattr(law, f.name)) for f in attrs.fields(type(law))}  # type: ignore[arg-type]
 
 
 def _dissipation(law: SpikeLaw, stress: np.ndarray, before: State, after: State) -> np.ndarray:

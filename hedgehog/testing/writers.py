@@ -67,7 +67,7 @@ def kit_simulation() -> Simulation:
 
 
 def _fresh(writer: Writer | WriterFactory) -> Writer:
-    return fresh(writer, Writer)
+    return fresh(writer, Writer)  # type: ignore[type-abstract]
 
 
 def _team(writer: Writer | WriterFactory) -> list[Writer]:

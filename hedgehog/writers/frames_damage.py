@@ -115,8 +115,8 @@ def _series_damage(out: Path, series: str, period: int, step: int) -> list[Damag
                                  f"and the frame files (the original is kept as {pvd.name}.damaged)"))
             entries = _salvage(pvd)
         gone = []
-        for _, f in entries:
-            s = _step(f, series)
+        for _, f in entries:  # type: ignore[assignment]
+            s = _step(f, series)  # type: ignore[arg-type]
             if s is None or s > step:
                 continue
             listed.add(s)
@@ -171,10 +171,10 @@ def _repair_series(out: Path, series: str, step: int, dt: float) -> None:
         except OSError:
             shutil.copyfile(pvd, _aside(pvd))
     kept: dict[int, tuple[float, str]] = {}
-    for t, f in entries:
-        s = _step(f, series)
+    for t, f in entries:  # type: ignore[assignment]
+        s = _step(f, series)  # type: ignore[assignment, arg-type]
         if s is not None and (s > step or s in files):
-            kept.setdefault(s, (t, f))
+            kept.setdefault(s, (t, f))  # type: ignore[arg-type]
     for s, f in files.items():
         if s <= step and s not in kept:
             kept[s] = (s * dt, f.relative_to(out).as_posix())

@@ -165,6 +165,8 @@ class CellList(BroadPhase):
             return False
         if self._gram_inv is None:
             return True
+        # _build sets _ref_offset before _gram_inv and _ref_radius with _ref_center; reset clears them all
+        assert self._ref_offset is not None and self._ref_radius is not None
         x0, y0 = self._ref_offset
         ux -= ux.mean()
         uy -= uy.mean()
