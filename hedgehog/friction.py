@@ -94,7 +94,7 @@ class Friction:  # type: ignore[no-untyped-def]
     """
 
     particle: tuple[tuple[float, ...], ...] = attrs.field(default=0.0, converter=_matrix)
-    wall: float = attrs.field(default=0.0, converter=lambda v: _coefficient("friction.wall", v))
+    wall: float = attrs.field(default=0.0, converter=lambda v: _coefficient("friction.wall", v))  # type: ignore[var-annotated]
     walls: Mapping[str, float] = attrs.field(factory=dict, converter=_walls)
     stiffness_ratio: float = attrs.field(default=0.5, converter=float, validator=_ratio)
 

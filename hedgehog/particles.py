@@ -83,7 +83,7 @@ class Particle:  # type: ignore[no-untyped-def]
                                                     converter=attrs.Converter(_opt_vec, takes_field=True))  # type: ignore[misc]
     lengths: np.ndarray | None = attrs.field(default=None,
                                              converter=attrs.Converter(_opt_vec, takes_field=True))  # type: ignore[misc]
-    material: int = attrs.field(default=0, converter=lambda v: integer_at_least("particle.material", v, 0))
+    material: int = attrs.field(default=0, converter=lambda v: integer_at_least("particle.material", v, 0))  # type: ignore[var-annotated]
 
     @property
     def n_spikes(self) -> int:

@@ -196,7 +196,7 @@ class OutputConfig:  # type: ignore[no-untyped-def]
     progress_period: int
     checkpoint_period: int = 1000
     vtk_compression: str = "none"
-    writers: Mapping[str, Mapping[str, Any]] = attrs.field(
+    writers: Mapping[str, Mapping[str, Any]] = attrs.field(  # type: ignore[var-annotated]
         factory=dict, converter=lambda w: frozen_map({k: frozen_map(v) for k, v in w.items()}))
 
 
@@ -231,7 +231,7 @@ class FrictionConfig:  # type: ignore[no-untyped-def]
 
     particle: Any = attrs.field(default=0.0, converter=_frozen_rows)
     wall: float = 0.0
-    walls: Mapping[str, float] = attrs.field(factory=dict, converter=lambda v: MappingProxyType(dict(v)))
+    walls: Mapping[str, float] = attrs.field(factory=dict, converter=lambda v: MappingProxyType(dict(v)))  # type: ignore[var-annotated]
     stiffness_ratio: float = 0.5
 
     def create(self) -> Any:
