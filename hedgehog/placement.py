@@ -16,7 +16,7 @@ from __future__ import annotations
 
 import math
 from collections.abc import Sequence
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import attrs
 import numpy as np
@@ -24,6 +24,9 @@ import numpy as np
 from hedgehog.errors import ConfigError
 from hedgehog.laws import SpikeLaw
 from hedgehog.particles import Particle
+
+if TYPE_CHECKING:
+    from hedgehog.simulation import Simulation
 
 SQRT3_2 = math.sqrt(3.0) / 2.0
 
@@ -85,7 +88,7 @@ def widest_spacing(n: int, width: float, height: float, lo: float) -> float | No
     return lo
 
 
-def _overlapping(particles: list[Particle], width: float, height: float) -> tuple[np.ndarray, object]:
+def _overlapping(particles: list[Particle], width: float, height: float) -> tuple[np.ndarray, Simulation]:
     """Particles with a spike crossing another polygon or a wall, and the simulation used to test."""
     from hedgehog.builder import SimulationBuilder
     from hedgehog.config import default_broad_phase
@@ -97,9 +100,9 @@ def _overlapping(particles: list[Particle], width: float, height: float) -> tupl
     return _overlap_mask(sim), sim
 
 
-def _overlap_mask(sim: object) -> np.ndarray:
-    s = sim.state  # type: ignore[attr-defined]
-    _, _, _, cr = sim.detect()  # type: ignore[attr-defined]
+def _overlap_mask(sim: Simulation) -> np.ndarray:
+    s = sim.state
+    _, _, _, cr = sim.detect()
     bad = np.isfinite(cr.distance) & (cr.distance < s.free_length)
     out = np.zeros(s.n_particles, dtype=bool)
     out[s.owner[bad]] = True
@@ -108,7 +111,7 @@ def _overlap_mask(sim: object) -> np.ndarray:
     return out
 
 
-def shake(sim: object, rng: np.random.Generator, sweeps: int, step: float, turn: float = 0.5) -> None:
+def shake(sim: Simulation, rng: np.random.Generator, sweeps: int, step: float, turn: float = 0.5) -> None:
     """Monte Carlo sweeps that randomise a non-overlapping placement in place (``sim.state``).
 
     Every sweep proposes, for all particles at once, a displacement uniform in a disc of radius
@@ -116,7 +119,7 @@ def shake(sim: object, rng: np.random.Generator, sweeps: int, step: float, turn:
     then overlap a polygon or a wall are undone (repeatedly, until none overlaps), so the
     placement stays free of overlap while the lattice order is lost.
     """
-    s = sim.state  # type: ignore[attr-defined]
+    s = sim.state
     n = s.n_particles
     for _ in range(sweeps):
         old_c, old_r = s.center.copy(), s.rotation.copy()
@@ -126,14 +129,14 @@ def shake(sim: object, rng: np.random.Generator, sweeps: int, step: float, turn:
         s.rotation = old_r + rng.uniform(-turn, turn, n)
         moved = np.ones(n, dtype=bool)
         while moved.any():
-            sim.broad_phase.reset()  # type: ignore[attr-defined]
+            sim.broad_phase.reset()
             undo = _overlap_mask(sim) & moved
             if not undo.any():
                 break
             s.center[undo] = old_c[undo]
             s.rotation[undo] = old_r[undo]
             moved &= ~undo
-    sim.broad_phase.reset()  # type: ignore[attr-defined]
+    sim.broad_phase.reset()
 
 
 def place(particles: list[Particle], width: float, height: float, rng: np.random.Generator, *,
@@ -190,8 +193,8 @@ def place(particles: list[Particle], width: float, height: float, rng: np.random
         if not bad.any() or since >= 10:
             break
         k = np.flatnonzero(bad)
-        sim.state.rotation[k] = rng.uniform(0.0, 2.0 * np.pi, len(k))  # type: ignore[attr-defined]
-        sim.broad_phase.reset()  # type: ignore[attr-defined]
+        sim.state.rotation[k] = rng.uniform(0.0, 2.0 * np.pi, len(k))
+        sim.broad_phase.reset()
         bad = _overlap_mask(sim)
         count = int(bad.sum())
         best, since = (count, 0) if count < best else (best, since + 1)
@@ -203,7 +206,7 @@ def place(particles: list[Particle], width: float, height: float, rng: np.random
                           f"(the enveloping circles fit up to about "
                           f"{max_circle_fraction(particles, width, height):.3g})")
     shake(sim, rng, sweeps, 0.25 * float(np.mean(radius)))
-    st = sim.state  # type: ignore[attr-defined]
+    st = sim.state
     return [attrs.evolve(p, center=c, rotation=float(r))
             for p, c, r in zip(placed, st.center, st.rotation, strict=True)]
 

@@ -11,6 +11,7 @@ from __future__ import annotations
 
 import attrs
 import numpy as np
+from numpy.typing import NDArray
 
 from hedgehog.topology import Topology
 
@@ -23,65 +24,66 @@ class Configuration:
     the walls are segments ``wall_p0``-``wall_p1``.
     """
 
-    center: np.ndarray    #: (N, 2) centres c_p (m)
-    rotation: np.ndarray  #: (N,) rotations phi_p (rad)
-    length: np.ndarray    #: (S,) current spike lengths l_i (m)
-    wall_p0: np.ndarray   #: (W, 2) wall start points (m)
-    wall_p1: np.ndarray   #: (W, 2) wall end points (m)
+    center: NDArray[np.float64]    #: (N, 2) centres c_p (m)
+    rotation: NDArray[np.float64]  #: (N,) rotations phi_p (rad)
+    length: NDArray[np.float64]    #: (S,) current spike lengths l_i (m)
+    wall_p0: NDArray[np.float64]   #: (W, 2) wall start points (m)
+    wall_p1: NDArray[np.float64]   #: (W, 2) wall end points (m)
 
 
 @attrs.define(eq=False)
 class State:
     """Everything a step changes; spikes are stored particle by particle (CSR offsets ``first``)."""
 
-    topology: Topology          #: the constant spike layout (read-only)
-    center: np.ndarray          #: (N, 2) centres c_p (m)
-    rotation: np.ndarray        #: (N,) rotations phi_p (rad)
-    length: np.ndarray          #: (S,) current lengths l_i (m)
-    plastic_strain: np.ndarray  #: (S,) plastic strain eps_p_i (compression positive): the one copy
-    law_state: tuple[dict[str, np.ndarray], ...]  #: per law group, the law's state other than eps_p
-    force: np.ndarray           #: (S,) spike force f_i >= 0 of the last step (N/m)
-    partner: np.ndarray         #: (S,) particle whose edge binds spike i in the last step, or -1
-    wall: np.ndarray            #: (S,) wall that binds spike i in the last step, or -1
-    contact_point: np.ndarray   #: (S, 2) crossing point X of the last step (m), NaN where none
-    strain: np.ndarray          #: (S,) total strain eps of the last step where indented, else eps_p
-    xi: np.ndarray              #: (S,) tangential elastic displacement of each bound spike (m), §7
-    ref_center: np.ndarray      #: (N, 2) centres of the last committed evaluation (m): friction's dS origin
-    ref_rotation: np.ndarray    #: (N,) rotations of the last committed evaluation (rad)
-    ref_wall_p0: np.ndarray     #: (W, 2) wall start points of the last committed evaluation (m)
-    time: float = 0.0           #: simulated time (s)
-    timestep: int = 0           #: number of steps done
-    plastic_work: float = 0.0   #: dissipated plastic work sum A L s d(eps_p) (J per unit depth), §3
+    topology: Topology                   #: the constant spike layout (read-only)
+    center: NDArray[np.float64]          #: (N, 2) centres c_p (m)
+    rotation: NDArray[np.float64]        #: (N,) rotations phi_p (rad)
+    length: NDArray[np.float64]          #: (S,) current lengths l_i (m)
+    plastic_strain: NDArray[np.float64]  #: (S,) plastic strain eps_p_i (compression positive): the one copy
+    law_state: tuple[dict[str, NDArray[np.float64]], ...]  #: per law group, the law's state other than eps_p
+    force: NDArray[np.float64]           #: (S,) spike force f_i >= 0 of the last step (N/m)
+    partner: NDArray[np.int64]           #: (S,) particle whose edge binds spike i in the last step, or -1
+    wall: NDArray[np.int64]              #: (S,) wall that binds spike i in the last step, or -1
+    contact_point: NDArray[np.float64]   #: (S, 2) crossing point X of the last step (m), NaN where none
+    strain: NDArray[np.float64]          #: (S,) total strain eps of the last step where indented, else eps_p
+    xi: NDArray[np.float64]              #: (S,) tangential elastic displacement of each bound spike (m), §7
+    #: (N, 2) centres of the last committed evaluation (m): friction's dS origin
+    ref_center: NDArray[np.float64]
+    ref_rotation: NDArray[np.float64]    #: (N,) rotations of the last committed evaluation (rad)
+    ref_wall_p0: NDArray[np.float64]     #: (W, 2) wall start points of the last committed evaluation (m)
+    time: float = 0.0                    #: simulated time (s)
+    timestep: int = 0                    #: number of steps done
+    plastic_work: float = 0.0            #: dissipated plastic work sum A L s d(eps_p) (J per unit depth), §3
     elastic_energy: float = 0.0  #: stored elastic energy of the last step's contacts (J per unit depth), §3
-    friction_work: float = 0.0  #: dissipated friction work sum mu N |slip| (J per unit depth), §7
+    friction_work: float = 0.0           #: dissipated friction work sum mu N |slip| (J per unit depth), §7
 
     # -- the constant layout, read-only ------------------------------------------------
     @property
-    def first(self) -> np.ndarray:
+    def first(self) -> NDArray[np.int64]:
         return self.topology.first
 
     @property
-    def owner(self) -> np.ndarray:
+    def owner(self) -> NDArray[np.int64]:
         return self.topology.owner
 
     @property
-    def angle(self) -> np.ndarray:
+    def angle(self) -> NDArray[np.float64]:
         return self.topology.angle
 
     @property
-    def ref_length(self) -> np.ndarray:
+    def ref_length(self) -> NDArray[np.float64]:
         return self.topology.ref_length
 
     @property
-    def cross_section(self) -> np.ndarray:
+    def cross_section(self) -> NDArray[np.float64]:
         return self.topology.cross_section
 
     @property
-    def next_spike(self) -> np.ndarray:
+    def next_spike(self) -> NDArray[np.int64]:
         return self.topology.next_spike
 
     @property
-    def sector_key(self) -> np.ndarray:
+    def sector_key(self) -> NDArray[np.float64]:
         return self.topology.sector_key
 
     # -- derived -----------------------------------------------------------------------
@@ -94,17 +96,17 @@ class State:
         return self.topology.n_spikes
 
     @property
-    def free_length(self) -> np.ndarray:
+    def free_length(self) -> NDArray[np.float64]:
         """Stress-free lengths ``L (1 - eps_p)`` (m), docs/model.md §1."""
         return self.topology.ref_length * (1.0 - self.plastic_strain)
 
     @property
-    def direction(self) -> np.ndarray:
+    def direction(self) -> NDArray[np.float64]:
         """(S, 2) unit spike directions ``u_i``."""
         theta = self.rotation[self.owner] + self.angle
         return np.stack([np.cos(theta), np.sin(theta)], axis=1)
 
     @property
-    def tips(self) -> np.ndarray:
+    def tips(self) -> NDArray[np.float64]:
         """(S, 2) current tips ``T_i = c_p + l_i u_i`` (m): the polygon vertices."""
         return self.center[self.owner] + self.length[:, None] * self.direction

@@ -14,6 +14,7 @@ import abc
 from collections.abc import Callable
 
 import numpy as np
+from numpy.typing import NDArray
 
 from hedgehog.geometry.segments import point_segment_distance
 
@@ -22,11 +23,11 @@ class BroadPhase(abc.ABC):
     """Interface of a broad phase."""
 
     @abc.abstractmethod
-    def particle_pairs(self, centers: np.ndarray, radii: np.ndarray) -> np.ndarray:
+    def particle_pairs(self, centers: NDArray[np.float64], radii: NDArray[np.float64]) -> NDArray[np.int64]:
         """Candidate pairs as an ``(P, 2)`` int64 array with ``p < q`` in each row, each pair once."""
 
-    def wall_pairs(self, centers: np.ndarray, radii: np.ndarray,
-                   wall_p0: np.ndarray, wall_p1: np.ndarray) -> np.ndarray:
+    def wall_pairs(self, centers: NDArray[np.float64], radii: NDArray[np.float64],
+                   wall_p0: NDArray[np.float64], wall_p1: NDArray[np.float64]) -> NDArray[np.int64]:
         """Candidate ``(particle, wall)`` rows whose enveloping circle touches the wall segment.
 
         Walls are few, so the default tests every particle against every wall at once.
@@ -41,14 +42,15 @@ class BroadPhase(abc.ABC):
         """Forget cached state (called when particles are moved by hand)."""
 
     # -- compiled twins (chosen once, when the simulation is built) ---------------------
-    def compiled_pairs(self) -> Callable[[np.ndarray, np.ndarray], np.ndarray] | None:
+    def compiled_pairs(self) -> (Callable[[NDArray[np.float64], NDArray[np.float64]], NDArray[np.int64]]
+                                 | None):
         """A compiled function equal to :meth:`particle_pairs` (same array), or None (the default).
 
         A subclass that overrides :meth:`particle_pairs` of a class with a twin overrides this too.
         """
         return None
 
-    def compiled_wall_pairs(self) -> Callable[..., np.ndarray] | None:
+    def compiled_wall_pairs(self) -> Callable[..., NDArray[np.int64]] | None:
         """The compiled twin of :meth:`wall_pairs`: the kernel of the default test, None if overridden."""
         if type(self).wall_pairs is not BroadPhase.wall_pairs:
             return None
@@ -57,7 +59,7 @@ class BroadPhase(abc.ABC):
         return neighbours.wall_pairs
 
 
-def brute_force_pairs(centers: np.ndarray, radii: np.ndarray) -> np.ndarray:
+def brute_force_pairs(centers: NDArray[np.float64], radii: NDArray[np.float64]) -> NDArray[np.int64]:
     """Every pair with touching enveloping circles, by testing all ``N (N-1) / 2`` pairs."""
     n = len(centers)
     i, j = np.triu_indices(n, k=1)

@@ -22,10 +22,11 @@ from typing import Any, ClassVar
 
 import attrs
 import numpy as np
+from numpy.typing import NDArray
 
 from hedgehog._validate import positive_finite
 
-State = dict[str, np.ndarray]
+State = dict[str, NDArray[np.float64]]
 
 
 class SpikeLaw(abc.ABC):
@@ -55,7 +56,8 @@ class SpikeLaw(abc.ABC):
         """Virgin state of ``n`` spikes; must contain ``"plastic_strain"`` (dimensionless)."""
 
     @abc.abstractmethod
-    def stress(self, strain: np.ndarray, state: State, dt: float) -> tuple[np.ndarray, State]:
+    def stress(self, strain: NDArray[np.float64], state: State,
+               dt: float) -> tuple[NDArray[np.float64], State]:
         """Compressive stress (Pa) and new state for total strain ``strain`` over a step ``dt`` (s).
 
         ``strain`` and every state array have one entry per spike of this law.
@@ -68,7 +70,7 @@ class SpikeLaw(abc.ABC):
         """
         return state
 
-    def admissible(self, stress: np.ndarray, state: State) -> np.ndarray:
+    def admissible(self, stress: NDArray[np.float64], state: State) -> NDArray[np.bool_]:
         """Whether each ``stress`` (Pa) lies in the law's admissible set for ``state`` (bool array).
 
         For a rate-independent law this is the closed elastic domain (e.g. ``|s| <= sigma_y``);
@@ -77,7 +79,7 @@ class SpikeLaw(abc.ABC):
         """
         return np.ones(np.shape(stress), dtype=bool)
 
-    def stored_energy_density(self, strain: np.ndarray, state: State) -> np.ndarray:
+    def stored_energy_density(self, strain: NDArray[np.float64], state: State) -> NDArray[np.float64]:
         """Stored elastic energy per unit volume (J/m^3): ``1/2 E (eps - eps_p)^2`` (docs/model.md §3)."""
         elastic = strain - state["plastic_strain"]
         return 0.5 * np.asarray(self.E) * elastic * elastic
@@ -120,7 +122,7 @@ class SpikeLaw(abc.ABC):
         )
         return (type(self), others)
 
-    def broadcast(self, n: int) -> dict[str, np.ndarray]:
+    def broadcast(self, n: int) -> dict[str, NDArray[np.float64]]:
         """Every parameter as an array of length ``n``."""
         return {p: np.broadcast_to(np.asarray(getattr(self, p), dtype=float), (n,)).copy()
                 for p in self.parameters}
