@@ -179,7 +179,7 @@ class IntegratorConfig(OperationConfig):
 
 
 @attrs.frozen
-class OutputConfig:
+class OutputConfig:  # type: ignore[no-untyped-def]
     """``[output]``: folder, writers and their parameters, progress-bar period.
 
     ``formats`` are the writer names the config lists; ``writers`` maps every writer the run
@@ -196,7 +196,7 @@ class OutputConfig:
     progress_period: int
     checkpoint_period: int = 1000
     vtk_compression: str = "none"
-    writers: Mapping[str, Mapping[str, Any]] = attrs.field(
+    writers: Mapping[str, Mapping[str, Any]] = attrs.field(  # type: ignore[var-annotated]
         factory=dict, converter=lambda w: frozen_map({k: frozen_map(v) for k, v in w.items()}))
 
 
@@ -221,7 +221,7 @@ def _frozen_rows(value: Any) -> Any:
 
 
 @attrs.frozen
-class FrictionConfig:
+class FrictionConfig:  # type: ignore[no-untyped-def]
     """``[friction]`` (docs/model.md §7, :class:`hedgehog.friction.Friction`): coefficients are dimensionless.
 
     ``particle`` is ``mu`` between particles (one number, or a symmetric matrix with one row per
@@ -231,7 +231,7 @@ class FrictionConfig:
 
     particle: Any = attrs.field(default=0.0, converter=_frozen_rows)
     wall: float = 0.0
-    walls: Mapping[str, float] = attrs.field(factory=dict, converter=lambda v: MappingProxyType(dict(v)))
+    walls: Mapping[str, float] = attrs.field(factory=dict, converter=lambda v: MappingProxyType(dict(v)))  # type: ignore[var-annotated]
     stiffness_ratio: float = 0.5
 
     def create(self) -> Any:
