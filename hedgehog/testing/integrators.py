@@ -47,6 +47,7 @@ from hedgehog.walls import Die
 
 if TYPE_CHECKING:
     from hedgehog.simulation import Simulation
+    from hedgehog.step import Increment
     from hedgehog.testing.strategies import Configuration as StrategyConfiguration
 
 IntegratorFactory = Callable[[], Integrator]
@@ -280,7 +281,7 @@ def check_increment(integrator: Integrator | IntegratorFactory, *, max_examples:
     from hedgehog.testing.strategies import dense_configurations
 
     def make() -> Integrator:
-        return fresh(integrator, Integrator)
+        return fresh(integrator, Integrator)  # type: ignore[type-abstract]
 
     probe = make()
     equilibrium = not isinstance(probe, ExplicitIntegrator) and hasattr(probe, "tolerance")
@@ -299,7 +300,7 @@ def check_increment(integrator: Integrator | IntegratorFactory, *, max_examples:
                 shuffled.builder().integrator(make()).allow_overlaps().build()]
         loaded = False
         for k in range(increments):
-            incs = []
+            incs: list[Increment] = []
             for sim in sims:
                 before = _snapshot(sim)
                 inc = sim.integrator.increment(sim.problem)
@@ -328,14 +329,15 @@ def check_increment(integrator: Integrator | IntegratorFactory, *, max_examples:
                 loaded = loaded or bool(np.any(inc.evaluation.force > 0))
                 sim.commit(inc)
                 incs.append(inc)
-            a, b = incs
-            bad = ((np.abs(b.center - a.center[perm]).max(axis=1) > atol)
-                   | (np.abs(b.rotation - a.rotation[perm]) > atol))
+            first, second = incs
+            bad = ((np.abs(second.center - first.center[perm]).max(axis=1) > atol)
+                   | (np.abs(second.rotation - first.rotation[perm]) > atol))
             if np.any(bad):
                 q = int(np.flatnonzero(bad)[0])
                 raise AssertionError(f"order dependence, increment {k + 1}: particle {perm[q]} (at {q} "
-                                     f"after permuting) goes to {b.center[q].tolist()}, {b.rotation[q]!r}; "
-                                     f"unpermuted {a.center[perm[q]].tolist()}, {a.rotation[perm[q]]!r}")
+                                     f"after permuting) goes to {second.center[q].tolist()}, "
+                                     f"{second.rotation[q]!r}; unpermuted {first.center[perm[q]].tolist()}, "
+                                     f"{first.rotation[perm[q]]!r}")
         assume(loaded)
 
     run()
