@@ -32,6 +32,7 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
+import machine  # noqa: E402
 
 STATES = ("n10000_s16", "n10000_s32")
 
@@ -122,18 +123,6 @@ def _subprocess(args: list[str], threads: int) -> dict:
     return json.loads(out.stdout.strip().splitlines()[-1])
 
 
-def _commit() -> str:
-    try:
-        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=HERE, capture_output=True,
-                              text=True, check=True).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
-
-
-def _load() -> str:
-    return " ".join(f"{x:.1f}" for x in os.getloadavg())
-
-
 def compare(names: list[str], ref: list[list[float]], ours: list[list[float]]) -> tuple[float, float]:
     """Largest |F_hedgehog - F_hhref| over the first step and over all steps, relative to the largest |F|."""
     import numpy as np
@@ -160,7 +149,8 @@ def main() -> None:
         print(json.dumps(run_case(a.case, a.steps, a.threads)))
         return
     hhref, data = locate_hhref(a.hhref), locate_data(a.data)
-    meta = {"commit": _commit(), "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()), "load": _load()}
+    meta = {"commit": machine.commit(), "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
+            "load": machine.load()}
     print(f"# {meta}", file=sys.stderr)
     rows = []
     with tempfile.TemporaryDirectory() as tmp:
@@ -180,7 +170,7 @@ def main() -> None:
                        "hh_cpu_s": ours["cpu_s"], "hh_tests_per_step": ours["tests_per_step"],
                        "ratio": ours["particle_steps_per_s"] / ref["particle_steps_per_s"],
                        "cpu_ratio": ref["cpu_s"] / ours["cpu_s"], "force_diff_first": first,
-                       "force_diff_all": worst, "load": _load(),
+                       "force_diff_all": worst, "load": machine.load(),
                        "ref_geometry_ms": 1e3 * ref["geometry_s"] / a.steps,
                        "ref_narrow_ms": 1e3 * (ref["pp_broad_narrow_s"] + ref["wall_narrow_s"]) / a.steps,
                        "ref_other_ms": 1e3 * ref["other_s"] / a.steps,
@@ -190,7 +180,7 @@ def main() -> None:
                       f"{row['hh_particle_steps_per_s']:.3g} particle-steps/s, ratio {row['ratio']:.2f} "
                       f"(cpu {row['cpu_ratio']:.2f}); wall forces {first:.1e} (step 0), {worst:.1e} (all); "
                       f"load {row['load']}", file=sys.stderr)
-    meta["load_end"] = _load()
+    meta["load_end"] = machine.load()
     md = markdown(rows, meta)
     print(md)
     a.out.mkdir(parents=True, exist_ok=True)

@@ -27,6 +27,7 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
+import machine  # noqa: E402
 
 
 def _rss_mib() -> float:
@@ -84,9 +85,7 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=HERE / "results")
     ap.add_argument("--case", type=int, help=argparse.SUPPRESS)
     a = ap.parse_args()
-    data = Path(a.data or os.environ.get("HHREF_DATA", ""))
-    if not (data / "dense").is_dir():
-        raise SystemExit("give make_data.sh's output folder with --data DIR or HHREF_DATA=DIR")
+    data = machine.hhref_data(a.data)
     threads = a.threads
     if a.case:
         steps = a.steps or max(5, int(2e6 // a.case))

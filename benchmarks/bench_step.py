@@ -34,6 +34,9 @@ if TYPE_CHECKING:
     from hedgehog.simulation import Simulation
 
 HERE = Path(__file__).resolve().parent
+sys.path.insert(0, str(HERE))
+import machine  # noqa: E402
+
 ONE_THREAD = {k: "1" for k in ("NUMBA_NUM_THREADS", "OMP_NUM_THREADS", "OPENBLAS_NUM_THREADS",
                                 "MKL_NUM_THREADS", "NUMEXPR_NUM_THREADS")}
 PHASES = ("geometry", "broad", "narrow", "laws", "constraint", "forces", "integration", "output")
@@ -232,24 +235,6 @@ def _subprocess(args: list[str], extra_env: dict[str, str] | None = None) -> dic
     return res
 
 
-def _commit() -> str:
-    try:
-        return subprocess.run(["git", "rev-parse", "--short", "HEAD"], cwd=HERE, capture_output=True,
-                              text=True, check=True).stdout.strip()
-    except (OSError, subprocess.CalledProcessError):
-        return "unknown"
-
-
-def _cpu_model() -> str:
-    try:
-        for line in subprocess.run(["lscpu"], capture_output=True, text=True, check=True).stdout.splitlines():
-            if line.startswith("Model name"):
-                return line.split(":", 1)[1].strip()
-    except (OSError, subprocess.CalledProcessError):
-        pass
-    return "unknown"
-
-
 def _markdown(rows: list[dict], poc: list[dict], meta: dict) -> str:
     head = ("| N | spikes | steps/s | particle-steps/s | us/particle-step | tests/step | tests/spike "
             "| crossing % | loaded particles % | peak RSS MiB | "
@@ -317,9 +302,9 @@ def main() -> None:
     budget = 2e5 if a.quick else 1e6  # particle-steps per timed pass
     rows = []
     poc = []
-    meta = {"commit": _commit(), "cpu": _cpu_model(), "narrow_phase": a.narrow_phase, "packing": a.packing,
-            "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
-            "load": " ".join(f"{x:.1f}" for x in os.getloadavg())}
+    meta = {"commit": machine.commit(), "cpu": machine.cpu_model(), "narrow_phase": a.narrow_phase,
+            "packing": a.packing, "date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
+            "load": machine.load()}
     print(f"# {meta}", file=sys.stderr)
     meta.update(compile_cost())
     print(f"compile cost: {meta}", file=sys.stderr)

@@ -24,6 +24,7 @@ from pathlib import Path
 
 HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE))
+import machine  # noqa: E402
 
 TILES = {10_000: (1, 1), 100_000: (5, 2), 1_000_000: (10, 10)}
 
@@ -67,9 +68,7 @@ def main() -> None:
     ap.add_argument("--out", type=Path, default=HERE / "results")
     ap.add_argument("--case", type=int, help=argparse.SUPPRESS)
     a = ap.parse_args()
-    data = Path(a.data or os.environ.get("HHREF_DATA", ""))
-    if not (data / "dense").is_dir():
-        raise SystemExit("give make_data.sh's output folder with --data DIR or HHREF_DATA=DIR")
+    data = machine.hhref_data(a.data)
     if a.case:
         print(json.dumps(run_case(data, a.case, a.steps or max(5, int(1e6 // a.case)))))
         return
