@@ -19,6 +19,7 @@ from collections.abc import Sequence
 from pathlib import Path
 from typing import NoReturn
 
+from hedgehog._validate import int_arg
 from hedgehog.errors import HedgehogError
 
 #: Exit status of every error a user can cause (docs/reliability.md).
@@ -74,14 +75,7 @@ def _cmd_resume(args: argparse.Namespace) -> int:
     return 0
 
 
-def _steps(text: str) -> int:
-    try:
-        n = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {text!r}") from None
-    if n < 0:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 0, got {n}")
-    return n
+_steps = int_arg(0)
 
 
 def _cmd_check(args: argparse.Namespace) -> int:

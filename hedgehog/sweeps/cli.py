@@ -12,6 +12,8 @@ import signal
 from collections.abc import Iterator
 from typing import Any
 
+from hedgehog._validate import int_arg
+
 
 @contextlib.contextmanager
 def sigterm_as_interrupt() -> Iterator[None]:
@@ -28,15 +30,8 @@ def sigterm_as_interrupt() -> Iterator[None]:
         signal.signal(signal.SIGTERM, old)
 
 
-def workers_arg(text: str) -> int:
-    """``--workers``: an integer >= 1."""
-    try:
-        n = int(text)
-    except ValueError:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {text!r}") from None
-    if n < 1:
-        raise argparse.ArgumentTypeError(f"must be an integer >= 1, got {n}")
-    return n
+#: ``--workers``: an integer >= 1.
+workers_arg = int_arg(1)
 
 
 def add_cluster_args(p: argparse.ArgumentParser) -> None:
