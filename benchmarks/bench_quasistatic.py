@@ -7,10 +7,10 @@ On a dense die state of ``benchmarks/dense.py`` (every particle in contact), one
 (``HEDGEHOG_THREADS=1``), in one process:
 
 1. the explicit step (``overdamped_euler``, background ``die``): time per ``Simulation.step``;
-2. the pieces of one quasi-static iteration at that state: one trial evaluation
-   (``Simulation.evaluate``, docs/model.md §2.1-§2.4, commits nothing), the exact Jacobian
-   (``hedgehog.stiffness.jacobian``) and its sparse LU solve (SciPy) -- a relaxation
-   iteration is one evaluation, a Newton iteration one of each;
+2. one trial evaluation at that state (``Simulation.evaluate``, docs/model.md §2.1-§2.4,
+   commits nothing): a relaxation iteration is one evaluation, a Newton iteration one
+   evaluation, the exact Jacobian (``hedgehog.stiffness.jacobian``) and a sparse LU solve
+   (SciPy's ``spsolve`` of the reduced system), both timed in place while the solver runs;
 3. after ``--warm`` untimed increments (the dense state, relaxed by the explicit scheme, is
    not in equilibrium: the first increment finds it), ``--increments`` quasi-static load
    increments (``quasi_static``, the punch moving a
@@ -50,6 +50,31 @@ def _best(fn, repeat: int) -> float:
     return float(np.median(times))
 
 
+class _Clock:
+    """Wall time (s) and calls of functions timed in place while the solver runs."""
+
+    def __init__(self) -> None:
+        self.total: dict[str, float] = {}
+        self.calls: dict[str, int] = {}
+
+    def wrap(self, module: object, name: str) -> None:
+        inner = getattr(module, name)
+        self.total[name], self.calls[name] = 0.0, 0
+
+        def timed(*args: object, **kw: object) -> object:
+            t0 = time.perf_counter()
+            try:
+                return inner(*args, **kw)
+            finally:
+                self.total[name] += time.perf_counter() - t0
+                self.calls[name] += 1
+
+        setattr(module, name, timed)
+
+    def mean(self, name: str) -> float:
+        return self.total[name] / self.calls[name] if self.calls[name] else float("nan")
+
+
 def _quasi_static(st: dense.DenseState, spikes: int, dt: float, velocity: float) -> hh.Simulation:
     parts = dense.particles(st, spikes)
     return (hh.SimulationBuilder().add_particles(parts)
@@ -60,10 +85,9 @@ def _quasi_static(st: dense.DenseState, spikes: int, dt: float, velocity: float)
 
 
 def measure(n: int, spikes: int, increments: int, steps: int, warm_increments: int) -> dict:
-    import scipy.sparse as sp
     import scipy.sparse.linalg as spla
 
-    from hedgehog.stiffness import jacobian
+    from hedgehog import stiffness
 
     st = dense.dense_state(n, spikes, packing=0.8)
     yield_disp = dense.YIELD / dense.E * dense.RADIUS
@@ -74,21 +98,15 @@ def measure(n: int, spikes: int, increments: int, steps: int, warm_increments: i
     t_step = _best(explicit.step, steps)
 
     qs = _quasi_static(st, spikes, dt=0.25 * yield_disp / velocity, velocity=velocity)
-    ev = qs.evaluate()
     t_eval = _best(lambda: qs.evaluate(), 10)
-    tangent = qs.tangent(ev)
-    t_jac = _best(lambda: jacobian(qs.topology, ev, tangent), 5)
-    jac = jacobian(qs.topology, ev, tangent)
-    k = 1e-4 * np.abs(jac.diagonal()).max()
-    system = (sp.identity(jac.shape[0], format="csc") * k - jac).tocsc()
-    rhs = np.ones(jac.shape[0])
-    t_solve = _best(lambda: spla.spsolve(system, rhs), 3)
-
     warm = []
     for _ in range(warm_increments):
         t0 = time.perf_counter()
         qs.step()
         warm.append({"seconds": time.perf_counter() - t0, "iterations": int(qs.last_increment.iterations)})
+    clock = _Clock()
+    clock.wrap(stiffness, "jacobian")
+    clock.wrap(spla, "spsolve")
     rows = []
     for _ in range(increments):
         t0 = time.perf_counter()
@@ -101,10 +119,13 @@ def measure(n: int, spikes: int, increments: int, steps: int, warm_increments: i
     return {
         "N": n, "spikes": spikes, "packing": round(float(st.packing), 3), "threads": 1,
         "load_average": [round(x, 2) for x in os.getloadavg()],
-        "explicit_step_s": t_step, "evaluation_s": t_eval, "jacobian_s": t_jac, "lu_solve_s": t_solve,
-        "newton_iteration_s": t_eval + t_jac + t_solve,
+        "explicit_step_s": t_step, "evaluation_s": t_eval,
+        "jacobian_s": clock.mean("jacobian"), "jacobian_calls": clock.calls["jacobian"],
+        "lu_solve_s": clock.mean("spsolve"), "lu_solve_calls": clock.calls["spsolve"],
+        "newton_share": (clock.total["jacobian"] + clock.total["spsolve"]) / float(secs.sum()),
+        "newton_iteration_s": t_eval + clock.mean("jacobian") + clock.mean("spsolve"),
         "relaxation_iteration_over_step": t_eval / t_step,
-        "newton_iteration_over_step": (t_eval + t_jac + t_solve) / t_step,
+        "newton_iteration_over_step": (t_eval + clock.mean("jacobian") + clock.mean("spsolve")) / t_step,
         "warm_increments": warm, "increments": rows,
         "iterations_per_increment_median": float(np.median(its)),
         "iterations_per_increment_max": float(its.max()),
@@ -134,6 +155,8 @@ def main() -> None:
           f"({res['relaxation_iteration_over_step']:.2f} x step)")
     print(f"  Jacobian                 {1e3 * res['jacobian_s']:9.2f} ms")
     print(f"  sparse LU solve          {1e3 * res['lu_solve_s']:9.2f} ms")
+    print(f"  Newton's share of the increments' time {100 * res['newton_share']:.0f} % "
+          f"({res['jacobian_calls']} Jacobians, {res['lu_solve_calls']} solves)")
     print(f"  Newton iteration         {1e3 * res['newton_iteration_s']:9.2f} ms  "
           f"({res['newton_iteration_over_step']:.2f} x step)")
     print(f"  increments: median {res['iterations_per_increment_median']:.0f} iterations "
