@@ -26,7 +26,10 @@ The solver (measured in docs/quasistatic.md, where the alternatives are compared
    iterations Newton starts again from the running average of the relaxation's iterates,
    which sits near the centre of such a cycle.
 3. An increment that does not converge within ``max_iterations`` evaluations is halved and
-   retried from ``H_k``, up to ``max_cuts`` times; then :class:`ConvergenceError` names the
+   retried from ``H_k``, up to ``max_cuts`` times, each retry with the relaxation's momentum
+   raised to ``1 - (1 - momentum) / 2`` (0.5, 0.75, 0.875, ...): where the relaxation circles a
+   contact that opens and closes, heavier momentum carries it through (measured on
+   ``paper_poc_qs``, docs/quasistatic.md); then :class:`ConvergenceError` names the
    increment, the worst particle and its residual.
 
 Inertial relaxation (FIRE, FIRE 2.0) was tried first and fails here: with a non-symmetric
@@ -116,8 +119,8 @@ class _Trial:
 class _Increment:
     """The equilibrium problem of one load increment: the walls at ``k+1``, iterates from ``H_k``."""
 
-    def __init__(self, integ: QuasiStatic, problem: Problem, dt: float) -> None:
-        self.integ, self.problem, self.dt = integ, problem, dt
+    def __init__(self, integ: QuasiStatic, problem: Problem, dt: float, momentum: float) -> None:
+        self.integ, self.problem, self.dt, self.momentum = integ, problem, dt, momentum
         start = problem.configuration
         self.p0, self.p1 = problem.boundary.moved(start.wall_p0, start.wall_p1, dt)
         t = problem.topology
@@ -224,8 +227,8 @@ class _Increment:
             if float(np.sum(step_c * v_c * k[:, :2]) + np.sum(step_phi * v_phi * k_phi)) < 0.0:
                 v_c[:] = 0.0
                 v_phi[:] = 0.0
-            v_c = integ.momentum * v_c + step_c
-            v_phi = integ.momentum * v_phi + step_phi
+            v_c = self.momentum * v_c + step_c
+            v_phi = self.momentum * v_phi + step_phi
             reach = integ.step_limit * self.r
             v_c *= np.minimum(1.0, reach / np.maximum(np.hypot(v_c[:, 0], v_c[:, 1]), 1e-300))[:, None]
             np.clip(v_phi, -integ.step_limit, integ.step_limit, out=v_phi)
@@ -277,7 +280,8 @@ class QuasiStatic(Integrator):
             relaxation's mobilities; only their ratio enters: each particle turns by its moment over
             its rotational contact stiffness times ``(r_r / r_t) / r^2`` (``r`` the mean spike
             length); None: a factor 1. They change the path of the iteration, not its end.
-        momentum: the relaxation's heavy-ball factor ([0, 1)).
+        momentum: the relaxation's heavy-ball factor ([0, 1)) of an increment's first attempt;
+            each retry after a cut uses ``1 - (1 - m) / 2`` of the previous attempt's ``m``.
         newton_every: relaxation iterations between two Newton attempts from the running average.
         newton_iterations: Newton iterations per attempt.
         step_limit: the largest move of a particle in one iteration (Newton or relaxation), in
@@ -323,16 +327,17 @@ class QuasiStatic(Integrator):
         return self.rotational_resistance / (self.translational_resistance * r * r)
 
     def increment(self, problem: Problem) -> Increment:
-        dt = self.dt
+        dt, momentum = self.dt, self.momentum
         used = 0
         for cut in range(self.max_cuts + 1):
-            attempt = _Increment(self, problem, dt)
+            attempt = _Increment(self, problem, dt, momentum)
             tr = attempt.solve()
             used += attempt.evaluations
             if attempt.converged(tr):
                 return Increment(evaluation=tr.ev, center=tr.center, rotation=tr.rotation, wall_p0=attempt.p0,
                                  wall_p1=attempt.p1, dt=dt, iterations=used, residual=tr.worst, cuts=cut)
             dt *= 0.5
+            momentum = 1.0 - 0.5 * (1.0 - momentum)
         k = problem.state.timestep + 1
         message = (f"load increment {k} (t = {problem.state.time:.6g} s) found no equilibrium: after "
                    f"{self.max_cuts} cuts to dt = {2 * dt:.3g} s and {self.max_iterations} evaluations each, "
