@@ -1,0 +1,622 @@
+"""The documented measurements of the quasi-static integrator (issue 11, docs/quasistatic.md).
+
+Subcommands (each writes ``benchmarks/results/quasistatic_<name>.json``; runs go to
+``/work/studies_runs/qs_*`` and are reused when finished with the same config)::
+
+    python benchmarks/quasistatic_study.py poc        # paper_poc_qs balance + the Lambda table
+    python benchmarks/quasistatic_study.py dt         # increment convergence on a medium die
+    python benchmarks/quasistatic_study.py params     # artificial parameters (background, tol, ...)
+    python benchmarks/quasistatic_study.py explicit   # the explicit scheme on the medium die
+    python benchmarks/quasistatic_study.py die1000    # balance of a die_1000 run folder (read only)
+    python benchmarks/quasistatic_study.py figures    # docs/figures/quasistatic_*.png
+    python benchmarks/quasistatic_study.py tables     # the Markdown tables of docs/quasistatic.md
+
+Every run is single-threaded (``HEDGEHOG_THREADS=1``); timings carry the load average of the
+machine (:func:`studies.stamp`). Units: lengths m, forces per unit depth N/m, stresses Pa,
+times s.
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import os
+import sys
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+os.environ.setdefault("HEDGEHOG_THREADS", "1")
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+
+import studies
+
+#: medium die: examples/die_1000.toml scaled to this many particles
+MEDIUM = int(os.environ.get("QS_MEDIUM", "100"))
+#: the medium die is compacted to this density (no hold, no unload: the loading curve only)
+MEDIUM_DENSITY = 0.85
+DENSITIES = (0.75, 0.8, 0.825, 0.845)
+LAMBDAS = (1.0, 0.25, 0.0625)
+
+
+# --------------------------------------------------------------------------- helpers
+
+
+def balance(run_dir: Path | str, stage: str = "compact", threshold: float = 0.01) -> dict[str, Any]:
+    """Force balance of the recorded increments of ``stage`` where ``|F_top_y|`` exceeds 1 % of
+    its value at the end of the stage.
+
+    ``bottom_top``: ``max |F_bottom_y + F_top_y| / |F_top_y|`` (the issue's test; it ignores the
+    side walls). ``global``: ``max |sum of every wall force (x and y)| / |F_top_y|`` (Newton's
+    third law over the whole packing: ~0 in equilibrium). ``side_share``: the side walls'
+    vertical force ``(F_left_y + F_right_y) / |F_top_y|`` (its max of the absolute value and its
+    value at the end of the stage). Iterations: median and max per recorded increment.
+    """
+    h = studies.history(run_dir)
+    sel = np.asarray(h["stage"]) == stage
+    if not np.any(sel):
+        return {"rows": 0}
+    top = np.asarray(h["F_top_y"], float)[sel]
+    final = abs(top[-1])
+    loaded = np.abs(top) > threshold * final
+    out: dict[str, Any] = {
+        "rows": int(np.sum(sel)),
+        "rows_loaded": int(np.sum(loaded)),
+        "final_F_top_y": float(top[-1]),
+    }
+
+    def col(name: str) -> np.ndarray:
+        return np.asarray(h[name], float)[sel][loaded]
+
+    t = np.abs(col("F_top_y"))
+    if len(t) == 0:
+        return out
+    fb, ft = col("F_bottom_y"), col("F_top_y")
+    sx = col("F_bottom_x") + col("F_right_x") + col("F_top_x") + col("F_left_x")
+    sy = col("F_bottom_y") + col("F_right_y") + col("F_top_y") + col("F_left_y")
+    side = (col("F_left_y") + col("F_right_y")) / t
+    bt = np.abs(fb + ft) / t
+    gl = np.hypot(sx, sy) / t
+    out.update(
+        bottom_top_max=float(np.max(bt)),
+        bottom_top_median=float(np.median(bt)),
+        bottom_top_final=float(bt[-1]),
+        global_max=float(np.max(gl)),
+        global_median=float(np.median(gl)),
+        side_share_max=float(np.max(np.abs(side))),
+        side_share_final=float(side[-1]),
+        F_bottom_over_F_top_final=float(-fb[-1] / ft[-1]),
+        density_first_loaded=float(col("relative_density")[0]),
+        density_final=float(col("relative_density")[-1]),
+    )
+    if "iterations" in h:
+        it = np.asarray(h["iterations"], float)[sel]
+        cuts = np.asarray(h["cuts"], float)[sel]
+        ok = np.isfinite(it)
+        if np.any(ok):
+            out.update(
+                iterations_median=float(np.median(it[ok])),
+                iterations_max=float(np.max(it[ok])),
+                iterations_mean=float(np.mean(it[ok])),
+                cuts_recorded=int(np.nansum(cuts)),
+                residual_max=float(np.nanmax(np.asarray(h["residual"], float)[sel])),
+            )
+    if threshold == 0.01:
+        tenth = balance(run_dir, stage, 0.1)
+        out["above_10pct"] = {
+            k: tenth.get(k)
+            for k in ("rows_loaded", "bottom_top_max", "global_max", "side_share_max", "density_first_loaded")
+        }
+    return out
+
+
+def summary(rec: dict[str, Any]) -> dict[str, Any]:
+    """The timing record of a run plus its curve's end and its equilibrium diagnostics."""
+    info = studies._read_json(Path(rec["dir"]) / "run.json")
+    keep = {
+        k: rec.get(k)
+        for k in (
+            "name",
+            "dir",
+            "status",
+            "error",
+            "wall_time",
+            "cpu_time",
+            "load_before",
+            "load_after",
+            "started_utc",
+            "steps",
+            "reused",
+        )
+    }
+    stages = info.get("stages", [])
+    comp = [s for s in stages if s.get("kind") == "compact"]
+    if comp:
+        keep["compact_wall_clock"] = comp[0].get("wall_clock")
+        keep["compact_steps"] = comp[0].get("end_step", 0) - comp[0].get("start_step", 0)
+        keep["compact_end_density"] = comp[0].get("end_relative_density")
+    diag = info.get("diagnostics") or {}
+    keep["equilibrium"] = diag.get("equilibrium")
+    keep["parameters"] = (info.get("provenance", {}).get("integrator", {}) or {}).get("parameters")
+    if not comp and rec.get("status") == "partial":
+        h = studies.history(rec["dir"])
+        compact = np.asarray(h["stage"]) == "compact"
+        keep["compact_steps"] = int(np.asarray(h["step"])[compact][-1]) if np.any(compact) else 0
+        keep["compact_wall_clock"] = rec.get("wall_time")
+        keep["compact_end_density"] = float(np.asarray(h["relative_density"])[compact][-1])
+    if keep.get("compact_wall_clock") and keep.get("compact_steps"):
+        keep["time_per_step"] = keep["compact_wall_clock"] / keep["compact_steps"]
+    try:
+        d, _ = studies.loading_curve(rec["dir"])
+        keep["curve_end_density"] = float(d[-1]) if len(d) else None
+    except Exception as exc:  # a run without a die history
+        keep["curve_error"] = str(exc)
+    return keep
+
+
+def medium(
+    dt: float | None = None,
+    extra: dict[str, Any] | None = None,
+    *,
+    count: int = MEDIUM,
+    density: float = MEDIUM_DENSITY,
+) -> dict[str, Any]:
+    """The medium die, quasi-static, compacted to ``density`` only, history at every increment."""
+    doc = studies.medium_die(count)
+    doc["die"]["stages"] = [{"kind": "compact", "velocity": 0.01, "until_density": density}]
+    doc["output"] = {"frame_period": 100000, "history_period": 1, "formats": ["history"]}
+    if dt is not None:
+        doc["integrator"]["dt"] = float(dt)
+    return studies.with_overrides(doc, extra or {})
+
+
+def medium_explicit(
+    extra: dict[str, Any] | None = None, *, count: int = MEDIUM, density: float = MEDIUM_DENSITY
+) -> dict[str, Any]:
+    """The same medium die with the explicit scheme of examples/die_1000_explicit.toml."""
+    doc = medium(count=count, density=density)
+    doc["integrator"] = dict(studies.load_document("die_1000_explicit.toml")["integrator"])
+    doc["output"]["history_period"] = 20
+    return studies.with_overrides(doc, extra or {})
+
+
+def run(name: str, doc: dict[str, Any]) -> dict[str, Any]:
+    """:func:`studies.run_case`, but a run that failed (a ConvergenceError) with the same config is
+    reused too: the failure is a result of the study, and it is deterministic."""
+    import json
+
+    from hedgehog.config import parse_config
+    from hedgehog.sweeps.record import fingerprint
+
+    out = studies.RUNS / name
+    info = studies._read_json(out / "run.json")
+    timing = out / "study_timing.json"
+    if info.get("status") == "failed" and timing.exists() and isinstance(info.get("config"), dict):
+        expected = fingerprint(parse_config(doc, source=f"benchmarks study {name}").to_dict())
+        if fingerprint(info["config"]) == expected:
+            rec = {"name": name, "dir": str(out)} | json.loads(timing.read_text())
+            rec.update(reused=True, diagnostics=info.get("diagnostics"))
+            return rec
+    return studies.run_case(name, doc)
+
+
+#: --collect: build the tables from the run folders as they are, without running anything (a run
+#: still going, or stopped at the study's deadline, is taken up to its last recorded increment)
+COLLECT = False
+
+
+def folder_record(name: str) -> dict[str, Any]:
+    """The record of a run folder without running it; a run that did not end is ``partial``."""
+    import json
+    from datetime import datetime
+
+    out = studies.RUNS / name
+    timing = out / "study_timing.json"
+    info = studies._read_json(out / "run.json")
+    rec: dict[str, Any] = {
+        "name": name,
+        "dir": str(out),
+        "reused": True,
+        "diagnostics": info.get("diagnostics"),
+    }
+    if timing.exists():
+        return rec | json.loads(timing.read_text())
+    rec["status"] = "partial"
+    rec["error"] = "not finished when the tables were collected (stopped or still running)"
+    try:
+        started = datetime.fromisoformat(info["started"]).timestamp()
+        rec["wall_time"] = (out / "history.csv").stat().st_mtime - started
+        h = studies.history(out)
+        rec["steps"] = int(h["step"][-1])
+    except (KeyError, OSError, ValueError):
+        rec["wall_time"] = None
+    rec["cpu_time"] = None
+    return rec
+
+
+def get(name: str, doc: dict[str, Any]) -> dict[str, Any] | None:
+    """Run (or reuse) ``name``, or with ``--collect`` only read its folder (None: no folder)."""
+    if COLLECT:
+        return folder_record(name) if (studies.RUNS / name / "history.csv").exists() else None
+    return run(name, doc)
+
+
+# --------------------------------------------------------------------------- sections
+
+
+POC_VARIANTS: dict[str, dict[str, Any]] = {
+    "qs_poc_dt1.25": {"integrator.dt": 1.25},
+    "qs_poc_dt5": {"integrator.dt": 5.0},
+    "qs_poc_bg_none": {"integrator.background": "none"},
+}
+
+
+def section_poc(args: argparse.Namespace) -> dict[str, Any]:
+    """1 + 2: paper_poc_qs balance; explicit paper_poc at each Lambda against it.
+
+    The shipped paper_poc_qs stops with a ConvergenceError near jamming (2026-12-15: increment
+    241, D = 0.676); the variants (other increments, the other background) are other paths
+    through the same compaction, and the one that gets furthest is the reference curve.
+    """
+    out: dict[str, Any] = {"stamp_start": studies.stamp()}
+    ex_doc = studies.load_document("paper_poc.toml")
+    table = []
+    for lam in LAMBDAS:
+        r = get(f"qs_poc_explicit_L{lam:g}", studies.with_overrides(ex_doc, {"integrator.lambda": lam}))
+        if r is None:
+            continue
+        table.append(summary(r) | {"Lambda": lam, "balance": balance(r["dir"])})
+    qs_doc = studies.load_document("paper_poc_qs.toml")
+    qs = get("qs_poc", qs_doc)
+    if qs is None:
+        return {}
+    out["qs"] = summary(qs) | {"balance": balance(qs["dir"])}
+    ref, out["reference"] = studies.loading_curve(qs["dir"]), "qs_poc"
+    variants = {}
+    for name in args.only or list(POC_VARIANTS):
+        ov = POC_VARIANTS[name]
+        r = get(name, studies.with_overrides(qs_doc, ov))
+        if r is None:
+            continue
+        variants[name] = summary(r) | {"overrides": ov, "balance": balance(r["dir"])}
+        curve = studies.loading_curve(r["dir"])
+        variants[name]["distance_from_qs_poc"] = studies.curve_distance(
+            curve, studies.loading_curve(qs["dir"])
+        )
+        if len(curve[0]) and curve[0][-1] > ref[0][-1] + 1e-9:
+            ref, out["reference"] = curve, name
+        out["qs_variants"] = variants
+        studies.write_json("quasistatic_poc", out | {"lambda_table": table})
+    out["qs_variants"] = variants
+    for row in table:
+        row["distance"] = studies.curve_distance(studies.loading_curve(row["dir"]), ref)
+    out["lambda_table"] = table
+    out["stamp_end"] = studies.stamp()
+    studies.write_json("quasistatic_poc", out)
+    return out
+
+
+def section_dt(args: argparse.Namespace) -> dict[str, Any]:
+    """3: increment convergence on the medium die."""
+    out: dict[str, Any] = {"stamp_start": studies.stamp(), "count": MEDIUM, "densities": DENSITIES}
+    rows = []
+    for dt in args.dts:
+        r = get(f"qs_medium{MEDIUM}_dt{dt:g}", medium(dt))
+        if r is None:
+            continue
+        row = summary(r) | {"dt": dt, "balance": balance(r["dir"])}
+        row["stress"] = studies.stress_at(r["dir"], DENSITIES)
+        rows.append(row)
+        out["rows"] = rows
+        studies.write_json(f"quasistatic_dt_{MEDIUM}", out)
+    rows.sort(key=lambda x: -x["dt"])
+    for a, b in itertools.pairwise(rows):
+        b["change_from_previous"] = [
+            abs(y - x) / abs(y) if y else float("nan") for x, y in zip(a["stress"], b["stress"], strict=True)
+        ]
+        b["distance_from_previous"] = studies.curve_distance(
+            studies.loading_curve(a["dir"]), studies.loading_curve(b["dir"])
+        )
+    out["rows"] = rows
+    out["stamp_end"] = studies.stamp()
+    studies.write_json(f"quasistatic_dt_{MEDIUM}", out)
+    return out
+
+
+PARAM_VARIANTS: dict[str, dict[str, Any]] = {
+    "background_none": {"integrator.background": "none"},
+    "tol_1e-5": {"integrator.tolerance": 1e-5},
+    "tol_1e-7": {"integrator.tolerance": 1e-7},
+    "rr_over_rt_x10": {"integrator.translational_resistance": 1.0, "integrator.rotational_resistance": 10.0},
+    "rr_over_rt_div10": {"integrator.translational_resistance": 1.0, "integrator.rotational_resistance": 0.1},
+    "momentum_0": {"integrator.momentum": 0.0},
+    "momentum_0.9": {"integrator.momentum": 0.9},
+    "newton_every_20": {"integrator.newton_every": 20},
+    "step_limit_0.03": {"integrator.step_limit": 0.03},
+}
+
+
+def section_params(args: argparse.Namespace) -> dict[str, Any]:
+    """4: artificial parameters of the solver against the default run (same dt)."""
+    out: dict[str, Any] = {"stamp_start": studies.stamp(), "count": MEDIUM, "dt": args.dt}
+    ref = get(f"qs_medium{MEDIUM}_dt{args.dt:g}", medium(args.dt))
+    if ref is None:
+        return {}
+    ref_curve = studies.loading_curve(ref["dir"])
+    out["reference"] = summary(ref) | {"stress": studies.stress_at(ref["dir"], DENSITIES)}
+    rows = []
+    names = args.only or list(PARAM_VARIANTS)
+    for name in names:
+        ov = PARAM_VARIANTS[name]
+        r = get(f"qs_medium{MEDIUM}_dt{args.dt:g}_{name}", medium(args.dt, ov))
+        if r is None:
+            continue
+        row = summary(r) | {
+            "variant": name,
+            "overrides": ov,
+            "balance": balance(r["dir"]),
+            "stress": studies.stress_at(r["dir"], DENSITIES),
+        }
+        row["distance"] = studies.curve_distance(studies.loading_curve(r["dir"]), ref_curve)
+        rows.append(row)
+        out["rows"] = rows
+        studies.write_json(f"quasistatic_params_{MEDIUM}", out)
+    out["stamp_end"] = studies.stamp()
+    studies.write_json(f"quasistatic_params_{MEDIUM}", out)
+    return out
+
+
+def section_explicit(args: argparse.Namespace) -> dict[str, Any]:
+    """4-5: the explicit scheme on the medium die (Lambda, and r_t x 10 at fixed kappa)."""
+    out: dict[str, Any] = {"stamp_start": studies.stamp(), "count": MEDIUM}
+    ref = get(f"qs_medium{MEDIUM}_dt{args.dt:g}", medium(args.dt))
+    if ref is None:
+        return {}
+    ref_curve = studies.loading_curve(ref["dir"])
+    out["reference"] = summary(ref)
+    rows = []
+    for lam in args.lambdas:
+        r = get(f"qs_medium{MEDIUM}_explicit_L{lam:g}", medium_explicit({"integrator.lambda": lam}))
+        if r is None:
+            continue
+        row = summary(r) | {
+            "Lambda": lam,
+            "balance": balance(r["dir"]),
+            "stress": studies.stress_at(r["dir"], DENSITIES),
+        }
+        row["distance"] = studies.curve_distance(studies.loading_curve(r["dir"]), ref_curve)
+        rows.append(row)
+        out["rows"] = rows
+        studies.write_json(f"quasistatic_explicit_{MEDIUM}", out)
+    out["stamp_end"] = studies.stamp()
+    studies.write_json(f"quasistatic_explicit_{MEDIUM}", out)
+    return out
+
+
+def section_die1000(args: argparse.Namespace) -> dict[str, Any]:
+    """Balance figures of a die_1000 quasi-static run folder (read only; may be unfinished)."""
+    run = Path(args.run)
+    info = studies._read_json(run / "run.json")
+    out = {
+        "stamp": studies.stamp(),
+        "dir": str(run),
+        "status": info.get("status"),
+        "steps_recorded": None,
+        "balance": balance(run),
+    }
+    h = studies.history(run)
+    out["steps_recorded"] = int(h["step"][-1]) if len(h["step"]) else 0
+    out["last_density"] = float(h["relative_density"][-1]) if len(h["step"]) else None
+    out["note"] = (
+        "the 1 % threshold is taken from the last recorded compaction row when the run is unfinished"
+    )
+    studies.write_json("quasistatic_die1000", out)
+    return out
+
+
+def section_figures(args: argparse.Namespace) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import json
+
+    import matplotlib.pyplot as plt
+
+    res = studies.RESULTS
+    studies.FIGURES.mkdir(parents=True, exist_ok=True)
+    poc = json.loads((res / "quasistatic_poc.json").read_text())
+    fig, ax = plt.subplots(figsize=(6, 4))
+    for row in poc["lambda_table"]:
+        d, s = studies.loading_curve(row["dir"])
+        ax.plot(d, s, lw=1, label=f"explicit, Lambda = {row['Lambda']:g}")
+    ref_dir = (
+        poc["qs"]["dir"] if poc["reference"] == "qs_poc" else poc["qs_variants"][poc["reference"]]["dir"]
+    )
+    d, s = studies.loading_curve(ref_dir)
+    ax.plot(d, s, "k", lw=2, label=f"quasi-static ({poc['reference']})")
+    ax.set_xlabel("relative density D")
+    ax.set_ylabel("axial stress (Pa)")
+    ax.set_title("paper_poc: explicit overdamped scheme vs quasi-static")
+    ax.legend(fontsize=8)
+    fig.tight_layout()
+    fig.savefig(studies.FIGURES / "quasistatic_poc_lambda.png", dpi=120)
+    plt.close(fig)
+    path = res / f"quasistatic_dt_{MEDIUM}.json"
+    if path.exists():
+        dt = json.loads(path.read_text())
+        fig, ax = plt.subplots(figsize=(6, 4))
+        for row in dt["rows"]:
+            d, s = studies.loading_curve(row["dir"])
+            ax.plot(d, s, lw=1, label=f"dt = {row['dt']:g} s")
+        ex = res / f"quasistatic_explicit_{MEDIUM}.json"
+        if ex.exists():
+            for row in json.loads(ex.read_text())["rows"]:
+                d, s = studies.loading_curve(row["dir"])
+                ax.plot(d, s, "--", lw=1, label=f"explicit, Lambda = {row['Lambda']:g}")
+        ax.set_xlabel("relative density D")
+        ax.set_ylabel("axial stress (Pa)")
+        ax.set_title(f"medium die ({dt['count']} particles): increment convergence")
+        ax.legend(fontsize=8)
+        fig.tight_layout()
+        fig.savefig(studies.FIGURES / "quasistatic_increment.png", dpi=120)
+        plt.close(fig)
+
+
+def _f(x: Any, fmt: str = ".3g") -> str:
+    return "n/a" if x is None or (isinstance(x, float) and not np.isfinite(x)) else format(x, fmt)
+
+
+def section_tables(args: argparse.Namespace) -> None:
+    """Markdown tables of the results JSON (pasted into docs/quasistatic.md)."""
+    import json
+
+    res = studies.RESULTS
+
+    def load(name: str) -> dict[str, Any] | None:
+        path = res / f"quasistatic_{name}.json"
+        return json.loads(path.read_text()) if path.exists() else None
+
+    def bal_row(label: str, r: dict[str, Any]) -> str:
+        b, e = r.get("balance", {}), r.get("equilibrium") or {}
+        return (
+            f"| {label} | {r['status']} | {_f(r.get('compact_end_density'), '.3f')} | "
+            f"{_f(b.get('bottom_top_max'))} | {_f(b.get('global_max'))} | {_f(b.get('side_share_max'))} | "
+            f"{_f(b.get('side_share_final'))} | {_f(b.get('iterations_median'), '.0f')} / "
+            f"{_f(b.get('iterations_max'), '.0f')} | {e.get('cuts', 'n/a')} | {_f(r.get('wall_time'), '.0f')} / "
+            f"{_f(r.get('cpu_time'), '.0f')} |"
+        )
+
+    head = (
+        "| run | status | D reached | max abs(F_b+F_t)/F_t | max abs(sum F_walls)/F_t | max side share | "
+        "side share at end | iterations median / max | cuts | wall / CPU s |\n|---|---|---|---|---|---|---|---|---|---|"
+    )
+    poc = load("poc")
+    if poc:
+        print(f"poc: {poc['stamp_start']} .. {poc.get('stamp_end')}\n")
+        print(head)
+        print(bal_row("paper_poc_qs", poc["qs"]))
+        for name, r in poc.get("qs_variants", {}).items():
+            print(bal_row(f"{name} {r['overrides']}", r))
+        print(f"\nreference curve: {poc['reference']}\n")
+        print(
+            "| Lambda | steps | wall / CPU s | F_b/F_t end | distance max | distance rms | range of D |\n"
+            "|---|---|---|---|---|---|---|"
+        )
+        for r in poc.get("lambda_table", []):
+            d, b = r["distance"], r["balance"]
+            print(
+                f"| {r['Lambda']:g} | {r.get('compact_steps')} | {_f(r['wall_time'], '.0f')} / {_f(r['cpu_time'], '.0f')} | "
+                f"{_f(b.get('F_bottom_over_F_top_final'), '.2f')} | {_f(d['max'], '.3f')} | {_f(d['rms'], '.3f')} | "
+                f"{_f(d['lo'], '.3f')}-{_f(d['hi'], '.3f')} |"
+            )
+    dt = load(f"dt_{MEDIUM}")
+    if dt:
+        print(f"\ndt ({dt['count']} particles): {dt['stamp_start']} .. {dt.get('stamp_end')}\n")
+        dens = dt["densities"]
+        print(
+            "| dt (s) | status | increments | wall / CPU s | CPU s per increment | iterations median / max | cuts | "
+            + " | ".join(f"sigma_a at {x:g} (Pa)" for x in dens)
+            + " | change per halving | curve distance from previous |"
+        )
+        print("|---" * (7 + len(dens) + 2) + "|")
+        for r in dt["rows"]:
+            b, e = r["balance"], r.get("equilibrium") or {}
+            ch = r.get("change_from_previous")
+            dist = r.get("distance_from_previous")
+            print(
+                f"| {r['dt']:g} | {r['status']} | {r.get('compact_steps')} | {_f(r['wall_time'], '.0f')} / "
+                f"{_f(r['cpu_time'], '.0f')} | {_f(r['cpu_time'] / max(1, r.get('compact_steps') or 1), '.2f')} | "
+                f"{_f(b.get('iterations_median'), '.0f')} / {_f(b.get('iterations_max'), '.0f')} | {e.get('cuts', 'n/a')} | "
+                + " | ".join(_f(x, ".4g") for x in r["stress"])
+                + " | "
+                + (", ".join(_f(x, ".2%") for x in ch) if ch else "")
+                + " | "
+                + (f"max {_f(dist['max'], '.3f')}, rms {_f(dist['rms'], '.3f')}" if dist else "")
+                + " |"
+            )
+        print("\n" + head)
+        for r in dt["rows"]:
+            print(bal_row(f"dt = {r['dt']:g}", r))
+    pa = load(f"params_{MEDIUM}")
+    if pa:
+        print(
+            f"\nparams ({pa['count']} particles, dt {pa['dt']}): {pa['stamp_start']} .. {pa.get('stamp_end')}\n"
+        )
+        print(
+            "| variant | status | wall / CPU s | iterations median / max | cuts | distance max | distance rms | "
+            "within 1 % |\n|---|---|---|---|---|---|---|---|"
+        )
+        for r in pa["rows"]:
+            d, b, e = r["distance"], r["balance"], r.get("equilibrium") or {}
+            print(
+                f"| {r['variant']} | {r['status']} | {_f(r['wall_time'], '.0f')} / {_f(r['cpu_time'], '.0f')} | "
+                f"{_f(b.get('iterations_median'), '.0f')} / {_f(b.get('iterations_max'), '.0f')} | {e.get('cuts', 'n/a')} | "
+                f"{_f(d['max'], '.4f')} | {_f(d['rms'], '.4f')} | {'yes' if d['max'] <= 0.01 else 'no'} |"
+            )
+    ex = load(f"explicit_{MEDIUM}")
+    if ex:
+        print(f"\nexplicit ({ex['count']} particles): {ex['stamp_start']} .. {ex.get('stamp_end')}\n")
+        print(
+            "| Lambda | status | steps | wall / CPU s | CPU ms per step | F_b/F_t end | distance max | distance rms |\n"
+            "|---|---|---|---|---|---|---|---|"
+        )
+        for r in ex["rows"]:
+            d, b = r["distance"], r["balance"]
+            print(
+                f"| {r['Lambda']:g} | {r['status']} | {r.get('compact_steps')} | {_f(r['wall_time'], '.0f')} / "
+                f"{_f(r['cpu_time'], '.0f')} | {_f(1e3 * r['cpu_time'] / max(1, r.get('compact_steps') or 1), '.2f')} | "
+                f"{_f(b.get('F_bottom_over_F_top_final'), '.2f')} | {_f(d['max'], '.3f')} | {_f(d['rms'], '.3f')} |"
+            )
+    die = load("die1000")
+    if die:
+        b = die["balance"]
+        print(
+            f"\ndie_1000 ({die['stamp']}, status {die['status']}, last recorded step {die['steps_recorded']}, "
+            f"D {_f(die['last_density'], '.3f')}): {json.dumps(b)}"
+        )
+
+
+def main(argv: list[str] | None = None) -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = p.add_subparsers(dest="cmd", required=True)
+    s = sub.add_parser("poc")
+    s.add_argument("--only", nargs="*", choices=list(POC_VARIANTS))
+    s = sub.add_parser("dt")
+    s.add_argument("--dts", type=float, nargs="+", default=[10.0, 5.0, 2.5, 1.25])
+    s = sub.add_parser("params")
+    s.add_argument("--dt", type=float, default=5.0)
+    s.add_argument("--only", nargs="*", choices=list(PARAM_VARIANTS))
+    s = sub.add_parser("explicit")
+    s.add_argument("--dt", type=float, default=5.0)
+    s.add_argument("--lambdas", type=float, nargs="+", default=[2.0, 20.0])
+    s = sub.add_parser("die1000")
+    s.add_argument("--run", default="/work/runs/die_1000_qs")
+    sub.add_parser("figures")
+    sub.add_parser("tables")
+    p.add_argument(
+        "--collect",
+        action="store_true",
+        help="only read the run folders as they are (no runs): partial runs up to their last increment",
+    )
+    args = p.parse_args(argv)
+    global COLLECT
+    COLLECT = args.collect
+    fn = {
+        "poc": section_poc,
+        "dt": section_dt,
+        "params": section_params,
+        "explicit": section_explicit,
+        "die1000": section_die1000,
+        "figures": section_figures,
+        "tables": section_tables,
+    }[args.cmd]
+    res = fn(args)
+    if res is not None:
+        import json
+
+        print(json.dumps(studies._plain(res), indent=1, default=str)[:6000])
+
+
+if __name__ == "__main__":
+    main()
