@@ -103,12 +103,43 @@ def balance(run_dir: Path | str, stage: str = "compact", threshold: float = 0.01
                 residual_max=float(np.nanmax(np.asarray(h["residual"], float)[sel])),
             )
     if threshold == 0.01:
+        # the sum of the particles' residuals bounds the global imbalance: N tol f_ref (N/m)
+        info = studies._read_json(Path(run_dir) / "run.json")
+        tol = ((info.get("provenance", {}).get("integrator") or {}).get("parameters") or {}).get("tolerance")
+        cfg = info.get("config") or {}
+        try:  # f_ref = sigma_y A, A = 2 pi r / n (docs/model.md §5)
+            part = cfg["particles"]
+            sigma_y = min(float(m["params"]["yield_stress"]) for m in cfg["materials"])
+            f_ref = sigma_y * 2 * np.pi * float(part.get("radius", 1.0)) / int(part["spikes"])
+        except (KeyError, TypeError, ValueError):
+            f_ref = None
+        if tol and f_ref:
+            floor = info["n_particles"] * tol * f_ref
+            out["residual_floor"] = floor
+            resolved = np.abs(top) > 1e3 * floor
+            if np.any(resolved):
+                out["resolved"] = balance_rows(h, sel, resolved)
         tenth = balance(run_dir, stage, 0.1)
         out["above_10pct"] = {
             k: tenth.get(k)
             for k in ("rows_loaded", "bottom_top_max", "global_max", "side_share_max", "density_first_loaded")
         }
     return out
+
+
+def balance_rows(h: dict[str, np.ndarray], sel: np.ndarray, rows: np.ndarray) -> dict[str, Any]:
+    """The balance figures over ``rows`` (a mask within the stage ``sel``)."""
+
+    def col(name: str) -> np.ndarray:
+        return np.asarray(h[name], float)[sel][rows]
+
+    t = np.abs(col("F_top_y"))
+    sx = col("F_bottom_x") + col("F_right_x") + col("F_top_x") + col("F_left_x")
+    sy = col("F_bottom_y") + col("F_right_y") + col("F_top_y") + col("F_left_y")
+    return {"rows": int(np.sum(rows)), "density_first": float(col("relative_density")[0]),
+            "bottom_top_max": float(np.max(np.abs(col("F_bottom_y") + col("F_top_y")) / t)),
+            "global_max": float(np.max(np.hypot(sx, sy) / t)),
+            "side_share_max": float(np.max(np.abs(col("F_left_y") + col("F_right_y")) / t))}
 
 
 def summary(rec: dict[str, Any]) -> dict[str, Any]:
@@ -340,9 +371,7 @@ PARAM_VARIANTS: dict[str, dict[str, Any]] = {
 def section_params(args: argparse.Namespace) -> dict[str, Any]:
     """4: artificial parameters of the solver against the default run (same dt)."""
     out: dict[str, Any] = {"stamp_start": studies.stamp(), "count": MEDIUM, "dt": args.dt}
-    ref = get(f"qs_medium{MEDIUM}_dt{args.dt:g}", medium(args.dt))
-    if ref is None:
-        return {}
+    ref = folder_record(f"qs_medium{MEDIUM}_dt{args.dt:g}")  # the dt section's run (never run here)
     ref_curve = studies.loading_curve(ref["dir"])
     out["reference"] = summary(ref) | {"stress": studies.stress_at(ref["dir"], DENSITIES)}
     rows = []
@@ -368,27 +397,27 @@ def section_params(args: argparse.Namespace) -> dict[str, Any]:
 
 
 def section_explicit(args: argparse.Namespace) -> dict[str, Any]:
-    """4-5: the explicit scheme on the medium die (Lambda, and r_t x 10 at fixed kappa)."""
+    """4-5: the explicit scheme on the medium die (Lambda; Lambda x 10 is r_t x 10 at fixed kappa).
+
+    The reference is the quasi-static run of the ``dt`` section at ``--dt`` as its folder stands
+    (never run from here: it may be running in the ``dt`` section).
+    """
     out: dict[str, Any] = {"stamp_start": studies.stamp(), "count": MEDIUM}
-    ref = get(f"qs_medium{MEDIUM}_dt{args.dt:g}", medium(args.dt))
-    if ref is None:
-        return {}
-    ref_curve = studies.loading_curve(ref["dir"])
-    out["reference"] = summary(ref)
     rows = []
     for lam in args.lambdas:
         r = get(f"qs_medium{MEDIUM}_explicit_L{lam:g}", medium_explicit({"integrator.lambda": lam}))
         if r is None:
             continue
-        row = summary(r) | {
-            "Lambda": lam,
-            "balance": balance(r["dir"]),
-            "stress": studies.stress_at(r["dir"], DENSITIES),
-        }
-        row["distance"] = studies.curve_distance(studies.loading_curve(r["dir"]), ref_curve)
-        rows.append(row)
-        out["rows"] = rows
-        studies.write_json(f"quasistatic_explicit_{MEDIUM}", out)
+        rows.append(summary(r) | {"Lambda": lam, "balance": balance(r["dir"]),
+                                  "stress": studies.stress_at(r["dir"], DENSITIES)})
+    ref_name = f"qs_medium{MEDIUM}_dt{args.dt:g}"
+    if (studies.RUNS / ref_name / "history.csv").exists():
+        ref = folder_record(ref_name)
+        ref_curve = studies.loading_curve(ref["dir"])
+        out["reference"] = summary(ref) | {"stress": studies.stress_at(ref["dir"], DENSITIES)}
+        for row in rows:
+            row["distance"] = studies.curve_distance(studies.loading_curve(row["dir"]), ref_curve)
+    out["rows"] = rows
     out["stamp_end"] = studies.stamp()
     studies.write_json(f"quasistatic_explicit_{MEDIUM}", out)
     return out
@@ -467,6 +496,12 @@ def _f(x: Any, fmt: str = ".3g") -> str:
     return "n/a" if x is None or (isinstance(x, float) and not np.isfinite(x)) else format(x, fmt)
 
 
+def per_step(r: dict[str, Any]) -> float | None:
+    """CPU (else wall) seconds per compaction increment of a run record."""
+    t = r.get("cpu_time") or r.get("wall_time")
+    return t / max(1, r.get("compact_steps") or 1) if t else None
+
+
 def section_tables(args: argparse.Namespace) -> None:
     """Markdown tables of the results JSON (pasted into docs/quasistatic.md)."""
     import json
@@ -526,7 +561,7 @@ def section_tables(args: argparse.Namespace) -> None:
             dist = r.get("distance_from_previous")
             print(
                 f"| {r['dt']:g} | {r['status']} | {r.get('compact_steps')} | {_f(r['wall_time'], '.0f')} / "
-                f"{_f(r['cpu_time'], '.0f')} | {_f(r['cpu_time'] / max(1, r.get('compact_steps') or 1), '.2f')} | "
+                f"{_f(r['cpu_time'], '.0f')} | {_f(per_step(r), '.2f')} | "
                 f"{_f(b.get('iterations_median'), '.0f')} / {_f(b.get('iterations_max'), '.0f')} | {e.get('cuts', 'n/a')} | "
                 + " | ".join(_f(x, ".4g") for x in r["stress"])
                 + " | "
@@ -565,7 +600,7 @@ def section_tables(args: argparse.Namespace) -> None:
             d, b = r["distance"], r["balance"]
             print(
                 f"| {r['Lambda']:g} | {r['status']} | {r.get('compact_steps')} | {_f(r['wall_time'], '.0f')} / "
-                f"{_f(r['cpu_time'], '.0f')} | {_f(1e3 * r['cpu_time'] / max(1, r.get('compact_steps') or 1), '.2f')} | "
+                f"{_f(r['cpu_time'], '.0f')} | {_f(1e3 * per_step(r), '.2f')} | "
                 f"{_f(b.get('F_bottom_over_F_top_final'), '.2f')} | {_f(d['max'], '.3f')} | {_f(d['rms'], '.3f')} |"
             )
     die = load("die1000")
@@ -589,7 +624,7 @@ def main(argv: list[str] | None = None) -> None:
     s.add_argument("--only", nargs="*", choices=list(PARAM_VARIANTS))
     s = sub.add_parser("explicit")
     s.add_argument("--dt", type=float, default=5.0)
-    s.add_argument("--lambdas", type=float, nargs="+", default=[2.0, 20.0])
+    s.add_argument("--lambdas", type=float, nargs="+", default=[20.0, 2.0, 0.5, 0.125])
     s = sub.add_parser("die1000")
     s.add_argument("--run", default="/work/runs/die_1000_qs")
     sub.add_parser("figures")
