@@ -322,6 +322,8 @@ def section_poc(args: argparse.Namespace) -> dict[str, Any]:
     out["qs_variants"] = variants
     for row in table:
         row["distance"] = studies.curve_distance(studies.loading_curve(row["dir"]), ref)
+        # over the whole loading branch, the loose packing included (where the drag is all there is)
+        row["distance_full"] = studies.curve_distance(studies.loading_curve(row["dir"]), ref, lo=float(ref[0][0]))
     out["lambda_table"] = table
     out["stamp_end"] = studies.stamp()
     studies.write_json("quasistatic_poc", out)
@@ -417,6 +419,8 @@ def section_explicit(args: argparse.Namespace) -> dict[str, Any]:
         out["reference"] = summary(ref) | {"stress": studies.stress_at(ref["dir"], DENSITIES)}
         for row in rows:
             row["distance"] = studies.curve_distance(studies.loading_curve(row["dir"]), ref_curve)
+            row["distance_full"] = studies.curve_distance(
+                studies.loading_curve(row["dir"]), ref_curve, lo=float(ref_curve[0][0]))
     out["rows"] = rows
     out["stamp_end"] = studies.stamp()
     studies.write_json(f"quasistatic_explicit_{MEDIUM}", out)
@@ -539,11 +543,11 @@ def section_tables(args: argparse.Namespace) -> None:
             "|---|---|---|---|---|---|---|"
         )
         for r in poc.get("lambda_table", []):
-            d, b = r["distance"], r["balance"]
+            d, b = r.get("distance") or {}, r["balance"]
             print(
                 f"| {r['Lambda']:g} | {r.get('compact_steps')} | {_f(r['wall_time'], '.0f')} / {_f(r['cpu_time'], '.0f')} | "
-                f"{_f(b.get('F_bottom_over_F_top_final'), '.2f')} | {_f(d['max'], '.3f')} | {_f(d['rms'], '.3f')} | "
-                f"{_f(d['lo'], '.3f')}-{_f(d['hi'], '.3f')} |"
+                f"{_f(b.get('F_bottom_over_F_top_final'), '.2f')} | {_f(d.get('max'), '.3f')} | {_f(d.get('rms'), '.3f')} | "
+                f"{_f(d.get('lo'), '.3f')}-{_f(d.get('hi'), '.3f')} |"
             )
     dt = load(f"dt_{MEDIUM}")
     if dt:
@@ -583,7 +587,7 @@ def section_tables(args: argparse.Namespace) -> None:
             "within 1 % |\n|---|---|---|---|---|---|---|---|"
         )
         for r in pa["rows"]:
-            d, b, e = r["distance"], r["balance"], r.get("equilibrium") or {}
+            d, b, e = r.get("distance") or {}, r["balance"], r.get("equilibrium") or {}
             print(
                 f"| {r['variant']} | {r['status']} | {_f(r['wall_time'], '.0f')} / {_f(r['cpu_time'], '.0f')} | "
                 f"{_f(b.get('iterations_median'), '.0f')} / {_f(b.get('iterations_max'), '.0f')} | {e.get('cuts', 'n/a')} | "
@@ -597,11 +601,11 @@ def section_tables(args: argparse.Namespace) -> None:
             "|---|---|---|---|---|---|---|---|"
         )
         for r in ex["rows"]:
-            d, b = r["distance"], r["balance"]
+            d, b = r.get("distance") or {}, r["balance"]
             print(
                 f"| {r['Lambda']:g} | {r['status']} | {r.get('compact_steps')} | {_f(r['wall_time'], '.0f')} / "
                 f"{_f(r['cpu_time'], '.0f')} | {_f(1e3 * per_step(r), '.2f')} | "
-                f"{_f(b.get('F_bottom_over_F_top_final'), '.2f')} | {_f(d['max'], '.3f')} | {_f(d['rms'], '.3f')} |"
+                f"{_f(b.get('F_bottom_over_F_top_final'), '.2f')} | {_f(d.get('max'), '.3f')} | {_f(d.get('rms'), '.3f')} |"
             )
     die = load("die1000")
     if die:
