@@ -283,12 +283,16 @@ POC_VARIANTS: dict[str, dict[str, Any]] = {
 }
 
 
+#: the reference curve of the Lambda table: the finest increment that got through the compaction
+REFERENCE_POC = "qs_poc_dt1.25"
+
+
 def section_poc(args: argparse.Namespace) -> dict[str, Any]:
     """1 + 2: paper_poc_qs balance; explicit paper_poc at each Lambda against it.
 
     The shipped paper_poc_qs stops with a ConvergenceError near jamming (2026-12-15: increment
     241, D = 0.676); the variants (other increments, the other background) are other paths
-    through the same compaction, and the one that gets furthest is the reference curve.
+    through the same compaction; the finest increment that finishes is the reference curve.
     """
     out: dict[str, Any] = {"stamp_start": studies.stamp()}
     ex_doc = studies.load_document("paper_poc.toml")
@@ -315,11 +319,13 @@ def section_poc(args: argparse.Namespace) -> dict[str, Any]:
         variants[name]["distance_from_qs_poc"] = studies.curve_distance(
             curve, studies.loading_curve(qs["dir"])
         )
-        if len(curve[0]) and curve[0][-1] > ref[0][-1] + 1e-9:
+        if name == REFERENCE_POC and r["status"] == "finished":
             ref, out["reference"] = curve, name
         out["qs_variants"] = variants
         studies.write_json("quasistatic_poc", out | {"lambda_table": table})
     out["qs_variants"] = variants
+    for v in variants.values():
+        v["distance_from_reference"] = studies.curve_distance(studies.loading_curve(v["dir"]), ref)
     for row in table:
         row["distance"] = studies.curve_distance(studies.loading_curve(row["dir"]), ref)
         # over the whole loading branch, the loose packing included (where the drag is all there is)
