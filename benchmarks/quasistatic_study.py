@@ -38,6 +38,21 @@ MEDIUM = int(os.environ.get("QS_MEDIUM", "100"))
 MEDIUM_DENSITY = 0.85
 DENSITIES = (0.75, 0.8, 0.825, 0.845)
 LAMBDAS = (1.0, 0.25, 0.0625)
+#: density windows of the mean axial stress: less sensitive than a point to one rearrangement
+WINDOWS = ((0.75, 0.8), (0.8, 0.85))
+
+
+def window_means(run_dir: Path | str) -> list[float]:
+    """Mean axial stress (Pa) of the loading branch over each of :data:`WINDOWS` (NaN if not covered)."""
+    d, s = studies.loading_curve(run_dir)
+    out = []
+    for lo, hi in WINDOWS:
+        if len(d) < 2 or d[0] > lo or d[-1] < hi - 1e-3:
+            out.append(float("nan"))
+            continue
+        grid = np.linspace(lo, min(hi, float(d[-1])), 200)
+        out.append(float(np.mean(np.interp(grid, d, s))))
+    return out
 
 
 # --------------------------------------------------------------------------- helpers
@@ -136,10 +151,13 @@ def balance_rows(h: dict[str, np.ndarray], sel: np.ndarray, rows: np.ndarray) ->
     t = np.abs(col("F_top_y"))
     sx = col("F_bottom_x") + col("F_right_x") + col("F_top_x") + col("F_left_x")
     sy = col("F_bottom_y") + col("F_right_y") + col("F_top_y") + col("F_left_y")
-    return {"rows": int(np.sum(rows)), "density_first": float(col("relative_density")[0]),
-            "bottom_top_max": float(np.max(np.abs(col("F_bottom_y") + col("F_top_y")) / t)),
-            "global_max": float(np.max(np.hypot(sx, sy) / t)),
-            "side_share_max": float(np.max(np.abs(col("F_left_y") + col("F_right_y")) / t))}
+    return {
+        "rows": int(np.sum(rows)),
+        "density_first": float(col("relative_density")[0]),
+        "bottom_top_max": float(np.max(np.abs(col("F_bottom_y") + col("F_top_y")) / t)),
+        "global_max": float(np.max(np.hypot(sx, sy) / t)),
+        "side_share_max": float(np.max(np.abs(col("F_left_y") + col("F_right_y")) / t)),
+    }
 
 
 def summary(rec: dict[str, Any]) -> dict[str, Any]:
@@ -329,7 +347,9 @@ def section_poc(args: argparse.Namespace) -> dict[str, Any]:
     for row in table:
         row["distance"] = studies.curve_distance(studies.loading_curve(row["dir"]), ref)
         # over the whole loading branch, the loose packing included (where the drag is all there is)
-        row["distance_full"] = studies.curve_distance(studies.loading_curve(row["dir"]), ref, lo=float(ref[0][0]))
+        row["distance_full"] = studies.curve_distance(
+            studies.loading_curve(row["dir"]), ref, lo=float(ref[0][0])
+        )
     out["lambda_table"] = table
     out["stamp_end"] = studies.stamp()
     studies.write_json("quasistatic_poc", out)
@@ -344,7 +364,7 @@ def section_dt(args: argparse.Namespace) -> dict[str, Any]:
         r = get(f"qs_medium{MEDIUM}_dt{dt:g}", medium(dt))
         if r is None:
             continue
-        row = summary(r) | {"dt": dt, "balance": balance(r["dir"])}
+        row = summary(r) | {"dt": dt, "balance": balance(r["dir"]), "window_means": window_means(r["dir"])}
         row["stress"] = studies.stress_at(r["dir"], DENSITIES)
         rows.append(row)
         out["rows"] = rows
@@ -353,6 +373,10 @@ def section_dt(args: argparse.Namespace) -> dict[str, Any]:
     for a, b in itertools.pairwise(rows):
         b["change_from_previous"] = [
             abs(y - x) / abs(y) if y else float("nan") for x, y in zip(a["stress"], b["stress"], strict=True)
+        ]
+        b["window_change_from_previous"] = [
+            abs(y - x) / abs(y) if y else float("nan")
+            for x, y in zip(a["window_means"], b["window_means"], strict=True)
         ]
         b["distance_from_previous"] = studies.curve_distance(
             studies.loading_curve(a["dir"]), studies.loading_curve(b["dir"])
@@ -381,7 +405,10 @@ def section_params(args: argparse.Namespace) -> dict[str, Any]:
     out: dict[str, Any] = {"stamp_start": studies.stamp(), "count": MEDIUM, "dt": args.dt}
     ref = folder_record(f"qs_medium{MEDIUM}_dt{args.dt:g}")  # the dt section's run (never run here)
     ref_curve = studies.loading_curve(ref["dir"])
-    out["reference"] = summary(ref) | {"stress": studies.stress_at(ref["dir"], DENSITIES)}
+    out["reference"] = summary(ref) | {
+        "stress": studies.stress_at(ref["dir"], DENSITIES),
+        "window_means": window_means(ref["dir"]),
+    }
     rows = []
     names = args.only or list(PARAM_VARIANTS)
     for name in names:
@@ -394,8 +421,13 @@ def section_params(args: argparse.Namespace) -> dict[str, Any]:
             "overrides": ov,
             "balance": balance(r["dir"]),
             "stress": studies.stress_at(r["dir"], DENSITIES),
+            "window_means": window_means(r["dir"]),
         }
         row["distance"] = studies.curve_distance(studies.loading_curve(r["dir"]), ref_curve)
+        row["window_change"] = [
+            abs(x - y) / abs(y)
+            for x, y in zip(row["window_means"], out["reference"]["window_means"], strict=True)
+        ]
         rows.append(row)
         out["rows"] = rows
         studies.write_json(f"quasistatic_params_{MEDIUM}", out)
@@ -416,8 +448,15 @@ def section_explicit(args: argparse.Namespace) -> dict[str, Any]:
         r = get(f"qs_medium{MEDIUM}_explicit_L{lam:g}", medium_explicit({"integrator.lambda": lam}))
         if r is None:
             continue
-        rows.append(summary(r) | {"Lambda": lam, "balance": balance(r["dir"]),
-                                  "stress": studies.stress_at(r["dir"], DENSITIES)})
+        rows.append(
+            summary(r)
+            | {
+                "Lambda": lam,
+                "balance": balance(r["dir"]),
+                "window_means": window_means(r["dir"]),
+                "stress": studies.stress_at(r["dir"], DENSITIES),
+            }
+        )
     ref_name = f"qs_medium{MEDIUM}_dt{args.dt:g}"
     if (studies.RUNS / ref_name / "history.csv").exists():
         ref = folder_record(ref_name)
@@ -426,7 +465,8 @@ def section_explicit(args: argparse.Namespace) -> dict[str, Any]:
         for row in rows:
             row["distance"] = studies.curve_distance(studies.loading_curve(row["dir"]), ref_curve)
             row["distance_full"] = studies.curve_distance(
-                studies.loading_curve(row["dir"]), ref_curve, lo=float(ref_curve[0][0]))
+                studies.loading_curve(row["dir"]), ref_curve, lo=float(ref_curve[0][0])
+            )
     out["rows"] = rows
     out["stamp_end"] = studies.stamp()
     studies.write_json(f"quasistatic_explicit_{MEDIUM}", out)
