@@ -552,114 +552,273 @@ def per_step(r: dict[str, Any]) -> float | None:
     return t / max(1, r.get("compact_steps") or 1) if t else None
 
 
-def section_tables(args: argparse.Namespace) -> None:
-    """Markdown tables of the results JSON (pasted into docs/quasistatic.md)."""
+def _cpu(r: dict[str, Any]) -> str:
+    """``CPU s (wall s)`` of a record; a partial run has its wall time only."""
+    if r.get("cpu_time"):
+        return f"{r['cpu_time']:.0f} ({_f(r.get('wall_time'), '.0f')})"
+    return f"n/a ({_f(r.get('wall_time'), '.0f')} wall, partial)"
+
+
+def _pair(d: dict[str, Any] | None, fmt: str = ".3f") -> str:
+    return f"{_f((d or {}).get('max'), fmt)} / {_f((d or {}).get('rms'), fmt)}"
+
+
+def _table(head: list[str], rows: list[list[str]]) -> str:
+    lines = ["| " + " | ".join(head) + " |", "|" + "---|" * len(head)]
+    lines += ["| " + " | ".join(r) + " |" for r in rows]
+    return "\n".join(lines)
+
+
+def _balance_row(label: str, n: int, r: dict[str, Any]) -> list[str]:
+    b, e = r.get("balance", {}), r.get("equilibrium") or {}
+    res = b.get("resolved") or {}
+    return [
+        label,
+        str(n),
+        r["status"],
+        _f(r.get("compact_end_density"), ".3f"),
+        f"{res.get('rows', 0)} (from {_f(res.get('density_first'), '.3f')})",
+        _f(res.get("bottom_top_max")),
+        _f(res.get("global_max")),
+        f"{_f(res.get('side_share_max'))} / {_f(b.get('side_share_final'))}",
+        _f(b.get("F_bottom_over_F_top_final"), ".3f"),
+        f"{_f(b.get('iterations_median'), '.0f')} / {_f(b.get('iterations_max'), '.0f')}",
+        str(e.get("max_iterations", "n/a")),
+        str(e.get("cuts", "n/a")),
+        _cpu(r),
+    ]
+
+
+def tables() -> dict[str, str]:
+    """The Markdown tables of docs/quasistatic.md, by block name, from benchmarks/results."""
     import json
 
-    res = studies.RESULTS
-
     def load(name: str) -> dict[str, Any] | None:
-        path = res / f"quasistatic_{name}.json"
+        path = studies.RESULTS / f"quasistatic_{name}.json"
         return json.loads(path.read_text()) if path.exists() else None
 
-    def bal_row(label: str, r: dict[str, Any]) -> str:
-        b, e = r.get("balance", {}), r.get("equilibrium") or {}
-        return (
-            f"| {label} | {r['status']} | {_f(r.get('compact_end_density'), '.3f')} | "
-            f"{_f(b.get('bottom_top_max'))} | {_f(b.get('global_max'))} | {_f(b.get('side_share_max'))} | "
-            f"{_f(b.get('side_share_final'))} | {_f(b.get('iterations_median'), '.0f')} / "
-            f"{_f(b.get('iterations_max'), '.0f')} | {e.get('cuts', 'n/a')} | {_f(r.get('wall_time'), '.0f')} / "
-            f"{_f(r.get('cpu_time'), '.0f')} |"
-        )
-
-    head = (
-        "| run | status | D reached | max abs(F_b+F_t)/F_t | max abs(sum F_walls)/F_t | max side share | "
-        "side share at end | iterations median / max | cuts | wall / CPU s |\n|---|---|---|---|---|---|---|---|---|---|"
-    )
-    poc = load("poc")
+    out: dict[str, str] = {}
+    poc, dt = load("poc"), load(f"dt_{MEDIUM}")
+    pa, ex, die = load(f"params_{MEDIUM}"), load(f"explicit_{MEDIUM}"), load("die1000")
+    head = [
+        "run",
+        "N",
+        "status",
+        "D reached",
+        "resolved rows",
+        "max abs(F_b + F_t) / F_t",
+        "max abs(sum F_walls) / F_t",
+        "side share max / end",
+        "F_b / F_t end",
+        "evaluations median / max (recorded)",
+        "max evaluations (all)",
+        "cuts",
+        "CPU s (wall s)",
+    ]
+    rows = []
     if poc:
-        print(f"poc: {poc['stamp_start']} .. {poc.get('stamp_end')}\n")
-        print(head)
-        print(bal_row("paper_poc_qs", poc["qs"]))
+        rows.append(_balance_row("`paper_poc_qs` (dt 2.5 s, die)", 15, poc["qs"]))
         for name, r in poc.get("qs_variants", {}).items():
-            print(bal_row(f"{name} {r['overrides']}", r))
-        print(f"\nreference curve: {poc['reference']}\n")
-        print(
-            "| Lambda | steps | wall / CPU s | F_b/F_t end | distance max | distance rms | range of D |\n"
-            "|---|---|---|---|---|---|---|"
-        )
-        for r in poc.get("lambda_table", []):
-            d, b = r.get("distance") or {}, r["balance"]
-            print(
-                f"| {r['Lambda']:g} | {r.get('compact_steps')} | {_f(r['wall_time'], '.0f')} / {_f(r['cpu_time'], '.0f')} | "
-                f"{_f(b.get('F_bottom_over_F_top_final'), '.2f')} | {_f(d.get('max'), '.3f')} | {_f(d.get('rms'), '.3f')} | "
-                f"{_f(d.get('lo'), '.3f')}-{_f(d.get('hi'), '.3f')} |"
+            rows.append(
+                _balance_row(
+                    f"`paper_poc_qs`, {', '.join(f'{k[11:]} = {v}' for k, v in r['overrides'].items())}",
+                    15,
+                    r,
+                )
             )
-    dt = load(f"dt_{MEDIUM}")
     if dt:
-        print(f"\ndt ({dt['count']} particles): {dt['stamp_start']} .. {dt.get('stamp_end')}\n")
-        dens = dt["densities"]
-        print(
-            "| dt (s) | status | increments | wall / CPU s | CPU s per increment | iterations median / max | cuts | "
-            + " | ".join(f"sigma_a at {x:g} (Pa)" for x in dens)
-            + " | change per halving | curve distance from previous |"
-        )
-        print("|---" * (7 + len(dens) + 2) + "|")
-        for r in dt["rows"]:
-            b, e = r["balance"], r.get("equilibrium") or {}
-            ch = r.get("change_from_previous")
-            dist = r.get("distance_from_previous")
-            print(
-                f"| {r['dt']:g} | {r['status']} | {r.get('compact_steps')} | {_f(r['wall_time'], '.0f')} / "
-                f"{_f(r['cpu_time'], '.0f')} | {_f(per_step(r), '.2f')} | "
-                f"{_f(b.get('iterations_median'), '.0f')} / {_f(b.get('iterations_max'), '.0f')} | {e.get('cuts', 'n/a')} | "
-                + " | ".join(_f(x, ".4g") for x in r["stress"])
-                + " | "
-                + (", ".join(_f(x, ".2%") for x in ch) if ch else "")
-                + " | "
-                + (f"max {_f(dist['max'], '.3f')}, rms {_f(dist['rms'], '.3f')}" if dist else "")
-                + " |"
-            )
-        print("\n" + head)
-        for r in dt["rows"]:
-            print(bal_row(f"dt = {r['dt']:g}", r))
-    pa = load(f"params_{MEDIUM}")
-    if pa:
-        print(
-            f"\nparams ({pa['count']} particles, dt {pa['dt']}): {pa['stamp_start']} .. {pa.get('stamp_end')}\n"
-        )
-        print(
-            "| variant | status | wall / CPU s | iterations median / max | cuts | distance max | distance rms | "
-            "within 1 % |\n|---|---|---|---|---|---|---|---|"
-        )
-        for r in pa["rows"]:
-            d, b, e = r.get("distance") or {}, r["balance"], r.get("equilibrium") or {}
-            print(
-                f"| {r['variant']} | {r['status']} | {_f(r['wall_time'], '.0f')} / {_f(r['cpu_time'], '.0f')} | "
-                f"{_f(b.get('iterations_median'), '.0f')} / {_f(b.get('iterations_max'), '.0f')} | {e.get('cuts', 'n/a')} | "
-                f"{_f(d['max'], '.4f')} | {_f(d['rms'], '.4f')} | {'yes' if d['max'] <= 0.01 else 'no'} |"
-            )
-    ex = load(f"explicit_{MEDIUM}")
-    if ex:
-        print(f"\nexplicit ({ex['count']} particles): {ex['stamp_start']} .. {ex.get('stamp_end')}\n")
-        print(
-            "| Lambda | status | steps | wall / CPU s | CPU ms per step | F_b/F_t end | distance max | distance rms |\n"
-            "|---|---|---|---|---|---|---|---|"
-        )
-        for r in ex["rows"]:
-            d, b = r.get("distance") or {}, r["balance"]
-            print(
-                f"| {r['Lambda']:g} | {r['status']} | {r.get('compact_steps')} | {_f(r['wall_time'], '.0f')} / "
-                f"{_f(r['cpu_time'], '.0f')} | {_f(1e3 * per_step(r), '.2f')} | "
-                f"{_f(b.get('F_bottom_over_F_top_final'), '.2f')} | {_f(d.get('max'), '.3f')} | {_f(d.get('rms'), '.3f')} |"
-            )
-    die = load("die1000")
+        for r in sorted(dt["rows"], key=lambda x: -x["dt"]):
+            rows.append(_balance_row(f"medium die, dt {r['dt']:g} s", dt["count"], r))
     if die:
         b = die["balance"]
-        print(
-            f"\ndie_1000 ({die['stamp']}, status {die['status']}, last recorded step {die['steps_recorded']}, "
-            f"D {_f(die['last_density'], '.3f')}): {json.dumps(b)}"
+        rec = {
+            "status": f"{die['status']} (read {die['stamp'][:16]})",
+            "compact_end_density": die["last_density"],
+            "balance": b,
+            "equilibrium": {},
+        }
+        rows.append(_balance_row("`die_1000` (someone else's run)", 1000, rec))
+    out["balance"] = _table(head, rows)
+    if poc:
+        rows = []
+        for r in poc.get("lambda_table", []):
+            b = r["balance"]
+            rows.append(
+                [
+                    f"{r['Lambda']:g}",
+                    str(r.get("compact_steps")),
+                    _cpu(r),
+                    _f(b.get("F_bottom_over_F_top_final"), ".2f"),
+                    _pair(r.get("distance")),
+                    _pair(r.get("distance_full")),
+                ]
+            )
+        ref = poc["qs_variants"].get(poc["reference"]) or poc["qs"]
+        rows.append(
+            [
+                f"quasi-static, {poc['reference']}",
+                str(ref.get("compact_steps")),
+                _cpu(ref),
+                _f(ref["balance"].get("F_bottom_over_F_top_final"), ".2f"),
+                "0 (reference)",
+                "0 (reference)",
+            ]
         )
+        out["lambda_poc"] = _table(
+            [
+                "Lambda",
+                "compaction steps",
+                "CPU s (wall s)",
+                "F_b / F_t end",
+                "distance max / rms, jammed range",
+                "distance max / rms, D >= 0.4",
+            ],
+            rows,
+        )
+    if dt:
+        dens = dt["densities"]
+        rows = []
+        for r in sorted(dt["rows"], key=lambda x: -x["dt"]):
+            b, e = r["balance"], r.get("equilibrium") or {}
+            ch, wch = r.get("change_from_previous"), r.get("window_change_from_previous")
+            rows.append(
+                [
+                    f"{r['dt']:g}",
+                    r["status"],
+                    str(r.get("compact_steps")),
+                    _cpu(r),
+                    _f(per_step(r), ".2f"),
+                    f"{_f(b.get('iterations_median'), '.0f')} / {_f(b.get('iterations_max'), '.0f')}",
+                    str(e.get("cuts", "n/a")),
+                    " / ".join(_f(x, ".3f") for x in r["stress"]),
+                    " / ".join(_f(x, ".1%") for x in ch) if ch else "",
+                    " / ".join(_f(x, ".3f") for x in r["window_means"]),
+                    " / ".join(_f(x, ".1%") for x in wch) if wch else "",
+                    _pair(r.get("distance_from_previous")) if r.get("distance_from_previous") else "",
+                ]
+            )
+        out["dt"] = _table(
+            [
+                "dt (s)",
+                "status",
+                "increments",
+                "CPU s (wall s)",
+                "CPU s per increment",
+                "evaluations median / max",
+                "cuts",
+                "sigma_a (Pa) at D = " + ", ".join(f"{x:g}" for x in dens),
+                "change per halving",
+                "mean sigma_a (Pa), D 0.75-0.8 / 0.8-0.85",
+                "change per halving",
+                "curve distance from previous, max / rms",
+            ],
+            rows,
+        )
+    if pa:
+        ref = pa["reference"]
+        rows = [
+            [
+                "reference (dt 5 s, defaults)",
+                ref["status"],
+                _f(ref.get("compact_end_density"), ".3f"),
+                _cpu(ref),
+                "",
+                "",
+                " / ".join(_f(x, ".3f") for x in ref["window_means"]),
+                "",
+                "",
+                "",
+            ]
+        ]
+        for r in pa["rows"]:
+            b, e, d = r["balance"], r.get("equilibrium") or {}, r.get("distance") or {}
+            rows.append(
+                [
+                    f"{r['variant']}: {', '.join(f'{k[11:]} = {v}' for k, v in r['overrides'].items())}",
+                    r["status"],
+                    _f(r.get("compact_end_density"), ".3f"),
+                    _cpu(r),
+                    f"{_f(b.get('iterations_median'), '.0f')} / {_f(b.get('iterations_max'), '.0f')}",
+                    str(e.get("cuts", "n/a")),
+                    " / ".join(_f(x, ".3f") for x in r["window_means"]),
+                    " / ".join(_f(x, ".1%") for x in r.get("window_change", [])),
+                    _pair(d),
+                    "yes" if (d.get("max") or 1.0) <= 0.01 else "no",
+                ]
+            )
+        out["params"] = _table(
+            [
+                "variant",
+                "status",
+                "D reached",
+                "CPU s (wall s)",
+                "evaluations median / max",
+                "cuts",
+                "mean sigma_a (Pa), D 0.75-0.8 / 0.8-0.85",
+                "change",
+                "curve distance max / rms",
+                "within 1 %",
+            ],
+            rows,
+        )
+    if ex:
+        rows = []
+        for r in ex["rows"]:
+            b = r["balance"]
+            rows.append(
+                [
+                    f"{r['Lambda']:g}",
+                    r["status"],
+                    str(r.get("compact_steps")),
+                    _cpu(r),
+                    _f(r.get("compact_wall_clock"), ".1f"),
+                    _f(1e3 * r["compact_wall_clock"] / r["compact_steps"], ".2f")
+                    if r.get("compact_wall_clock")
+                    else "",
+                    _f(b.get("F_bottom_over_F_top_final"), ".2f"),
+                    " / ".join(_f(x, ".3f") for x in r["window_means"]),
+                    _pair(r.get("distance")),
+                    _pair(r.get("distance_full")),
+                ]
+            )
+        out["explicit"] = _table(
+            [
+                "Lambda",
+                "status",
+                "compaction steps",
+                "CPU s (wall s), whole run",
+                "compaction wall s",
+                "wall ms per step",
+                "F_b / F_t end",
+                "mean sigma_a (Pa), D 0.75-0.8 / 0.8-0.85",
+                "distance max / rms, jammed range",
+                "distance max / rms, D >= 0.5",
+            ],
+            rows,
+        )
+    return out
+
+
+def section_tables(args: argparse.Namespace) -> None:
+    """Print the tables, or with ``--doc`` write them between ``<!-- BEGIN name -->`` and
+    ``<!-- END name -->`` in that file."""
+    import re
+
+    t = tables()
+    if not args.doc:
+        for name, text in t.items():
+            print(f"<!-- {name} -->\n{text}\n")
+        return
+    path = Path(args.doc)
+    doc = path.read_text()
+    for name, text in t.items():
+        doc = re.sub(
+            rf"(<!-- BEGIN {name} -->\n).*?(\n<!-- END {name} -->)",
+            lambda m, text=text: m.group(1) + text + m.group(2),
+            doc,
+            flags=re.S,
+        )
+    path.write_text(doc)
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -678,7 +837,8 @@ def main(argv: list[str] | None = None) -> None:
     s = sub.add_parser("die1000")
     s.add_argument("--run", default="/work/runs/die_1000_qs")
     sub.add_parser("figures")
-    sub.add_parser("tables")
+    s = sub.add_parser("tables")
+    s.add_argument("--doc", help="write the tables into this Markdown file between its BEGIN/END markers")
     p.add_argument(
         "--collect",
         action="store_true",
