@@ -813,8 +813,8 @@ def section_tables(args: argparse.Namespace) -> None:
     doc = path.read_text()
     for name, text in t.items():
         doc = re.sub(
-            rf"(<!-- BEGIN {name} -->\n).*?(\n<!-- END {name} -->)",
-            lambda m, text=text: m.group(1) + text + m.group(2),
+            rf"(<!-- BEGIN {name} -->\n).*?(<!-- END {name} -->)",
+            lambda m, text=text: m.group(1) + text + "\n" + m.group(2),
             doc,
             flags=re.S,
         )
