@@ -473,6 +473,34 @@ def section_explicit(args: argparse.Namespace) -> dict[str, Any]:
     return out
 
 
+def section_seeds(args: argparse.Namespace) -> dict[str, Any]:
+    """The scatter between realisations: the medium die at ``--dt`` with other particle seeds (seed 1
+    is the ``dt`` section's run). Compares the dt effect with what another packing changes."""
+    out: dict[str, Any] = {"stamp_start": studies.stamp(), "count": MEDIUM, "dt": args.dt}
+    rows = []
+    for seed in [1, *args.seeds]:
+        name = f"qs_medium{MEDIUM}_dt{args.dt:g}" + ("" if seed == 1 else f"_seed{seed}")
+        r = folder_record(name) if seed == 1 else get(name, medium(args.dt, {"particles.seed": seed}))
+        if r is None:
+            continue
+        rows.append(
+            summary(r)
+            | {
+                "seed": seed,
+                "stress": studies.stress_at(r["dir"], DENSITIES),
+                "window_means": window_means(r["dir"]),
+            }
+        )
+    w = np.array([r["window_means"] for r in rows], float)
+    if len(w) > 1:
+        out["window_mean_over_seeds"] = np.nanmean(w, axis=0).tolist()
+        out["window_relative_std"] = (np.nanstd(w, axis=0, ddof=1) / np.nanmean(w, axis=0)).tolist()
+    out["rows"] = rows
+    out["stamp_end"] = studies.stamp()
+    studies.write_json(f"quasistatic_seeds_{MEDIUM}", out)
+    return out
+
+
 def section_die1000(args: argparse.Namespace) -> dict[str, Any]:
     """Balance figures of a die_1000 quasi-static run folder (read only; may be unfinished)."""
     run = Path(args.run)
@@ -833,7 +861,10 @@ def main(argv: list[str] | None = None) -> None:
     s.add_argument("--only", nargs="*", choices=list(PARAM_VARIANTS))
     s = sub.add_parser("explicit")
     s.add_argument("--dt", type=float, default=5.0)
-    s.add_argument("--lambdas", type=float, nargs="+", default=[20.0, 2.0, 0.5, 0.125])
+    s.add_argument("--lambdas", type=float, nargs="+", default=[20.0, 2.0, 0.5, 0.125, 0.03125])
+    s = sub.add_parser("seeds")
+    s.add_argument("--dt", type=float, default=5.0)
+    s.add_argument("--seeds", type=int, nargs="+", default=[2, 3])
     s = sub.add_parser("die1000")
     s.add_argument("--run", default="/work/runs/die_1000_qs")
     sub.add_parser("figures")
@@ -853,6 +884,7 @@ def main(argv: list[str] | None = None) -> None:
         "params": section_params,
         "explicit": section_explicit,
         "die1000": section_die1000,
+        "seeds": section_seeds,
         "figures": section_figures,
         "tables": section_tables,
     }[args.cmd]
