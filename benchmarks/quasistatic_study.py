@@ -646,7 +646,7 @@ def tables() -> dict[str, str]:
     rows = []
     if poc:
         rows.append(_balance_row("`paper_poc_qs` (dt 2.5 s, die)", 15, poc["qs"]))
-        for name, r in poc.get("qs_variants", {}).items():
+        for r in poc.get("qs_variants", {}).values():
             rows.append(
                 _balance_row(
                     f"`paper_poc_qs`, {', '.join(f'{k[11:]} = {v}' for k, v in r['overrides'].items())}",
