@@ -824,6 +824,30 @@ def tables() -> dict[str, str]:
             ],
             rows,
         )
+    se = load(f"seeds_{MEDIUM}")
+    if se:
+        rows = [
+            [
+                str(r["seed"]),
+                r["status"],
+                _f(r.get("compact_end_density"), ".3f"),
+                _cpu(r),
+                " / ".join(_f(x, ".3f") for x in r["stress"]),
+                " / ".join(_f(x, ".3f") for x in r["window_means"]),
+            ]
+            for r in se["rows"]
+        ]
+        out["seeds"] = _table(
+            [
+                "seed",
+                "status",
+                "D reached",
+                "CPU s (wall s)",
+                "sigma_a (Pa) at D = " + ", ".join(f"{x:g}" for x in DENSITIES),
+                "mean sigma_a (Pa), D 0.75-0.8 / 0.8-0.85",
+            ],
+            rows,
+        )
     return out
 
 
