@@ -7,6 +7,8 @@ Subcommands (each writes ``benchmarks/results/quasistatic_<name>.json``; runs go
     python benchmarks/quasistatic_study.py dt         # increment convergence on a medium die
     python benchmarks/quasistatic_study.py params     # artificial parameters (background, tol, ...)
     python benchmarks/quasistatic_study.py explicit   # the explicit scheme on the medium die
+    python benchmarks/quasistatic_study.py seeds      # other packings of the medium die
+    python benchmarks/quasistatic_study.py retry      # paper_poc_qs's failing increment, other settings
     python benchmarks/quasistatic_study.py die1000    # balance of a die_1000 run folder (read only)
     python benchmarks/quasistatic_study.py figures    # docs/figures/quasistatic_*.png
     python benchmarks/quasistatic_study.py tables     # the Markdown tables of docs/quasistatic.md
@@ -501,6 +503,48 @@ def section_seeds(args: argparse.Namespace) -> dict[str, Any]:
     return out
 
 
+RETRY_VARIANTS: tuple[dict[str, Any], ...] = (
+    {"momentum": 0.0},
+    {"newton_every": 20},
+    {"step_limit": 0.03},
+    {"background": "none"},
+    {"tolerance": 1e-5},
+)
+
+
+def section_retry(args: argparse.Namespace) -> dict[str, Any]:
+    """The increment after a checkpoint (the one that raised ConvergenceError), tried again with
+    other solver parameters: ``max_cuts = 0`` and ``--evaluations`` per try."""
+    import time
+
+    import attrs
+
+    from hedgehog.integrators.quasistatic import ConvergenceError
+    from hedgehog.io import checkpoint as ckm
+
+    ck = ckm.load(args.checkpoint)
+    out: dict[str, Any] = {
+        "stamp": studies.stamp(),
+        "checkpoint": str(args.checkpoint),
+        "step": ck.header.get("step"),
+        "rows": [],
+    }
+    for v in RETRY_VARIANTS:
+        _cfg, sim, _ctl, _mon = ckm.restore(ck)
+        integ = attrs.evolve(sim.integrator, max_cuts=0, max_iterations=args.evaluations, **v)
+        t0 = time.process_time()
+        try:
+            inc = integ.increment(sim.problem)
+            row = {"variant": v, "converged": True, "evaluations": inc.iterations, "residual": inc.residual}
+        except ConvergenceError as exc:
+            row = {"variant": v, "converged": False, "residual": exc.residual, "particle": exc.particle}
+        row["cpu_time"] = time.process_time() - t0
+        print(row, flush=True)
+        out["rows"].append(row)
+    studies.write_json("quasistatic_retry", out)
+    return out
+
+
 def section_die1000(args: argparse.Namespace) -> dict[str, Any]:
     """Balance figures of a die_1000 quasi-static run folder (read only; may be unfinished)."""
     run = Path(args.run)
@@ -889,6 +933,9 @@ def main(argv: list[str] | None = None) -> None:
     s = sub.add_parser("seeds")
     s.add_argument("--dt", type=float, default=5.0)
     s.add_argument("--seeds", type=int, nargs="+", default=[2, 3])
+    s = sub.add_parser("retry")
+    s.add_argument("--checkpoint", default=str(studies.RUNS / "qs_poc" / "checkpoint.npz"))
+    s.add_argument("--evaluations", type=int, default=20000)
     s = sub.add_parser("die1000")
     s.add_argument("--run", default="/work/runs/die_1000_qs")
     sub.add_parser("figures")
@@ -909,6 +956,7 @@ def main(argv: list[str] | None = None) -> None:
         "explicit": section_explicit,
         "die1000": section_die1000,
         "seeds": section_seeds,
+        "retry": section_retry,
         "figures": section_figures,
         "tables": section_tables,
     }[args.cmd]
