@@ -1,0 +1,376 @@
+"""The measurements of docs/friction.md (issue 12): global equilibrium with friction, Janssen's
+wall-friction law, the density gradient, and the explicit scheme's contact jitter.
+
+    HEDGEHOG_THREADS=1 python benchmarks/friction_study.py equilibrium [--count 40]
+    HEDGEHOG_THREADS=1 python benchmarks/friction_study.py janssen [--count 40] [--aspects 0.5 1 2] [--mus 0 0.1 0.3]
+    HEDGEHOG_THREADS=1 python benchmarks/friction_study.py profile   # from the janssen runs' final states
+    HEDGEHOG_THREADS=1 python benchmarks/friction_study.py jitter [--mus 0 0.05 0.1]
+
+Results go to benchmarks/results/friction_<name>.json, the figure to
+docs/figures/friction_density_profile.png; run folders to /work/studies_runs (reused when
+finished with the same config, benchmarks/studies.py).
+
+Conventions (forces per unit depth, N/m; the history's ``F_<wall>_y`` is the force the
+particles exert on the wall): punch force ``P = F_top_y``, bottom force ``B = -F_bottom_y``,
+side walls' vertical (friction) force ``F_left_y + F_right_y``; global balance
+``|F_top_y + F_bottom_y + F_left_y + F_right_y| / |F_top_y|``. Janssen in 2D with two rough
+side walls: ``B / P = exp(-2 mu_wall K H / W)``, ``K`` the lateral over the axial stress,
+``sigma_h = (|F_left_x| + |F_right_x|) / 2 / H`` over ``sigma_v = P / W`` (``K_mean`` uses
+the mean axial stress ``(P + B) / 2 / W`` instead), ``H`` the punch height, ``W`` the width.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import studies as S  # noqa: E402
+
+#: the density at which the Janssen table is read (the end of the compaction stage)
+UNTIL = 0.78
+#: the quasi-static tolerance (relative to f_ref = sigma_y A); the default 1e-6 costs tens of
+#: thousands of evaluations per increment in the floppy packings before jamming
+TOLERANCE = 1e-5
+
+
+def die_case(count: int, aspect: float, mu: float, mu_wall: float, *, until: float = UNTIL,
+             tolerance: float = TOLERANCE, seed: int = 1) -> dict[str, Any]:
+    """die_1000 scaled to ``count`` particles and initial height/width ``aspect``, quasi-static,
+    compacted to ``until`` only, with friction ``mu`` (particles) and ``mu_wall`` (every wall)."""
+    doc = S.medium_die(count, aspect=aspect, seed=seed)
+    doc["die"]["stages"] = [{"kind": "compact", "velocity": 0.01, "until_density": float(until)}]
+    doc["friction"] = {"particle": float(mu), "wall": float(mu_wall), "stiffness_ratio": 0.5}
+    doc["integrator"] = {**doc["integrator"], "tolerance": float(tolerance)}
+    doc["output"] = {"frame_period": 1_000_000, "history_period": 1, "formats": ["history"]}
+    return doc
+
+
+def case_name(count: int, aspect: float, mu: float, mu_wall: float, until: float = UNTIL) -> str:
+    return f"fric_n{count}_a{aspect:g}_mu{mu:g}_mw{mu_wall:g}_D{until:g}"
+
+
+def wall_analysis(run_dir: Path | str, width: float, mu_wall: float) -> dict[str, Any]:
+    """Balance per increment and Janssen at the last increment of a die run (module docstring)."""
+    h = S.history(run_dir)
+    P = np.asarray(h["F_top_y"], float)
+    B = -np.asarray(h["F_bottom_y"], float)
+    side = np.asarray(h["F_left_y"], float) + np.asarray(h["F_right_y"], float)
+    total = np.asarray(h["F_top_y"], float) + np.asarray(h["F_bottom_y"], float) + side
+    out: dict[str, Any] = {"increments": int(len(P))}
+    if len(P) == 0 or not P[-1] > 0:
+        out["error"] = "no punch force"
+        return out
+    loaded = P > 0.01 * P[-1]
+    imbalance = np.abs(total[loaded]) / np.abs(P[loaded])
+    H = float(h["punch_position"][-1])
+    lateral = 0.5 * (abs(float(h["F_left_x"][-1])) + abs(float(h["F_right_x"][-1]))) / H
+    sv = float(P[-1]) / width
+    sv_mean = 0.5 * (float(P[-1]) + float(B[-1])) / width
+    K, K_mean = lateral / sv, lateral / sv_mean
+    out.update(
+        loaded_increments=int(loaded.sum()),
+        max_imbalance=float(imbalance.max()), median_imbalance=float(np.median(imbalance)),
+        density=float(h["relative_density"][-1]), axial_stress=float(h["axial_stress"][-1]),
+        H=H, W=float(width), H_over_W=H / width, P=float(P[-1]), B=float(B[-1]), side_y=float(side[-1]),
+        ratio=float(B[-1] / P[-1]), K=K, K_mean=K_mean,
+        janssen=float(np.exp(-2.0 * mu_wall * K * H / width)),
+        janssen_K_mean=float(np.exp(-2.0 * mu_wall * K_mean * H / width)),
+        max_residual=float(np.nanmax(np.asarray(h["residual"], float))) if "residual" in h else None,
+        max_cuts=int(np.nanmax(np.asarray(h["cuts"], float))) if "cuts" in h else None,
+        total_iterations=int(np.nansum(np.asarray(h["iterations"], float))) if "iterations" in h else None,
+    )
+    # the last increments: how steady the ratio is where it is read
+    tail = slice(max(0, len(P) - 10), len(P))
+    out["ratio_last10"] = [float(x) for x in (B[tail] / P[tail])]
+    return out
+
+
+def run_die(count: int, aspect: float, mu: float, mu_wall: float, until: float = UNTIL) -> dict[str, Any]:
+    doc = die_case(count, aspect, mu, mu_wall, until=until)
+    rec = S.run_case(case_name(count, aspect, mu, mu_wall, until), doc)
+    rec.update(count=count, aspect=aspect, mu=mu, mu_wall=mu_wall, until=until, tolerance=TOLERANCE)
+    if rec["status"] == "finished" or Path(rec["dir"], "history.csv").exists():
+        rec.update(wall_analysis(rec["dir"], doc["die"]["width"], mu_wall))
+    return rec
+
+
+# -- 1. global equilibrium -------------------------------------------------------------------
+def equilibrium(args: argparse.Namespace) -> None:
+    rec = run_die(args.count, 1.0, 0.3, 0.2)
+    print(f"equilibrium: max |sum F_y| / F_top = {rec.get('max_imbalance')}, over {rec.get('loaded_increments')} "
+          f"loaded increments", flush=True)
+    S.write_json("friction_equilibrium", {"stamp": S.stamp(), "record": rec,
+                                         "command": " ".join(sys.argv)})
+
+
+# -- 2. Janssen --------------------------------------------------------------------------------
+def janssen(args: argparse.Namespace) -> None:
+    path = S.RESULTS / "friction_janssen.json"
+    rows: list[dict[str, Any]] = []
+    if path.exists():
+        import json
+        rows = json.loads(path.read_text()).get("rows", [])
+    for aspect in args.aspects:
+        for mw in args.mus:
+            rec = run_die(args.count, aspect, args.mu, mw)
+            rows = [r for r in rows if r.get("name") != rec["name"]] + [rec]
+            print(f"  a={aspect:g} mu_wall={mw:g}: ratio {rec.get('ratio')}, janssen {rec.get('janssen')}, "
+                  f"K {rec.get('K')}, H/W {rec.get('H_over_W')}, imbalance {rec.get('max_imbalance')}", flush=True)
+            S.write_json("friction_janssen", {"stamp": S.stamp(), "count": args.count, "mu": args.mu,
+                                             "until": UNTIL, "tolerance": TOLERANCE, "rows": rows})
+
+
+# -- 3. density profile ------------------------------------------------------------------------
+def layer_profile(run_dir: Path | str, layers: int) -> dict[str, Any]:
+    """Per-layer density of a run's final state: particle area whose centre is in the layer over the
+    layer's area (``layers`` equal slices between the bottom wall and the punch)."""
+    from hedgehog.io import checkpoint as ckpt
+    from hedgehog import measures
+
+    _, sim, _, _ = ckpt.restore(ckpt.load(ckpt.find(run_dir)))
+    y = sim.centers[:, 1]
+    area = sim.area
+    b = sim.boundary
+    names = list(b.names)
+    y0 = float(b.p0[names.index("bottom"), 1])
+    H = float(measures.punch_position(sim))
+    x = np.concatenate([b.p0[:, 0], b.p1[:, 0]])
+    W = float(x.max() - x.min())
+    edges = y0 + np.linspace(0.0, H, layers + 1)
+    idx = np.clip(np.searchsorted(edges, y, side="right") - 1, 0, layers - 1)
+    dens = [float(area[idx == k].sum() / (W * H / layers)) for k in range(layers)]
+    counts = [int((idx == k).sum()) for k in range(layers)]
+    return {"layers": layers, "H": H, "W": W, "density": dens, "particles": counts,
+            "mid_height": [float(0.5 * (edges[k] + edges[k + 1]) - y0) for k in range(layers)],
+            "top_minus_bottom": dens[-1] - dens[0], "mean": float(area.sum() / (W * H))}
+
+
+def profile(args: argparse.Namespace) -> None:
+    out: dict[str, Any] = {"stamp": S.stamp(), "count": args.count, "aspect": args.aspect, "mu": args.mu,
+                           "layers": args.layers, "cases": {}}
+    for mw in (0.0, 0.3):
+        name = case_name(args.count, args.aspect, args.mu, mw)
+        rd = S.RUNS / name
+        if not (rd / "checkpoint.npz").exists():
+            print(f"  {name}: not run (run janssen first)")
+            continue
+        out["cases"][f"{mw:g}"] = {"name": name, **layer_profile(rd, args.layers)}
+        c = out["cases"][f"{mw:g}"]
+        print(f"  mu_wall={mw:g}: layers {np.round(c['density'], 3)}, top-bottom {c['top_minus_bottom']:+.3f}")
+    S.write_json("friction_profile", out)
+    _figure(out)
+
+
+def _figure(out: dict[str, Any]) -> None:
+    import matplotlib
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(4.2, 4.0))
+    for key, c in out["cases"].items():
+        z = np.asarray(c["mid_height"]) / c["H"]
+        ax.plot(c["density"], z, "o-", label=f"mu_wall = {key} (top-bottom {c['top_minus_bottom']:+.3f})")
+    ax.set_xlabel("layer density (particle area / layer area)")
+    ax.set_ylabel("height / compact height (punch at 1)")
+    ax.set_title(f"{out['count']} particles, H0/W = {out['aspect']:g}, mu = {out['mu']:g}", fontsize=9)
+    ax.legend(fontsize=7)
+    fig.tight_layout()
+    S.FIGURES.mkdir(parents=True, exist_ok=True)
+    fig.savefig(S.FIGURES / "friction_density_profile.png", dpi=120)
+    plt.close(fig)
+
+
+# -- 4. jitter -----------------------------------------------------------------------------------
+def jitter_counts(forces: np.ndarray, window: int) -> dict[str, Any]:
+    """``forces`` (steps, S) per-spike axial forces. A *drop* is a step ``k`` where a spike's force
+    was > 0 at ``k-1``, is 0 at ``k`` and is > 0 again within ``window`` steps after ``k`` (the
+    zero run lasting at most ``window`` steps); a contact-step is a (step, spike) with force > 0.
+    Returns the drops over the contact-steps, and the zero runs of any length for comparison."""
+    on = forces > 0.0
+    n_steps, n_spikes = on.shape
+    drops = 0
+    openings = 0
+    for s in range(n_spikes):
+        col = on[:, s]
+        k = 1
+        while k < n_steps:
+            if col[k - 1] and not col[k]:
+                openings += 1
+                j = k
+                while j < n_steps and not col[j]:
+                    j += 1
+                if j < n_steps and j - k <= window:
+                    drops += 1
+                k = j
+            else:
+                k += 1
+    contact_steps = int(on.sum())
+    return {"window": window, "drops": drops, "openings": openings, "contact_steps": contact_steps,
+            "fraction": drops / contact_steps if contact_steps else float("nan"),
+            "openings_fraction": openings / contact_steps if contact_steps else float("nan")}
+
+
+def increment_counts(forces: np.ndarray, f_y: np.ndarray) -> dict[str, Any]:
+    """The force increments of the contact-steps (a spike with force > 0 at both ``k-1`` and ``k``):
+    the fraction with ``|f_k - f_{k-1}| > 0.1 f_y`` (``f_y = sigma_y A``, a tenth of a yield force: the
+    paper's jitter as docs/model.md §5 measures it), and the fraction of *reversals*: the increment
+    changes sign from one step to the next with both increments above ``0.01 f_y`` (a force that
+    oscillates rather than follows the load)."""
+    on = forces > 0.0
+    d = np.diff(forces, axis=0) / f_y[None, :]
+    both = on[1:] & on[:-1]
+    big = both & (np.abs(d) > 0.1)
+    rev = both[1:] & both[:-1] & (d[1:] * d[:-1] < 0) & (np.abs(d[1:]) > 0.01) & (np.abs(d[:-1]) > 0.01)
+    n = int(both.sum())
+    return {"contact_steps": n, "big_increment_fraction": float(big.sum() / n) if n else float("nan"),
+            "reversal_fraction": float(rev.sum() / max(1, int((both[1:] & both[:-1]).sum())))}
+
+
+def jitter_case(mu: float, windows: tuple[int, ...] = (1, 3, 10), kappa: float | None = None,
+                seed: int | None = None) -> dict[str, Any]:
+    from hedgehog.config import parse_config
+    from hedgehog.runner.build import build_simulation
+    from hedgehog.stages import StageController
+
+    doc = S.load_document("paper_poc.toml")
+    doc = S.with_overrides(doc, {"friction.particle": mu, "friction.wall": mu})
+    if kappa is not None:
+        doc["integrator"]["kappa"] = float(kappa)
+    if seed is not None:
+        doc["particles"]["seed"] = int(seed)
+    doc["die"]["stages"] = [doc["die"]["stages"][0]]   # the compaction only
+    cfg = parse_config(doc, source=f"friction jitter mu={mu}")
+    sim = build_simulation(cfg)
+    controller = StageController(cfg.die.stages)
+    controller.start(sim)
+    rows: list[np.ndarray] = []
+    load0, t0, c0 = S._loadavg(), time.perf_counter(), time.process_time()
+    for _ in range(controller.max_steps):
+        sim.step()
+        done = controller(sim)
+        rows.append(np.array(sim.spike_force, copy=True))
+        if done or controller.finished:
+            break
+    forces = np.array(rows)
+    rec: dict[str, Any] = {"mu": mu, "mu_wall": mu, "kappa": doc["integrator"].get("kappa"),
+                           "seed": doc["particles"]["seed"], "steps": int(len(rows)),
+                           "final_density": None, "wall_time": time.perf_counter() - t0,
+                           "cpu_time": time.process_time() - c0, "load_before": load0,
+                           "load_after": S._loadavg()}
+    from hedgehog import measures
+    try:
+        rec["final_density"] = float(measures.relative_density(sim))
+    except Exception:  # noqa: BLE001 - a measure's name differs: the density is only informative
+        pass
+    # the loaded part only: from the first step where any spike touches
+    rec["counts"] = [jitter_counts(forces, w) for w in windows]
+    from hedgehog.simulation import _per_spike
+    f_y = _per_spike(sim.groups, sim.topology, "yield_stress") * sim.topology.cross_section
+    rec["increments"] = increment_counts(forces, f_y)
+    print(f"  seed={rec['seed']} kappa={rec['kappa']} mu={mu:g}: {len(rows)} steps, " + ", ".join(
+        f"window {c['window']}: {c['fraction']:.2e}" for c in rec["counts"])
+        + f", |df|>0.1 f_y {rec['increments']['big_increment_fraction']:.4f}, reversals "
+          f"{rec['increments']['reversal_fraction']:.4f}", flush=True)
+    return rec
+
+
+def _jitter_summary(cases: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Per (kappa, mu): the mean and range over the seeds of the three jitter fractions."""
+    rows = []
+    for k in sorted({c["kappa"] for c in cases}):
+        for mu in sorted({c["mu"] for c in cases}):
+            cs = [c for c in cases if c["kappa"] == k and c["mu"] == mu]
+            row: dict[str, Any] = {"kappa": k, "mu": mu, "seeds": [c["seed"] for c in cs]}
+            for key, get in (("drop_fraction", lambda c: c["counts"][1]["fraction"]),
+                             ("big_increment_fraction", lambda c: c["increments"]["big_increment_fraction"]),
+                             ("reversal_fraction", lambda c: c["increments"]["reversal_fraction"])):
+                v = np.array([get(c) for c in cs])
+                row[key] = {"mean": float(v.mean()), "min": float(v.min()), "max": float(v.max())}
+            rows.append(row)
+    return rows
+
+
+def jitter(args: argparse.Namespace) -> None:
+    out = {"stamp": S.stamp(), "config": "examples/paper_poc.toml (compaction stage only; integrator.kappa as listed)",
+           "definition": jitter_counts.__doc__, "cases": [jitter_case(mu, kappa=k, seed=sd) for sd in args.seeds for k in args.kappas
+                     for mu in args.mus]}
+    out["summary"] = _jitter_summary(out["cases"])
+    S.write_json("friction_jitter", out)
+
+
+# -- 5. exact restart with friction ---------------------------------------------------------------
+def restart_case(doc: dict[str, Any], first: int, second: int, label: str) -> dict[str, Any]:
+    """Run ``first`` steps, save a checkpoint, run ``second`` more; restore the checkpoint into a fresh
+    simulation, run ``second`` steps; compare every state array bit for bit."""
+    import tempfile
+
+    from hedgehog.config import parse_config
+    from hedgehog.io import checkpoint as ckpt
+    from hedgehog.runner.build import build_simulation
+    from hedgehog.stages import StageController
+
+    cfg = parse_config(doc, source=f"friction restart {label}")
+    sim = build_simulation(cfg)
+    controller = StageController(cfg.die.stages)
+    controller.start(sim)
+    sim.run(first, [controller])
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "checkpoint.npz"
+        ckpt.save(path, sim, controller, config=cfg)
+        sim.run(second, [controller])
+        _, sim2, controller2, _ = ckpt.restore(ckpt.load(path))
+    sim2.run(second, [controller2])
+    a, b = sim.state, sim2.state
+    names = ["center", "rotation", "length", "plastic_strain", "force", "xi", "partner", "wall"]
+    same = {n: bool(np.array_equal(getattr(a, n), getattr(b, n))) for n in names}
+    same["friction_work"] = a.friction_work == b.friction_work
+    same["wall_force"] = bool(np.array_equal(sim.boundary.force, sim2.boundary.force))
+    rec = {"label": label, "first": first, "second": second, "timestep": int(a.timestep),
+           "bound_with_xi": int(np.count_nonzero(a.xi)), "friction_work": float(a.friction_work),
+           "identical": same, "all_identical": all(same.values())}
+    print(f"  restart {label}: {'bit-identical' if rec['all_identical'] else same} "
+          f"({rec['bound_with_xi']} spikes with xi != 0)", flush=True)
+    return rec
+
+
+def restart(args: argparse.Namespace) -> None:
+    poc = S.with_overrides(S.load_document("paper_poc.toml"), {"friction.particle": 0.3, "friction.wall": 0.2})
+    qs = die_case(20, 1.0, 0.3, 0.2, until=0.7)
+    out = {"stamp": S.stamp(), "cases": [restart_case(poc, 6000, 3000, "paper_poc explicit, mu 0.3, mu_wall 0.2"),
+                                         restart_case(qs, 40, 20, "20 particles quasi-static, mu 0.3, mu_wall 0.2")]}
+    S.write_json("friction_restart", out)
+
+
+def main(argv: list[str] | None = None) -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = p.add_subparsers(dest="what", required=True)
+    e = sub.add_parser("equilibrium")
+    e.add_argument("--count", type=int, default=40)
+    j = sub.add_parser("janssen")
+    j.add_argument("--count", type=int, default=40)
+    j.add_argument("--mu", type=float, default=0.0)
+    j.add_argument("--aspects", type=float, nargs="+", default=[0.5, 1.0, 2.0])
+    j.add_argument("--mus", type=float, nargs="+", default=[0.0, 0.1, 0.3])
+    pr = sub.add_parser("profile")
+    pr.add_argument("--count", type=int, default=40)
+    pr.add_argument("--mu", type=float, default=0.0)
+    pr.add_argument("--aspect", type=float, default=2.0)
+    pr.add_argument("--layers", type=int, default=4)
+    ji = sub.add_parser("jitter")
+    ji.add_argument("--mus", type=float, nargs="+", default=[0.0, 0.05, 0.1])
+    ji.add_argument("--kappas", type=float, nargs="+", default=[0.25, 0.5, 1.0],
+                    help="integrator.kappa (paper_poc.toml: 0.25)")
+    ji.add_argument("--seeds", type=int, nargs="+", default=[7, 8, 9], help="particles.seed (paper_poc: 7)")
+    sub.add_parser("restart")
+    args = p.parse_args(argv)
+    {"restart": restart, "equilibrium": equilibrium, "janssen": janssen, "profile": profile, "jitter": jitter}[args.what](args)
+
+
+if __name__ == "__main__":
+    main()
