@@ -30,7 +30,7 @@ from typing import Any
 import numpy as np
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-import studies as S  # noqa: E402
+import studies as S
 
 #: the density at which the Janssen table is read (the end of the compaction stage)
 UNTIL = 0.78
@@ -62,7 +62,7 @@ def wall_analysis(run_dir: Path | str, width: float, mu_wall: float) -> dict[str
     B = -np.asarray(h["F_bottom_y"], float)
     side = np.asarray(h["F_left_y"], float) + np.asarray(h["F_right_y"], float)
     total = np.asarray(h["F_top_y"], float) + np.asarray(h["F_bottom_y"], float) + side
-    out: dict[str, Any] = {"increments": int(len(P))}
+    out: dict[str, Any] = {"increments": len(P)}
     if len(P) == 0 or not P[-1] > 0:
         out["error"] = "no punch force"
         return out
@@ -130,8 +130,8 @@ def janssen(args: argparse.Namespace) -> None:
 def layer_profile(run_dir: Path | str, layers: int) -> dict[str, Any]:
     """Per-layer density of a run's final state: particle area whose centre is in the layer over the
     layer's area (``layers`` equal slices between the bottom wall and the punch)."""
-    from hedgehog.io import checkpoint as ckpt
     from hedgehog import measures
+    from hedgehog.io import checkpoint as ckpt
 
     _, sim, _, _ = ckpt.restore(ckpt.load(ckpt.find(run_dir)))
     y = sim.centers[:, 1]
@@ -259,14 +259,14 @@ def jitter_case(mu: float, windows: tuple[int, ...] = (1, 3, 10), kappa: float |
             break
     forces = np.array(rows)
     rec: dict[str, Any] = {"mu": mu, "mu_wall": mu, "kappa": doc["integrator"].get("kappa"),
-                           "seed": doc["particles"]["seed"], "steps": int(len(rows)),
+                           "seed": doc["particles"]["seed"], "steps": len(rows),
                            "final_density": None, "wall_time": time.perf_counter() - t0,
                            "cpu_time": time.process_time() - c0, "load_before": load0,
                            "load_after": S._loadavg()}
     from hedgehog import measures
     try:
         rec["final_density"] = float(measures.relative_density(sim))
-    except Exception:  # noqa: BLE001 - a measure's name differs: the density is only informative
+    except Exception:
         pass
     # the loaded part only: from the first step where any spike touches
     rec["counts"] = [jitter_counts(forces, w) for w in windows]
@@ -343,8 +343,65 @@ def restart(args: argparse.Namespace) -> None:
     poc = S.with_overrides(S.load_document("paper_poc.toml"), {"friction.particle": 0.3, "friction.wall": 0.2})
     qs = die_case(20, 1.0, 0.3, 0.2, until=0.7)
     out = {"stamp": S.stamp(), "cases": [restart_case(poc, 6000, 3000, "paper_poc explicit, mu 0.3, mu_wall 0.2"),
-                                         restart_case(qs, 40, 20, "20 particles quasi-static, mu 0.3, mu_wall 0.2")]}
+                                         restart_case(qs, 12, 6, "20 particles quasi-static, mu 0.3, mu_wall 0.2")]}
     S.write_json("friction_restart", out)
+
+
+# -- the tables of docs/friction.md ------------------------------------------------------------
+def tables(args: argparse.Namespace) -> None:
+    """Print the Markdown tables of docs/friction.md from the results JSON files."""
+    import json
+
+    def load(name: str) -> dict[str, Any] | None:
+        p = S.RESULTS / f"friction_{name}.json"
+        return json.loads(p.read_text()) if p.exists() else None
+
+    eq = load("equilibrium")
+    if eq:
+        r = eq["record"]
+        print(f"equilibrium ({eq['stamp']}): {r.get('count')} particles, mu {r.get('mu')}, mu_wall {r.get('mu_wall')}, "
+              f"D {r.get('density')}, {r.get('loaded_increments')} loaded increments, max imbalance "
+              f"{r.get('max_imbalance'):.2e}, median {r.get('median_imbalance'):.2e}, cpu {r.get('cpu_time')}, "
+              f"wall {r.get('wall_time')}, load {r.get('load_before')} -> {r.get('load_after')}\n")
+    ja = load("janssen")
+    if ja:
+        print(f"Janssen ({ja['stamp']}):\n")
+        print("| H0/W | mu_wall | D | sigma_a (Pa) | H/W | K | B/P measured | last 10 increments | "
+              "Janssen exp(-2 mu K H/W) | with K_mean | max imbalance | CPU s (wall s) |")
+        print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+        rows = sorted(ja["rows"], key=lambda r: (r["aspect"], r["mu_wall"]))
+        for r in rows:
+            if "ratio" not in r:
+                print(f"| {r['aspect']:g} | {r['mu_wall']:g} | {r.get('status')} | | | | | | | | | |")
+                continue
+            last = r["ratio_last10"]
+            print(f"| {r['aspect']:g} | {r['mu_wall']:g} | {r['density']:.3f} | {r['axial_stress']:.2f} | "
+                  f"{r['H_over_W']:.2f} | {r['K']:.2f} | **{r['ratio']:.3f}** | {min(last):.2f}-{max(last):.2f} | "
+                  f"{r['janssen']:.3f} | {r['janssen_K_mean']:.3f} | {r['max_imbalance']:.1e} | "
+                  f"{r['cpu_time']:.0f} ({r['wall_time']:.0f}) |")
+        print()
+    pr = load("profile")
+    if pr:
+        print(f"profile ({pr['stamp']}):\n")
+        for k, c in pr["cases"].items():
+            print(f"mu_wall {k}: " + ", ".join(f"{x:.3f}" for x in c["density"]) + f" (bottom to top; particles "
+                  f"{c['particles']}); top - bottom {c['top_minus_bottom']:+.3f}; mean {c['mean']:.3f}")
+        print()
+    ji = load("jitter")
+    if ji:
+        print(f"jitter ({ji['stamp']}):\n")
+        print("| kappa | mu = mu_wall | drop and back (window 3) | abs(df) > 0.1 f_y | reversals |")
+        print("| --- | --- | --- | --- | --- |")
+        for r in ji["summary"]:
+            cells = [f"{r[k]['mean']:.1e} ({r[k]['min']:.1e}-{r[k]['max']:.1e})"
+                     for k in ("drop_fraction", "big_increment_fraction", "reversal_fraction")]
+            print(f"| {r['kappa']:g} | {r['mu']:g} | " + " | ".join(cells) + " |")
+        cpu = sum(c["cpu_time"] for c in ji["cases"])
+        print(f"\n{len(ji['cases'])} runs, {cpu:.0f} s CPU\n")
+    rs = load("restart")
+    if rs:
+        for c in rs["cases"]:
+            print(f"restart {c['label']}: {c['all_identical']} ({c['bound_with_xi']} spikes with xi != 0)")
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -368,8 +425,9 @@ def main(argv: list[str] | None = None) -> None:
                     help="integrator.kappa (paper_poc.toml: 0.25)")
     ji.add_argument("--seeds", type=int, nargs="+", default=[7, 8, 9], help="particles.seed (paper_poc: 7)")
     sub.add_parser("restart")
+    sub.add_parser("tables")
     args = p.parse_args(argv)
-    {"restart": restart, "equilibrium": equilibrium, "janssen": janssen, "profile": profile, "jitter": jitter}[args.what](args)
+    {"tables": tables, "restart": restart, "equilibrium": equilibrium, "janssen": janssen, "profile": profile, "jitter": jitter}[args.what](args)
 
 
 if __name__ == "__main__":
