@@ -2,7 +2,8 @@
 wall-friction law, the density gradient, and the explicit scheme's contact jitter.
 
     HEDGEHOG_THREADS=1 python benchmarks/friction_study.py equilibrium [--count 40]
-    HEDGEHOG_THREADS=1 python benchmarks/friction_study.py janssen [--count 40] [--aspects 0.5 1 2] [--mus 0 0.1 0.3]
+    HEDGEHOG_THREADS=1 python benchmarks/friction_study.py janssen [--count 40] [--aspects 0.5 1 2] \
+        [--mus 0 0.1 0.3]
     HEDGEHOG_THREADS=1 python benchmarks/friction_study.py profile   # from the janssen runs' final states
     HEDGEHOG_THREADS=1 python benchmarks/friction_study.py jitter [--mus 0 0.05 0.1]
 
@@ -39,8 +40,16 @@ UNTIL = 0.78
 TOLERANCE = 1e-5
 
 
-def die_case(count: int, aspect: float, mu: float, mu_wall: float, *, until: float = UNTIL,
-             tolerance: float = TOLERANCE, seed: int = 1) -> dict[str, Any]:
+def die_case(
+    count: int,
+    aspect: float,
+    mu: float,
+    mu_wall: float,
+    *,
+    until: float = UNTIL,
+    tolerance: float = TOLERANCE,
+    seed: int = 1,
+) -> dict[str, Any]:
     """die_1000 scaled to ``count`` particles and initial height/width ``aspect``, quasi-static,
     compacted to ``until`` only, with friction ``mu`` (particles) and ``mu_wall`` (every wall)."""
     doc = S.medium_die(count, aspect=aspect, seed=seed)
@@ -75,10 +84,19 @@ def wall_analysis(run_dir: Path | str, width: float, mu_wall: float) -> dict[str
     K, K_mean = lateral / sv, lateral / sv_mean
     out.update(
         loaded_increments=int(loaded.sum()),
-        max_imbalance=float(imbalance.max()), median_imbalance=float(np.median(imbalance)),
-        density=float(h["relative_density"][-1]), axial_stress=float(h["axial_stress"][-1]),
-        H=H, W=float(width), H_over_W=H / width, P=float(P[-1]), B=float(B[-1]), side_y=float(side[-1]),
-        ratio=float(B[-1] / P[-1]), K=K, K_mean=K_mean,
+        max_imbalance=float(imbalance.max()),
+        median_imbalance=float(np.median(imbalance)),
+        density=float(h["relative_density"][-1]),
+        axial_stress=float(h["axial_stress"][-1]),
+        H=H,
+        W=float(width),
+        H_over_W=H / width,
+        P=float(P[-1]),
+        B=float(B[-1]),
+        side_y=float(side[-1]),
+        ratio=float(B[-1] / P[-1]),
+        K=K,
+        K_mean=K_mean,
         janssen=float(np.exp(-2.0 * mu_wall * K * H / width)),
         janssen_K_mean=float(np.exp(-2.0 * mu_wall * K_mean * H / width)),
         max_residual=float(np.nanmax(np.asarray(h["residual"], float))) if "residual" in h else None,
@@ -103,10 +121,13 @@ def run_die(count: int, aspect: float, mu: float, mu_wall: float, until: float =
 # -- 1. global equilibrium -------------------------------------------------------------------
 def equilibrium(args: argparse.Namespace) -> None:
     rec = run_die(args.count, 1.0, 0.3, 0.2)
-    print(f"equilibrium: max |sum F_y| / F_top = {rec.get('max_imbalance')}, over {rec.get('loaded_increments')} "
-          f"loaded increments", flush=True)
-    S.write_json("friction_equilibrium", {"stamp": S.stamp(), "record": rec,
-                                         "command": " ".join(sys.argv)})
+    print(
+        f"equilibrium: max |sum F_y| / F_top = {rec.get('max_imbalance')}, "
+        f"over {rec.get('loaded_increments')} "
+        f"loaded increments",
+        flush=True,
+    )
+    S.write_json("friction_equilibrium", {"stamp": S.stamp(), "record": rec, "command": " ".join(sys.argv)})
 
 
 # -- 2. Janssen --------------------------------------------------------------------------------
@@ -115,15 +136,28 @@ def janssen(args: argparse.Namespace) -> None:
     rows: list[dict[str, Any]] = []
     if path.exists():
         import json
+
         rows = json.loads(path.read_text()).get("rows", [])
     for aspect in args.aspects:
         for mw in args.mus:
             rec = run_die(args.count, aspect, args.mu, mw)
             rows = [r for r in rows if r.get("name") != rec["name"]] + [rec]
-            print(f"  a={aspect:g} mu_wall={mw:g}: ratio {rec.get('ratio')}, janssen {rec.get('janssen')}, "
-                  f"K {rec.get('K')}, H/W {rec.get('H_over_W')}, imbalance {rec.get('max_imbalance')}", flush=True)
-            S.write_json("friction_janssen", {"stamp": S.stamp(), "count": args.count, "mu": args.mu,
-                                             "until": UNTIL, "tolerance": TOLERANCE, "rows": rows})
+            print(
+                f"  a={aspect:g} mu_wall={mw:g}: ratio {rec.get('ratio')}, janssen {rec.get('janssen')}, "
+                f"K {rec.get('K')}, H/W {rec.get('H_over_W')}, imbalance {rec.get('max_imbalance')}",
+                flush=True,
+            )
+            S.write_json(
+                "friction_janssen",
+                {
+                    "stamp": S.stamp(),
+                    "count": args.count,
+                    "mu": args.mu,
+                    "until": UNTIL,
+                    "tolerance": TOLERANCE,
+                    "rows": rows,
+                },
+            )
 
 
 # -- 3. density profile ------------------------------------------------------------------------
@@ -146,14 +180,27 @@ def layer_profile(run_dir: Path | str, layers: int) -> dict[str, Any]:
     idx = np.clip(np.searchsorted(edges, y, side="right") - 1, 0, layers - 1)
     dens = [float(area[idx == k].sum() / (W * H / layers)) for k in range(layers)]
     counts = [int((idx == k).sum()) for k in range(layers)]
-    return {"layers": layers, "H": H, "W": W, "density": dens, "particles": counts,
-            "mid_height": [float(0.5 * (edges[k] + edges[k + 1]) - y0) for k in range(layers)],
-            "top_minus_bottom": dens[-1] - dens[0], "mean": float(area.sum() / (W * H))}
+    return {
+        "layers": layers,
+        "H": H,
+        "W": W,
+        "density": dens,
+        "particles": counts,
+        "mid_height": [float(0.5 * (edges[k] + edges[k + 1]) - y0) for k in range(layers)],
+        "top_minus_bottom": dens[-1] - dens[0],
+        "mean": float(area.sum() / (W * H)),
+    }
 
 
 def profile(args: argparse.Namespace) -> None:
-    out: dict[str, Any] = {"stamp": S.stamp(), "count": args.count, "aspect": args.aspect, "mu": args.mu,
-                           "layers": args.layers, "cases": {}}
+    out: dict[str, Any] = {
+        "stamp": S.stamp(),
+        "count": args.count,
+        "aspect": args.aspect,
+        "mu": args.mu,
+        "layers": args.layers,
+        "cases": {},
+    }
     for mw in (0.0, 0.3):
         name = case_name(args.count, args.aspect, args.mu, mw)
         rd = S.RUNS / name
@@ -162,13 +209,16 @@ def profile(args: argparse.Namespace) -> None:
             continue
         out["cases"][f"{mw:g}"] = {"name": name, **layer_profile(rd, args.layers)}
         c = out["cases"][f"{mw:g}"]
-        print(f"  mu_wall={mw:g}: layers {np.round(c['density'], 3)}, top-bottom {c['top_minus_bottom']:+.3f}")
+        print(
+            f"  mu_wall={mw:g}: layers {np.round(c['density'], 3)}, top-bottom {c['top_minus_bottom']:+.3f}"
+        )
     S.write_json("friction_profile", out)
     _figure(out)
 
 
 def _figure(out: dict[str, Any]) -> None:
     import matplotlib
+
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
@@ -211,9 +261,14 @@ def jitter_counts(forces: np.ndarray, window: int) -> dict[str, Any]:
             else:
                 k += 1
     contact_steps = int(on.sum())
-    return {"window": window, "drops": drops, "openings": openings, "contact_steps": contact_steps,
-            "fraction": drops / contact_steps if contact_steps else float("nan"),
-            "openings_fraction": openings / contact_steps if contact_steps else float("nan")}
+    return {
+        "window": window,
+        "drops": drops,
+        "openings": openings,
+        "contact_steps": contact_steps,
+        "fraction": drops / contact_steps if contact_steps else float("nan"),
+        "openings_fraction": openings / contact_steps if contact_steps else float("nan"),
+    }
 
 
 def increment_counts(forces: np.ndarray, f_y: np.ndarray) -> dict[str, Any]:
@@ -228,12 +283,16 @@ def increment_counts(forces: np.ndarray, f_y: np.ndarray) -> dict[str, Any]:
     big = both & (np.abs(d) > 0.1)
     rev = both[1:] & both[:-1] & (d[1:] * d[:-1] < 0) & (np.abs(d[1:]) > 0.01) & (np.abs(d[:-1]) > 0.01)
     n = int(both.sum())
-    return {"contact_steps": n, "big_increment_fraction": float(big.sum() / n) if n else float("nan"),
-            "reversal_fraction": float(rev.sum() / max(1, int((both[1:] & both[:-1]).sum())))}
+    return {
+        "contact_steps": n,
+        "big_increment_fraction": float(big.sum() / n) if n else float("nan"),
+        "reversal_fraction": float(rev.sum() / max(1, int((both[1:] & both[:-1]).sum()))),
+    }
 
 
-def jitter_case(mu: float, windows: tuple[int, ...] = (1, 3, 10), kappa: float | None = None,
-                seed: int | None = None) -> dict[str, Any]:
+def jitter_case(
+    mu: float, windows: tuple[int, ...] = (1, 3, 10), kappa: float | None = None, seed: int | None = None
+) -> dict[str, Any]:
     from hedgehog.config import parse_config
     from hedgehog.runner.build import build_simulation
     from hedgehog.stages import StageController
@@ -244,7 +303,7 @@ def jitter_case(mu: float, windows: tuple[int, ...] = (1, 3, 10), kappa: float |
         doc["integrator"]["kappa"] = float(kappa)
     if seed is not None:
         doc["particles"]["seed"] = int(seed)
-    doc["die"]["stages"] = [doc["die"]["stages"][0]]   # the compaction only
+    doc["die"]["stages"] = [doc["die"]["stages"][0]]  # the compaction only
     cfg = parse_config(doc, source=f"friction jitter mu={mu}")
     sim = build_simulation(cfg)
     controller = StageController(cfg.die.stages)
@@ -258,12 +317,20 @@ def jitter_case(mu: float, windows: tuple[int, ...] = (1, 3, 10), kappa: float |
         if done or controller.finished:
             break
     forces = np.array(rows)
-    rec: dict[str, Any] = {"mu": mu, "mu_wall": mu, "kappa": doc["integrator"].get("kappa"),
-                           "seed": doc["particles"]["seed"], "steps": len(rows),
-                           "final_density": None, "wall_time": time.perf_counter() - t0,
-                           "cpu_time": time.process_time() - c0, "load_before": load0,
-                           "load_after": S._loadavg()}
+    rec: dict[str, Any] = {
+        "mu": mu,
+        "mu_wall": mu,
+        "kappa": doc["integrator"].get("kappa"),
+        "seed": doc["particles"]["seed"],
+        "steps": len(rows),
+        "final_density": None,
+        "wall_time": time.perf_counter() - t0,
+        "cpu_time": time.process_time() - c0,
+        "load_before": load0,
+        "load_after": S._loadavg(),
+    }
     from hedgehog import measures
+
     try:
         rec["final_density"] = float(measures.relative_density(sim))
     except Exception:
@@ -271,12 +338,16 @@ def jitter_case(mu: float, windows: tuple[int, ...] = (1, 3, 10), kappa: float |
     # the loaded part only: from the first step where any spike touches
     rec["counts"] = [jitter_counts(forces, w) for w in windows]
     from hedgehog.simulation import _per_spike
+
     f_y = _per_spike(sim.groups, sim.topology, "yield_stress") * sim.topology.cross_section
     rec["increments"] = increment_counts(forces, f_y)
-    print(f"  seed={rec['seed']} kappa={rec['kappa']} mu={mu:g}: {len(rows)} steps, " + ", ".join(
-        f"window {c['window']}: {c['fraction']:.2e}" for c in rec["counts"])
+    print(
+        f"  seed={rec['seed']} kappa={rec['kappa']} mu={mu:g}: {len(rows)} steps, "
+        + ", ".join(f"window {c['window']}: {c['fraction']:.2e}" for c in rec["counts"])
         + f", |df|>0.1 f_y {rec['increments']['big_increment_fraction']:.4f}, reversals "
-          f"{rec['increments']['reversal_fraction']:.4f}", flush=True)
+        f"{rec['increments']['reversal_fraction']:.4f}",
+        flush=True,
+    )
     return rec
 
 
@@ -287,9 +358,11 @@ def _jitter_summary(cases: list[dict[str, Any]]) -> list[dict[str, Any]]:
         for mu in sorted({c["mu"] for c in cases}):
             cs = [c for c in cases if c["kappa"] == k and c["mu"] == mu]
             row: dict[str, Any] = {"kappa": k, "mu": mu, "seeds": [c["seed"] for c in cs]}
-            for key, get in (("drop_fraction", lambda c: c["counts"][1]["fraction"]),
-                             ("big_increment_fraction", lambda c: c["increments"]["big_increment_fraction"]),
-                             ("reversal_fraction", lambda c: c["increments"]["reversal_fraction"])):
+            for key, get in (
+                ("drop_fraction", lambda c: c["counts"][1]["fraction"]),
+                ("big_increment_fraction", lambda c: c["increments"]["big_increment_fraction"]),
+                ("reversal_fraction", lambda c: c["increments"]["reversal_fraction"]),
+            ):
                 v = np.array([get(c) for c in cs])
                 row[key] = {"mean": float(v.mean()), "min": float(v.min()), "max": float(v.max())}
             rows.append(row)
@@ -297,9 +370,14 @@ def _jitter_summary(cases: list[dict[str, Any]]) -> list[dict[str, Any]]:
 
 
 def jitter(args: argparse.Namespace) -> None:
-    out = {"stamp": S.stamp(), "config": "examples/paper_poc.toml (compaction stage only; integrator.kappa as listed)",
-           "definition": jitter_counts.__doc__, "cases": [jitter_case(mu, kappa=k, seed=sd) for sd in args.seeds for k in args.kappas
-                     for mu in args.mus]}
+    out = {
+        "stamp": S.stamp(),
+        "config": "examples/paper_poc.toml (compaction stage only; integrator.kappa as listed)",
+        "definition": jitter_counts.__doc__,
+        "cases": [
+            jitter_case(mu, kappa=k, seed=sd) for sd in args.seeds for k in args.kappas for mu in args.mus
+        ],
+    }
     out["summary"] = _jitter_summary(out["cases"])
     S.write_json("friction_jitter", out)
 
@@ -331,19 +409,36 @@ def restart_case(doc: dict[str, Any], first: int, second: int, label: str) -> di
     same = {n: bool(np.array_equal(getattr(a, n), getattr(b, n))) for n in names}
     same["friction_work"] = a.friction_work == b.friction_work
     same["wall_force"] = bool(np.array_equal(sim.boundary.force, sim2.boundary.force))
-    rec = {"label": label, "first": first, "second": second, "timestep": int(a.timestep),
-           "bound_with_xi": int(np.count_nonzero(a.xi)), "friction_work": float(a.friction_work),
-           "identical": same, "all_identical": all(same.values())}
-    print(f"  restart {label}: {'bit-identical' if rec['all_identical'] else same} "
-          f"({rec['bound_with_xi']} spikes with xi != 0)", flush=True)
+    rec = {
+        "label": label,
+        "first": first,
+        "second": second,
+        "timestep": int(a.timestep),
+        "bound_with_xi": int(np.count_nonzero(a.xi)),
+        "friction_work": float(a.friction_work),
+        "identical": same,
+        "all_identical": all(same.values()),
+    }
+    print(
+        f"  restart {label}: {'bit-identical' if rec['all_identical'] else same} "
+        f"({rec['bound_with_xi']} spikes with xi != 0)",
+        flush=True,
+    )
     return rec
 
 
 def restart(args: argparse.Namespace) -> None:
-    poc = S.with_overrides(S.load_document("paper_poc.toml"), {"friction.particle": 0.3, "friction.wall": 0.2})
+    poc = S.with_overrides(
+        S.load_document("paper_poc.toml"), {"friction.particle": 0.3, "friction.wall": 0.2}
+    )
     qs = die_case(20, 1.0, 0.3, 0.2, until=0.7)
-    out = {"stamp": S.stamp(), "cases": [restart_case(poc, 6000, 3000, "paper_poc explicit, mu 0.3, mu_wall 0.2"),
-                                         restart_case(qs, 12, 6, "20 particles quasi-static, mu 0.3, mu_wall 0.2")]}
+    out = {
+        "stamp": S.stamp(),
+        "cases": [
+            restart_case(poc, 6000, 3000, "paper_poc explicit, mu 0.3, mu_wall 0.2"),
+            restart_case(qs, 12, 6, "20 particles quasi-static, mu 0.3, mu_wall 0.2"),
+        ],
+    }
     S.write_json("friction_restart", out)
 
 
@@ -359,15 +454,20 @@ def tables(args: argparse.Namespace) -> None:
     eq = load("equilibrium")
     if eq:
         r = eq["record"]
-        print(f"equilibrium ({eq['stamp']}): {r.get('count')} particles, mu {r.get('mu')}, mu_wall {r.get('mu_wall')}, "
-              f"D {r.get('density')}, {r.get('loaded_increments')} loaded increments, max imbalance "
-              f"{r.get('max_imbalance'):.2e}, median {r.get('median_imbalance'):.2e}, cpu {r.get('cpu_time')}, "
-              f"wall {r.get('wall_time')}, load {r.get('load_before')} -> {r.get('load_after')}\n")
+        print(
+            f"equilibrium ({eq['stamp']}): {r.get('count')} particles, mu {r.get('mu')}, "
+            f"mu_wall {r.get('mu_wall')}, "
+            f"D {r.get('density')}, {r.get('loaded_increments')} loaded increments, max imbalance "
+            f"{r.get('max_imbalance'):.2e}, median {r.get('median_imbalance'):.2e}, cpu {r.get('cpu_time')}, "
+            f"wall {r.get('wall_time')}, load {r.get('load_before')} -> {r.get('load_after')}\n"
+        )
     ja = load("janssen")
     if ja:
         print(f"Janssen ({ja['stamp']}):\n")
-        print("| H0/W | mu_wall | D | sigma_a (Pa) | H/W | K | B/P measured | last 10 increments | "
-              "Janssen exp(-2 mu K H/W) | with K_mean | max imbalance | CPU s (wall s) |")
+        print(
+            "| H0/W | mu_wall | D | sigma_a (Pa) | H/W | K | B/P measured | last 10 increments | "
+            "Janssen exp(-2 mu K H/W) | with K_mean | max imbalance | CPU s (wall s) |"
+        )
         print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
         rows = sorted(ja["rows"], key=lambda r: (r["aspect"], r["mu_wall"]))
         for r in rows:
@@ -375,17 +475,24 @@ def tables(args: argparse.Namespace) -> None:
                 print(f"| {r['aspect']:g} | {r['mu_wall']:g} | {r.get('status')} | | | | | | | | | |")
                 continue
             last = r["ratio_last10"]
-            print(f"| {r['aspect']:g} | {r['mu_wall']:g} | {r['density']:.3f} | {r['axial_stress']:.2f} | "
-                  f"{r['H_over_W']:.2f} | {r['K']:.2f} | **{r['ratio']:.3f}** | {min(last):.2f}-{max(last):.2f} | "
-                  f"{r['janssen']:.3f} | {r['janssen_K_mean']:.3f} | {r['max_imbalance']:.1e} | "
-                  f"{r['cpu_time']:.0f} ({r['wall_time']:.0f}) |")
+            print(
+                f"| {r['aspect']:g} | {r['mu_wall']:g} | {r['density']:.3f} | {r['axial_stress']:.2f} | "
+                f"{r['H_over_W']:.2f} | {r['K']:.2f} | **{r['ratio']:.3f}** | "
+                f"{min(last):.2f}-{max(last):.2f} | "
+                f"{r['janssen']:.3f} | {r['janssen_K_mean']:.3f} | {r['max_imbalance']:.1e} | "
+                f"{r['cpu_time']:.0f} ({r['wall_time']:.0f}) |"
+            )
         print()
     pr = load("profile")
     if pr:
         print(f"profile ({pr['stamp']}):\n")
         for k, c in pr["cases"].items():
-            print(f"mu_wall {k}: " + ", ".join(f"{x:.3f}" for x in c["density"]) + f" (bottom to top; particles "
-                  f"{c['particles']}); top - bottom {c['top_minus_bottom']:+.3f}; mean {c['mean']:.3f}")
+            print(
+                f"mu_wall {k}: "
+                + ", ".join(f"{x:.3f}" for x in c["density"])
+                + f" (bottom to top; particles "
+                f"{c['particles']}); top - bottom {c['top_minus_bottom']:+.3f}; mean {c['mean']:.3f}"
+            )
         print()
     ji = load("jitter")
     if ji:
@@ -393,8 +500,10 @@ def tables(args: argparse.Namespace) -> None:
         print("| kappa | mu = mu_wall | drop and back (window 3) | abs(df) > 0.1 f_y | reversals |")
         print("| --- | --- | --- | --- | --- |")
         for r in ji["summary"]:
-            cells = [f"{r[k]['mean']:.1e} ({r[k]['min']:.1e}-{r[k]['max']:.1e})"
-                     for k in ("drop_fraction", "big_increment_fraction", "reversal_fraction")]
+            cells = [
+                f"{r[k]['mean']:.1e} ({r[k]['min']:.1e}-{r[k]['max']:.1e})"
+                for k in ("drop_fraction", "big_increment_fraction", "reversal_fraction")
+            ]
             print(f"| {r['kappa']:g} | {r['mu']:g} | " + " | ".join(cells) + " |")
         cpu = sum(c["cpu_time"] for c in ji["cases"])
         print(f"\n{len(ji['cases'])} runs, {cpu:.0f} s CPU\n")
@@ -421,13 +530,25 @@ def main(argv: list[str] | None = None) -> None:
     pr.add_argument("--layers", type=int, default=4)
     ji = sub.add_parser("jitter")
     ji.add_argument("--mus", type=float, nargs="+", default=[0.0, 0.05, 0.1])
-    ji.add_argument("--kappas", type=float, nargs="+", default=[0.25, 0.5, 1.0],
-                    help="integrator.kappa (paper_poc.toml: 0.25)")
+    ji.add_argument(
+        "--kappas",
+        type=float,
+        nargs="+",
+        default=[0.25, 0.5, 1.0],
+        help="integrator.kappa (paper_poc.toml: 0.25)",
+    )
     ji.add_argument("--seeds", type=int, nargs="+", default=[7, 8, 9], help="particles.seed (paper_poc: 7)")
     sub.add_parser("restart")
     sub.add_parser("tables")
     args = p.parse_args(argv)
-    {"tables": tables, "restart": restart, "equilibrium": equilibrium, "janssen": janssen, "profile": profile, "jitter": jitter}[args.what](args)
+    {
+        "tables": tables,
+        "restart": restart,
+        "equilibrium": equilibrium,
+        "janssen": janssen,
+        "profile": profile,
+        "jitter": jitter,
+    }[args.what](args)
 
 
 if __name__ == "__main__":
