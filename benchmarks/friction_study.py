@@ -105,22 +105,44 @@ def wall_analysis(run_dir: Path | str, width: float, mu_wall: float) -> dict[str
     )
     # the last increments: how steady the ratio is where it is read
     tail = slice(max(0, len(P) - 10), len(P))
-    out["ratio_last10"] = [float(x) for x in (B[tail] / P[tail])]
+    out["ratio_last10"] = [
+        float(b / p) if p > 0 else float("nan") for b, p in zip(B[tail], P[tail], strict=True)
+    ]
     return out
 
 
-def run_die(count: int, aspect: float, mu: float, mu_wall: float, until: float = UNTIL) -> dict[str, Any]:
+def run_die(
+    count: int, aspect: float, mu: float, mu_wall: float, until: float = UNTIL, analyse_only: bool = False
+) -> dict[str, Any]:
+    """Run (or reuse) one die case and analyse it; ``analyse_only``: read what its folder holds
+    (a run stopped before ``until`` is analysed at its last recorded increment)."""
+    import json
+
     doc = die_case(count, aspect, mu, mu_wall, until=until)
-    rec = S.run_case(case_name(count, aspect, mu, mu_wall, until), doc)
+    name = case_name(count, aspect, mu, mu_wall, until)
+    if analyse_only:
+        rd = S.RUNS / name
+        rec = {"name": name, "dir": str(rd), "reused": True}
+        for f in ("study_timing.json", "run.json"):
+            try:
+                info = json.loads((rd / f).read_text())
+            except (OSError, ValueError):
+                continue
+            rec.setdefault("status", info.get("status"))
+            for k in ("wall_time", "cpu_time", "load_before", "load_after", "started_utc", "error"):
+                if k in info:
+                    rec.setdefault(k, info[k])
+    else:
+        rec = S.run_case(name, doc)
     rec.update(count=count, aspect=aspect, mu=mu, mu_wall=mu_wall, until=until, tolerance=TOLERANCE)
-    if rec["status"] == "finished" or Path(rec["dir"], "history.csv").exists():
+    if Path(rec["dir"], "history.csv").exists():
         rec.update(wall_analysis(rec["dir"], doc["die"]["width"], mu_wall))
     return rec
 
 
 # -- 1. global equilibrium -------------------------------------------------------------------
 def equilibrium(args: argparse.Namespace) -> None:
-    rec = run_die(args.count, 1.0, 0.3, 0.2)
+    rec = run_die(args.count, 1.0, 0.3, 0.2, analyse_only=args.analyse_only)
     print(
         f"equilibrium: max |sum F_y| / F_top = {rec.get('max_imbalance')}, "
         f"over {rec.get('loaded_increments')} "
@@ -140,7 +162,7 @@ def janssen(args: argparse.Namespace) -> None:
         rows = json.loads(path.read_text()).get("rows", [])
     for aspect in args.aspects:
         for mw in args.mus:
-            rec = run_die(args.count, aspect, args.mu, mw)
+            rec = run_die(args.count, aspect, args.mu, mw, analyse_only=args.analyse_only)
             rows = [r for r in rows if r.get("name") != rec["name"]] + [rec]
             print(
                 f"  a={aspect:g} mu_wall={mw:g}: ratio {rec.get('ratio')}, janssen {rec.get('janssen')}, "
@@ -518,11 +540,17 @@ def main(argv: list[str] | None = None) -> None:
     sub = p.add_subparsers(dest="what", required=True)
     e = sub.add_parser("equilibrium")
     e.add_argument("--count", type=int, default=40)
+    e.add_argument("--analyse-only", action="store_true", help="run nothing: analyse the run folder as it is")
     j = sub.add_parser("janssen")
     j.add_argument("--count", type=int, default=40)
     j.add_argument("--mu", type=float, default=0.0)
     j.add_argument("--aspects", type=float, nargs="+", default=[0.5, 1.0, 2.0])
     j.add_argument("--mus", type=float, nargs="+", default=[0.0, 0.1, 0.3])
+    j.add_argument(
+        "--analyse-only",
+        action="store_true",
+        help="run nothing: analyse the run folders as they are (a stopped run at its last increment)",
+    )
     pr = sub.add_parser("profile")
     pr.add_argument("--count", type=int, default=40)
     pr.add_argument("--mu", type=float, default=0.0)
