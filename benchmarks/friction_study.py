@@ -184,8 +184,9 @@ def janssen(args: argparse.Namespace) -> None:
 
 # -- 3. density profile ------------------------------------------------------------------------
 def layer_profile(run_dir: Path | str, layers: int) -> dict[str, Any]:
-    """Per-layer density of a run's final state: particle area whose centre is in the layer over the
-    layer's area (``layers`` equal slices between the bottom wall and the punch)."""
+    """Per-layer density of a run's final state: the particle area inside the layer (each polygon
+    clipped to the layer) over the layer's area, ``layers`` equal slices between the bottom wall and
+    the punch; ``density_by_centre`` counts each particle's whole area in the layer of its centre."""
     from hedgehog import measures
     from hedgehog.io import checkpoint as ckpt
 
@@ -200,18 +201,53 @@ def layer_profile(run_dir: Path | str, layers: int) -> dict[str, Any]:
     W = float(x.max() - x.min())
     edges = y0 + np.linspace(0.0, H, layers + 1)
     idx = np.clip(np.searchsorted(edges, y, side="right") - 1, 0, layers - 1)
-    dens = [float(area[idx == k].sum() / (W * H / layers)) for k in range(layers)]
     counts = [int((idx == k).sum()) for k in range(layers)]
+    # each particle's polygon (its tips, counter-clockwise) clipped to every layer: exact areas
+    tip = sim.geometry().tip
+    first = sim.topology.first
+    clipped = np.zeros(layers)
+    for p in range(sim.n_particles):
+        poly = tip[first[p] : first[p + 1]]
+        for k in range(layers):
+            clipped[k] += _slab_area(poly, edges[k], edges[k + 1])
+    dens = [float(a / (W * H / layers)) for a in clipped]
+    by_centre = [float(area[idx == k].sum() / (W * H / layers)) for k in range(layers)]
     return {
         "layers": layers,
         "H": H,
         "W": W,
         "density": dens,
         "particles": counts,
+        "density_by_centre": by_centre,
         "mid_height": [float(0.5 * (edges[k] + edges[k + 1]) - y0) for k in range(layers)],
         "top_minus_bottom": dens[-1] - dens[0],
         "mean": float(area.sum() / (W * H)),
     }
+
+
+def _clip(poly: np.ndarray, y: float, keep_above: bool) -> np.ndarray:
+    """Sutherland-Hodgman: the part of polygon ``poly`` (K, 2) above (or below) the line ``y``."""
+    out = []
+    n = len(poly)
+    for i in range(n):
+        a, b = poly[i], poly[(i + 1) % n]
+        ina = (a[1] >= y) if keep_above else (a[1] <= y)
+        inb = (b[1] >= y) if keep_above else (b[1] <= y)
+        if ina:
+            out.append(a)
+        if ina != inb:
+            t = (y - a[1]) / (b[1] - a[1])
+            out.append(a + t * (b - a))
+    return np.array(out) if out else np.zeros((0, 2))
+
+
+def _slab_area(poly: np.ndarray, lo: float, hi: float) -> float:
+    """Area (m^2) of the part of a simple polygon between the heights ``lo`` and ``hi``."""
+    q = _clip(_clip(poly, lo, True), hi, False)
+    if len(q) < 3:
+        return 0.0
+    x, y = q[:, 0], q[:, 1]
+    return float(0.5 * abs(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))))
 
 
 def profile(args: argparse.Namespace) -> None:
