@@ -108,6 +108,22 @@ def wall_analysis(run_dir: Path | str, width: float, mu_wall: float) -> dict[str
     out["ratio_last10"] = [
         float(b / p) if p > 0 else float("nan") for b, p in zip(B[tail], P[tail], strict=True)
     ]
+    # the same quantities per increment, averaged over the last 10 (the ratio of a small compact
+    # jumps as force chains form and break): B/P and Janssen with each increment's own K and H
+    Hs = np.asarray(h["punch_position"], float)[tail]
+    lat = 0.5 * (np.abs(np.asarray(h["F_left_x"], float)) + np.abs(np.asarray(h["F_right_x"], float)))[tail]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        Ks = (lat / Hs) / (P[tail] / width)
+        ratios = B[tail] / P[tail]
+        jans = np.exp(-2.0 * mu_wall * Ks * Hs / width)
+    out.update(
+        ratio_mean10=float(np.mean(ratios)),
+        ratio_std10=float(np.std(ratios)),
+        K_mean10=float(np.mean(Ks)),
+        janssen_mean10=float(np.mean(jans)),
+        stress_min10=float(np.min(np.asarray(h["axial_stress"], float)[tail])),
+        density_first10=float(np.asarray(h["relative_density"], float)[tail][0]),
+    )
     return out
 
 
@@ -123,11 +139,13 @@ def run_die(
     if analyse_only:
         rd = S.RUNS / name
         rec = {"name": name, "dir": str(rd), "reused": True}
-        for f in ("study_timing.json", "run.json"):
+        for f in ("run.json", "study_timing.json"):
             try:
                 info = json.loads((rd / f).read_text())
             except (OSError, ValueError):
                 continue
+            if "is in use by another hedgehog run" in str(info.get("error")):
+                continue  # a second process found the folder locked: not this run's record
             rec.setdefault("status", info.get("status"))
             for k in ("wall_time", "cpu_time", "load_before", "load_after", "started_utc", "error"):
                 if k in info:
@@ -523,22 +541,24 @@ def tables(args: argparse.Namespace) -> None:
     if ja:
         print(f"Janssen ({ja['stamp']}):\n")
         print(
-            "| H0/W | mu_wall | D | sigma_a (Pa) | H/W | K | B/P measured | last 10 increments | "
-            "Janssen exp(-2 mu K H/W) | with K_mean | max imbalance | CPU s (wall s) |"
+            "| H0/W | mu_wall | D | sigma_a (Pa) | H/W | K | B/P | Janssen | Janssen, K_mean | "
+            "last 10: B/P mean (std) | last 10: Janssen | max imbalance | CPU s (wall s) |"
         )
-        print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+        print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
         rows = sorted(ja["rows"], key=lambda r: (r["aspect"], r["mu_wall"]))
         for r in rows:
             if "ratio" not in r:
                 print(f"| {r['aspect']:g} | {r['mu_wall']:g} | {r.get('status')} | | | | | | | | | |")
                 continue
-            last = r["ratio_last10"]
+            cpu = r.get("cpu_time")
+            done = "" if r.get("status") == "finished" else f" ({r.get('status')})"
             print(
-                f"| {r['aspect']:g} | {r['mu_wall']:g} | {r['density']:.3f} | {r['axial_stress']:.2f} | "
-                f"{r['H_over_W']:.2f} | {r['K']:.2f} | **{r['ratio']:.3f}** | "
-                f"{min(last):.2f}-{max(last):.2f} | "
-                f"{r['janssen']:.3f} | {r['janssen_K_mean']:.3f} | {r['max_imbalance']:.1e} | "
-                f"{r['cpu_time']:.0f} ({r['wall_time']:.0f}) |"
+                f"| {r['aspect']:g} | {r['mu_wall']:g} | {r['density']:.3f}{done} | "
+                f"{r['axial_stress']:.2f} | "
+                f"{r['H_over_W']:.2f} | {r['K']:.2f} | **{r['ratio']:.3f}** | {r['janssen']:.3f} | "
+                f"{r['janssen_K_mean']:.3f} | {r['ratio_mean10']:.3f} ({r['ratio_std10']:.3f}) | "
+                f"{r['janssen_mean10']:.3f} | {r['max_imbalance']:.1e} | "
+                + (f"{cpu:.0f} ({r['wall_time']:.0f}) |" if cpu is not None else "- |")
             )
         print()
     pr = load("profile")
