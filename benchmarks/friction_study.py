@@ -155,6 +155,12 @@ def run_die(
     rec.update(count=count, aspect=aspect, mu=mu, mu_wall=mu_wall, until=until, tolerance=TOLERANCE)
     if Path(rec["dir"], "history.csv").exists():
         rec.update(wall_analysis(rec["dir"], doc["die"]["width"], mu_wall))
+    if Path(rec["dir"], "checkpoint.npz").exists() and rec.get("status") != "running":
+        try:
+            dec = wall_decomposition(rec["dir"])
+        except Exception as exc:  # a checkpoint being written: no decomposition
+            dec = {"error": str(exc)}
+        rec["walls_final"] = dec
     return rec
 
 
@@ -241,6 +247,54 @@ def layer_profile(run_dir: Path | str, layers: int) -> dict[str, Any]:
         "top_minus_bottom": dens[-1] - dens[0],
         "mean": float(area.sum() / (W * H)),
     }
+
+
+def wall_decomposition(run_dir: Path | str) -> dict[str, Any]:
+    """The side walls' vertical force of a run's final state split into its two parts: the spikes'
+    axial forces ``f u`` (a spike meeting a wall at an angle pushes along its own axis) and the
+    friction ``-F_t t = k_t xi t`` (``F_t = -k_t xi`` holds after a slip too, ``xi`` clamped), both as
+    forces on the walls (N/m), with the punch force for scale; ``check`` is the sum's difference
+    from the walls' recorded forces."""
+    from hedgehog.io import checkpoint as ckpt
+
+    _, sim, _, _ = ckpt.restore(ckpt.load(ckpt.find(run_dir)))
+    st = sim.state
+    b = sim.boundary
+    names = list(b.names)
+    g = sim.geometry()
+    out: dict[str, Any] = {}
+    k_t = sim.friction.k_t if sim.friction is not None else np.zeros(len(st.force))
+    for name in names:
+        k = names.index(name)
+        on = st.wall == k
+        d = b.p1[k] - b.p0[k]
+        t = d / np.hypot(*d)
+        axial = (st.force[on, None] * g.direction[on]).sum(axis=0)
+        fric = (k_t[on, None] * st.xi[on, None] * t[None, :]).sum(axis=0)
+        normal = st.force[on] * np.abs(g.direction[on] @ np.array([-t[1], t[0]]))
+        mu_w = float(sim.friction.wall_mu[k]) if sim.friction is not None else 0.0
+        slipping = np.isclose(np.abs(k_t[on] * st.xi[on]), mu_w * normal, rtol=1e-9) & (normal > 0)
+        out[name] = {
+            "mu_N": float(mu_w * normal.sum()),
+            "abs_F_t": float(np.abs(k_t[on] * st.xi[on]).sum()),
+            "slipping": int(slipping.sum()),
+            "axial": axial.tolist(),
+            "friction": fric.tolist(),
+            "check": float(np.abs(axial + fric - b.force[k]).max()),
+            "spikes": int(on.sum()),
+        }
+    out["side_y_axial"] = out["left"]["axial"][1] + out["right"]["axial"][1]
+    out["side_y_friction"] = out["left"]["friction"][1] + out["right"]["friction"][1]
+    out["punch"] = float(b.force[names.index("top")][1])
+    out["side_spikes"] = out["left"]["spikes"] + out["right"]["spikes"]
+    mun = out["left"]["mu_N"] + out["right"]["mu_N"]
+    out["mobilised"] = (out["left"]["abs_F_t"] + out["right"]["abs_F_t"]) / mun if mun > 0 else float("nan")
+    out["side_slipping"] = out["left"]["slipping"] + out["right"]["slipping"]
+    absft = out["left"]["abs_F_t"] + out["right"]["abs_F_t"]
+    # 1 where all the wall friction holds the compact up (-y on the walls), 0 where it cancels
+    out["net_over_abs"] = -out["side_y_friction"] / absft if absft > 0 else float("nan")
+    out["timestep"] = int(st.timestep)
+    return out
 
 
 def _clip(poly: np.ndarray, y: float, keep_above: bool) -> np.ndarray:
@@ -545,6 +599,7 @@ def tables(args: argparse.Namespace) -> None:
             "last 10: B/P mean (std) | last 10: Janssen | max imbalance | CPU s (wall s) |"
         )
         print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+        walls = []
         rows = sorted(ja["rows"], key=lambda r: (r["aspect"], r["mu_wall"]))
         for r in rows:
             if "ratio" not in r:
@@ -560,6 +615,21 @@ def tables(args: argparse.Namespace) -> None:
                 f"{r['janssen_mean10']:.3f} | {r['max_imbalance']:.1e} | "
                 + (f"{cpu:.0f} ({r['wall_time']:.0f}) |" if cpu is not None else "- |")
             )
+            w = r.get("walls_final")
+            if w and "error" not in w:
+                walls.append(
+                    f"| {r['aspect']:g} | {r['mu_wall']:g} | "
+                    f"{w['side_spikes']} ({w['side_slipping']} slipping) | "
+                    f"{w['side_y_axial'] / w['punch']:+.3f} | {w['side_y_friction'] / w['punch']:+.3f} | "
+                    f"{w['mobilised']:.2f} | {w.get('net_over_abs', float('nan')):+.2f} |"
+                )
+        print("\nside walls at the final state:\n")
+        print(
+            "| H0/W | mu_wall | spikes on the side walls | axial part of side F_y / P | friction part / P | "
+            "sum abs(F_t) / sum mu N |"
+        )
+        print("| --- | --- | --- | --- | --- | --- |")
+        print("\n".join(walls))
         print()
     pr = load("profile")
     if pr:
