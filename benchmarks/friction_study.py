@@ -626,9 +626,9 @@ def tables(args: argparse.Namespace) -> None:
         print("\nside walls at the final state:\n")
         print(
             "| H0/W | mu_wall | spikes on the side walls | axial part of side F_y / P | friction part / P | "
-            "sum abs(F_t) / sum mu N |"
+            "sum abs(F_t) / sum mu N | -(friction part) / sum abs(F_t) |"
         )
-        print("| --- | --- | --- | --- | --- | --- |")
+        print("| --- | --- | --- | --- | --- | --- | --- |")
         print("\n".join(walls))
         print()
     pr = load("profile")
