@@ -323,25 +323,41 @@ def _slab_area(poly: np.ndarray, lo: float, hi: float) -> float:
 
 
 def profile(args: argparse.Namespace) -> None:
+    """Layer densities of the final states of the Janssen runs, ``mu_wall`` 0.3 against 0, for each
+    aspect asked (the first is the figure's main panel)."""
+    import json
+
     out: dict[str, Any] = {
         "stamp": S.stamp(),
         "count": args.count,
-        "aspect": args.aspect,
+        "aspects": args.aspects,
         "mu": args.mu,
         "layers": args.layers,
         "cases": {},
     }
-    for mw in (0.0, 0.3):
-        name = case_name(args.count, args.aspect, args.mu, mw)
-        rd = S.RUNS / name
-        if not (rd / "checkpoint.npz").exists():
-            print(f"  {name}: not run (run janssen first)")
-            continue
-        out["cases"][f"{mw:g}"] = {"name": name, **layer_profile(rd, args.layers)}
-        c = out["cases"][f"{mw:g}"]
-        print(
-            f"  mu_wall={mw:g}: layers {np.round(c['density'], 3)}, top-bottom {c['top_minus_bottom']:+.3f}"
-        )
+    for aspect in args.aspects:
+        for mw in (0.0, 0.3):
+            name = case_name(args.count, aspect, args.mu, mw)
+            rd = S.RUNS / name
+            if not (rd / "checkpoint.npz").exists():
+                print(f"  {name}: not run (run janssen first)")
+                continue
+            try:
+                status = json.loads((rd / "run.json").read_text()).get("status")
+            except (OSError, ValueError):
+                status = None
+            c = {
+                "name": name,
+                "aspect": aspect,
+                "mu_wall": mw,
+                "status": status,
+                **layer_profile(rd, args.layers),
+            }
+            out["cases"][f"a{aspect:g}_mw{mw:g}"] = c
+            print(
+                f"  H0/W={aspect:g} mu_wall={mw:g} ({status}, D {c['mean']:.3f}): layers "
+                f"{np.round(c['density'], 3)}, top-bottom {c['top_minus_bottom']:+.3f}"
+            )
     S.write_json("friction_profile", out)
     _figure(out)
 
@@ -352,14 +368,27 @@ def _figure(out: dict[str, Any]) -> None:
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(4.2, 4.0))
-    for key, c in out["cases"].items():
-        z = np.asarray(c["mid_height"]) / c["H"]
-        ax.plot(c["density"], z, "o-", label=f"mu_wall = {key} (top-bottom {c['top_minus_bottom']:+.3f})")
-    ax.set_xlabel("layer density (particle area / layer area)")
-    ax.set_ylabel("height / compact height (punch at 1)")
-    ax.set_title(f"{out['count']} particles, H0/W = {out['aspect']:g}, mu = {out['mu']:g}", fontsize=9)
-    ax.legend(fontsize=7)
+    aspects = [a for a in out["aspects"] if any(c["aspect"] == a for c in out["cases"].values())]
+    fig, axes = plt.subplots(1, len(aspects), figsize=(3.3 * len(aspects), 3.8), sharey=True, squeeze=False)
+    for ax, aspect in zip(axes[0], aspects, strict=True):
+        for c in out["cases"].values():
+            if c["aspect"] != aspect:
+                continue
+            z = np.asarray(c["mid_height"]) / c["H"]
+            extra = "" if c["status"] == "finished" else f", stopped at D {c['mean']:.3f}"
+            ax.plot(
+                c["density"],
+                z,
+                "o-",
+                label=f"mu_wall = {c['mu_wall']:g}: top-bottom {c['top_minus_bottom']:+.3f}{extra}",
+            )
+        ax.set_xlabel("layer density")
+        ax.set_title(f"H0/W = {aspect:g}", fontsize=9)
+        ax.legend(fontsize=6, loc="lower left")
+    axes[0][0].set_ylabel("height / compact height (punch at 1)")
+    fig.suptitle(
+        f"{out['count']} particles, mu = {out['mu']:g}, {out['layers']} layers, end of compaction", fontsize=9
+    )
     fig.tight_layout()
     S.FIGURES.mkdir(parents=True, exist_ok=True)
     fig.savefig(S.FIGURES / "friction_density_profile.png", dpi=120)
@@ -636,7 +665,7 @@ def tables(args: argparse.Namespace) -> None:
         print(f"profile ({pr['stamp']}):\n")
         for k, c in pr["cases"].items():
             print(
-                f"mu_wall {k}: "
+                f"{k} ({c.get('status')}): "
                 + ", ".join(f"{x:.3f}" for x in c["density"])
                 + f" (bottom to top; particles "
                 f"{c['particles']}); top - bottom {c['top_minus_bottom']:+.3f}; mean {c['mean']:.3f}"
@@ -680,7 +709,7 @@ def main(argv: list[str] | None = None) -> None:
     pr = sub.add_parser("profile")
     pr.add_argument("--count", type=int, default=40)
     pr.add_argument("--mu", type=float, default=0.0)
-    pr.add_argument("--aspect", type=float, default=2.0)
+    pr.add_argument("--aspects", type=float, nargs="+", default=[2.0, 1.0, 0.5])
     pr.add_argument("--layers", type=int, default=4)
     ji = sub.add_parser("jitter")
     ji.add_argument("--mus", type=float, nargs="+", default=[0.0, 0.05, 0.1])
