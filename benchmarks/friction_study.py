@@ -173,7 +173,35 @@ def equilibrium(args: argparse.Namespace) -> None:
         f"loaded increments",
         flush=True,
     )
-    S.write_json("friction_equilibrium", {"stamp": S.stamp(), "record": rec, "command": " ".join(sys.argv)})
+    # the same measure in every run of the Janssen table with wall friction
+    import json
+
+    jp = S.RESULTS / "friction_janssen.json"
+    rows = json.loads(jp.read_text()).get("rows", []) if jp.exists() else []
+    janssen_rows = [
+        {
+            k: r.get(k)
+            for k in (
+                "name",
+                "status",
+                "mu",
+                "mu_wall",
+                "aspect",
+                "density",
+                "axial_stress",
+                "loaded_increments",
+                "max_imbalance",
+                "median_imbalance",
+                "max_residual",
+            )
+        }
+        for r in rows
+        if r.get("mu_wall", 0) > 0 and r.get("max_imbalance") is not None
+    ]
+    S.write_json(
+        "friction_equilibrium",
+        {"stamp": S.stamp(), "record": rec, "janssen_runs": janssen_rows, "command": " ".join(sys.argv)},
+    )
 
 
 # -- 2. Janssen --------------------------------------------------------------------------------
@@ -384,7 +412,8 @@ def _figure(out: dict[str, Any]) -> None:
             )
         ax.set_xlabel("layer density")
         ax.set_title(f"H0/W = {aspect:g}", fontsize=9)
-        ax.legend(fontsize=6, loc="lower left")
+        ax.legend(fontsize=6, loc="best")
+        ax.set_ylim(0.0, 1.0)
     axes[0][0].set_ylabel("height / compact height (punch at 1)")
     fig.suptitle(
         f"{out['count']} particles, mu = {out['mu']:g}, {out['layers']} layers, end of compaction", fontsize=9
