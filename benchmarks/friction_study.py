@@ -1,0 +1,767 @@
+"""The measurements of docs/friction.md (issue 12): global equilibrium with friction, Janssen's
+wall-friction law, the density gradient, and the explicit scheme's contact jitter.
+
+    HEDGEHOG_THREADS=1 python benchmarks/friction_study.py equilibrium [--count 40]
+    HEDGEHOG_THREADS=1 python benchmarks/friction_study.py janssen [--count 40] [--aspects 0.5 1 2] \
+        [--mus 0 0.1 0.3]
+    HEDGEHOG_THREADS=1 python benchmarks/friction_study.py profile   # from the janssen runs' final states
+    HEDGEHOG_THREADS=1 python benchmarks/friction_study.py jitter [--mus 0 0.05 0.1]
+
+Results go to benchmarks/results/friction_<name>.json, the figure to
+docs/figures/friction_density_profile.png; run folders to /work/studies_runs (reused when
+finished with the same config, benchmarks/studies.py).
+
+Conventions (forces per unit depth, N/m; the history's ``F_<wall>_y`` is the force the
+particles exert on the wall): punch force ``P = F_top_y``, bottom force ``B = -F_bottom_y``,
+side walls' vertical (friction) force ``F_left_y + F_right_y``; global balance
+``|F_top_y + F_bottom_y + F_left_y + F_right_y| / |F_top_y|``. Janssen in 2D with two rough
+side walls: ``B / P = exp(-2 mu_wall K H / W)``, ``K`` the lateral over the axial stress,
+``sigma_h = (|F_left_x| + |F_right_x|) / 2 / H`` over ``sigma_v = P / W`` (``K_mean`` uses
+the mean axial stress ``(P + B) / 2 / W`` instead), ``H`` the punch height, ``W`` the width.
+"""
+
+from __future__ import annotations
+
+import argparse
+import sys
+import time
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import studies as S
+
+#: the density at which the Janssen table is read (the end of the compaction stage)
+UNTIL = 0.78
+#: the quasi-static tolerance (relative to f_ref = sigma_y A); the default 1e-6 costs tens of
+#: thousands of evaluations per increment in the floppy packings before jamming
+TOLERANCE = 1e-5
+
+
+def die_case(
+    count: int,
+    aspect: float,
+    mu: float,
+    mu_wall: float,
+    *,
+    until: float = UNTIL,
+    tolerance: float = TOLERANCE,
+    seed: int = 1,
+) -> dict[str, Any]:
+    """die_1000 scaled to ``count`` particles and initial height/width ``aspect``, quasi-static,
+    compacted to ``until`` only, with friction ``mu`` (particles) and ``mu_wall`` (every wall)."""
+    doc = S.medium_die(count, aspect=aspect, seed=seed)
+    doc["die"]["stages"] = [{"kind": "compact", "velocity": 0.01, "until_density": float(until)}]
+    doc["friction"] = {"particle": float(mu), "wall": float(mu_wall), "stiffness_ratio": 0.5}
+    doc["integrator"] = {**doc["integrator"], "tolerance": float(tolerance)}
+    doc["output"] = {"frame_period": 1_000_000, "history_period": 1, "formats": ["history"]}
+    return doc
+
+
+def case_name(count: int, aspect: float, mu: float, mu_wall: float, until: float = UNTIL) -> str:
+    return f"fric_n{count}_a{aspect:g}_mu{mu:g}_mw{mu_wall:g}_D{until:g}"
+
+
+def wall_analysis(run_dir: Path | str, width: float, mu_wall: float) -> dict[str, Any]:
+    """Balance per increment and Janssen at the last increment of a die run (module docstring)."""
+    h = S.history(run_dir)
+    P = np.asarray(h["F_top_y"], float)
+    B = -np.asarray(h["F_bottom_y"], float)
+    side = np.asarray(h["F_left_y"], float) + np.asarray(h["F_right_y"], float)
+    total = np.asarray(h["F_top_y"], float) + np.asarray(h["F_bottom_y"], float) + side
+    out: dict[str, Any] = {"increments": len(P)}
+    if len(P) == 0 or not P[-1] > 0:
+        out["error"] = "no punch force"
+        return out
+    loaded = P > 0.01 * P[-1]
+    imbalance = np.abs(total[loaded]) / np.abs(P[loaded])
+    H = float(h["punch_position"][-1])
+    lateral = 0.5 * (abs(float(h["F_left_x"][-1])) + abs(float(h["F_right_x"][-1]))) / H
+    sv = float(P[-1]) / width
+    sv_mean = 0.5 * (float(P[-1]) + float(B[-1])) / width
+    K, K_mean = lateral / sv, lateral / sv_mean
+    out.update(
+        loaded_increments=int(loaded.sum()),
+        max_imbalance=float(imbalance.max()),
+        median_imbalance=float(np.median(imbalance)),
+        density=float(h["relative_density"][-1]),
+        axial_stress=float(h["axial_stress"][-1]),
+        H=H,
+        W=float(width),
+        H_over_W=H / width,
+        P=float(P[-1]),
+        B=float(B[-1]),
+        side_y=float(side[-1]),
+        ratio=float(B[-1] / P[-1]),
+        K=K,
+        K_mean=K_mean,
+        janssen=float(np.exp(-2.0 * mu_wall * K * H / width)),
+        janssen_K_mean=float(np.exp(-2.0 * mu_wall * K_mean * H / width)),
+        max_residual=float(np.nanmax(np.asarray(h["residual"], float))) if "residual" in h else None,
+        max_cuts=int(np.nanmax(np.asarray(h["cuts"], float))) if "cuts" in h else None,
+        total_iterations=int(np.nansum(np.asarray(h["iterations"], float))) if "iterations" in h else None,
+    )
+    # the last increments: how steady the ratio is where it is read
+    tail = slice(max(0, len(P) - 10), len(P))
+    out["ratio_last10"] = [
+        float(b / p) if p > 0 else float("nan") for b, p in zip(B[tail], P[tail], strict=True)
+    ]
+    # the same quantities per increment, averaged over the last 10 (the ratio of a small compact
+    # jumps as force chains form and break): B/P and Janssen with each increment's own K and H
+    Hs = np.asarray(h["punch_position"], float)[tail]
+    lat = 0.5 * (np.abs(np.asarray(h["F_left_x"], float)) + np.abs(np.asarray(h["F_right_x"], float)))[tail]
+    with np.errstate(divide="ignore", invalid="ignore"):
+        Ks = (lat / Hs) / (P[tail] / width)
+        ratios = B[tail] / P[tail]
+        jans = np.exp(-2.0 * mu_wall * Ks * Hs / width)
+    out.update(
+        ratio_mean10=float(np.mean(ratios)),
+        ratio_std10=float(np.std(ratios)),
+        K_mean10=float(np.mean(Ks)),
+        janssen_mean10=float(np.mean(jans)),
+        stress_min10=float(np.min(np.asarray(h["axial_stress"], float)[tail])),
+        density_first10=float(np.asarray(h["relative_density"], float)[tail][0]),
+    )
+    return out
+
+
+def run_die(
+    count: int, aspect: float, mu: float, mu_wall: float, until: float = UNTIL, analyse_only: bool = False
+) -> dict[str, Any]:
+    """Run (or reuse) one die case and analyse it; ``analyse_only``: read what its folder holds
+    (a run stopped before ``until`` is analysed at its last recorded increment)."""
+    import json
+
+    doc = die_case(count, aspect, mu, mu_wall, until=until)
+    name = case_name(count, aspect, mu, mu_wall, until)
+    if analyse_only:
+        rd = S.RUNS / name
+        rec = {"name": name, "dir": str(rd), "reused": True}
+        for f in ("run.json", "study_timing.json"):
+            try:
+                info = json.loads((rd / f).read_text())
+            except (OSError, ValueError):
+                continue
+            if "is in use by another hedgehog run" in str(info.get("error")):
+                continue  # a second process found the folder locked: not this run's record
+            rec.setdefault("status", info.get("status"))
+            for k in ("wall_time", "cpu_time", "load_before", "load_after", "started_utc", "error"):
+                if k in info:
+                    rec.setdefault(k, info[k])
+    else:
+        rec = S.run_case(name, doc)
+    rec.update(count=count, aspect=aspect, mu=mu, mu_wall=mu_wall, until=until, tolerance=TOLERANCE)
+    if Path(rec["dir"], "history.csv").exists():
+        rec.update(wall_analysis(rec["dir"], doc["die"]["width"], mu_wall))
+    if Path(rec["dir"], "checkpoint.npz").exists() and rec.get("status") != "running":
+        try:
+            dec = wall_decomposition(rec["dir"])
+        except Exception as exc:  # a checkpoint being written: no decomposition
+            dec = {"error": str(exc)}
+        rec["walls_final"] = dec
+    return rec
+
+
+# -- 1. global equilibrium -------------------------------------------------------------------
+def equilibrium(args: argparse.Namespace) -> None:
+    rec = run_die(args.count, 1.0, 0.3, 0.2, analyse_only=args.analyse_only)
+    print(
+        f"equilibrium: max |sum F_y| / F_top = {rec.get('max_imbalance')}, "
+        f"over {rec.get('loaded_increments')} "
+        f"loaded increments",
+        flush=True,
+    )
+    # the same measure in every run of the Janssen table with wall friction
+    import json
+
+    jp = S.RESULTS / "friction_janssen.json"
+    rows = json.loads(jp.read_text()).get("rows", []) if jp.exists() else []
+    janssen_rows = [
+        {
+            k: r.get(k)
+            for k in (
+                "name",
+                "status",
+                "mu",
+                "mu_wall",
+                "aspect",
+                "density",
+                "axial_stress",
+                "loaded_increments",
+                "max_imbalance",
+                "median_imbalance",
+                "max_residual",
+            )
+        }
+        for r in rows
+        if r.get("mu_wall", 0) > 0 and r.get("max_imbalance") is not None
+    ]
+    S.write_json(
+        "friction_equilibrium",
+        {"stamp": S.stamp(), "record": rec, "janssen_runs": janssen_rows, "command": " ".join(sys.argv)},
+    )
+
+
+# -- 2. Janssen --------------------------------------------------------------------------------
+def janssen(args: argparse.Namespace) -> None:
+    path = S.RESULTS / "friction_janssen.json"
+    rows: list[dict[str, Any]] = []
+    if path.exists():
+        import json
+
+        rows = json.loads(path.read_text()).get("rows", [])
+    for aspect in args.aspects:
+        for mw in args.mus:
+            rec = run_die(args.count, aspect, args.mu, mw, analyse_only=args.analyse_only)
+            rows = [r for r in rows if r.get("name") != rec["name"]] + [rec]
+            print(
+                f"  a={aspect:g} mu_wall={mw:g}: ratio {rec.get('ratio')}, janssen {rec.get('janssen')}, "
+                f"K {rec.get('K')}, H/W {rec.get('H_over_W')}, imbalance {rec.get('max_imbalance')}",
+                flush=True,
+            )
+            S.write_json(
+                "friction_janssen",
+                {
+                    "stamp": S.stamp(),
+                    "count": args.count,
+                    "mu": args.mu,
+                    "until": UNTIL,
+                    "tolerance": TOLERANCE,
+                    "rows": rows,
+                },
+            )
+
+
+# -- 3. density profile ------------------------------------------------------------------------
+def layer_profile(run_dir: Path | str, layers: int) -> dict[str, Any]:
+    """Per-layer density of a run's final state: the particle area inside the layer (each polygon
+    clipped to the layer) over the layer's area, ``layers`` equal slices between the bottom wall and
+    the punch; ``density_by_centre`` counts each particle's whole area in the layer of its centre."""
+    from hedgehog import measures
+    from hedgehog.io import checkpoint as ckpt
+
+    _, sim, _, _ = ckpt.restore(ckpt.load(ckpt.find(run_dir)))
+    y = sim.centers[:, 1]
+    area = sim.area
+    b = sim.boundary
+    names = list(b.names)
+    y0 = float(b.p0[names.index("bottom"), 1])
+    H = float(measures.punch_position(sim))
+    x = np.concatenate([b.p0[:, 0], b.p1[:, 0]])
+    W = float(x.max() - x.min())
+    edges = y0 + np.linspace(0.0, H, layers + 1)
+    idx = np.clip(np.searchsorted(edges, y, side="right") - 1, 0, layers - 1)
+    counts = [int((idx == k).sum()) for k in range(layers)]
+    # each particle's polygon (its tips, counter-clockwise) clipped to every layer: exact areas
+    tip = sim.geometry().tip
+    first = sim.topology.first
+    clipped = np.zeros(layers)
+    for p in range(sim.n_particles):
+        poly = tip[first[p] : first[p + 1]]
+        for k in range(layers):
+            clipped[k] += _slab_area(poly, edges[k], edges[k + 1])
+    dens = [float(a / (W * H / layers)) for a in clipped]
+    by_centre = [float(area[idx == k].sum() / (W * H / layers)) for k in range(layers)]
+    return {
+        "layers": layers,
+        "H": H,
+        "W": W,
+        "density": dens,
+        "particles": counts,
+        "density_by_centre": by_centre,
+        "mid_height": [float(0.5 * (edges[k] + edges[k + 1]) - y0) for k in range(layers)],
+        "top_minus_bottom": dens[-1] - dens[0],
+        "mean": float(area.sum() / (W * H)),
+    }
+
+
+def wall_decomposition(run_dir: Path | str) -> dict[str, Any]:
+    """The side walls' vertical force of a run's final state split into its two parts: the spikes'
+    axial forces ``f u`` (a spike meeting a wall at an angle pushes along its own axis) and the
+    friction ``-F_t t = k_t xi t`` (``F_t = -k_t xi`` holds after a slip too, ``xi`` clamped), both as
+    forces on the walls (N/m), with the punch force for scale; ``check`` is the sum's difference
+    from the walls' recorded forces."""
+    from hedgehog.io import checkpoint as ckpt
+
+    _, sim, _, _ = ckpt.restore(ckpt.load(ckpt.find(run_dir)))
+    st = sim.state
+    b = sim.boundary
+    names = list(b.names)
+    g = sim.geometry()
+    out: dict[str, Any] = {}
+    k_t = sim.friction.k_t if sim.friction is not None else np.zeros(len(st.force))
+    for name in names:
+        k = names.index(name)
+        on = st.wall == k
+        d = b.p1[k] - b.p0[k]
+        t = d / np.hypot(*d)
+        axial = (st.force[on, None] * g.direction[on]).sum(axis=0)
+        fric = (k_t[on, None] * st.xi[on, None] * t[None, :]).sum(axis=0)
+        normal = st.force[on] * np.abs(g.direction[on] @ np.array([-t[1], t[0]]))
+        mu_w = float(sim.friction.wall_mu[k]) if sim.friction is not None else 0.0
+        slipping = np.isclose(np.abs(k_t[on] * st.xi[on]), mu_w * normal, rtol=1e-9) & (normal > 0)
+        out[name] = {
+            "mu_N": float(mu_w * normal.sum()),
+            "abs_F_t": float(np.abs(k_t[on] * st.xi[on]).sum()),
+            "slipping": int(slipping.sum()),
+            "axial": axial.tolist(),
+            "friction": fric.tolist(),
+            "check": float(np.abs(axial + fric - b.force[k]).max()),
+            "spikes": int(on.sum()),
+        }
+    out["side_y_axial"] = out["left"]["axial"][1] + out["right"]["axial"][1]
+    out["side_y_friction"] = out["left"]["friction"][1] + out["right"]["friction"][1]
+    out["punch"] = float(b.force[names.index("top")][1])
+    out["side_spikes"] = out["left"]["spikes"] + out["right"]["spikes"]
+    mun = out["left"]["mu_N"] + out["right"]["mu_N"]
+    out["mobilised"] = (out["left"]["abs_F_t"] + out["right"]["abs_F_t"]) / mun if mun > 0 else float("nan")
+    out["side_slipping"] = out["left"]["slipping"] + out["right"]["slipping"]
+    absft = out["left"]["abs_F_t"] + out["right"]["abs_F_t"]
+    # 1 where all the wall friction holds the compact up (-y on the walls), 0 where it cancels
+    out["net_over_abs"] = -out["side_y_friction"] / absft if absft > 0 else float("nan")
+    out["timestep"] = int(st.timestep)
+    return out
+
+
+def _clip(poly: np.ndarray, y: float, keep_above: bool) -> np.ndarray:
+    """Sutherland-Hodgman: the part of polygon ``poly`` (K, 2) above (or below) the line ``y``."""
+    out = []
+    n = len(poly)
+    for i in range(n):
+        a, b = poly[i], poly[(i + 1) % n]
+        ina = (a[1] >= y) if keep_above else (a[1] <= y)
+        inb = (b[1] >= y) if keep_above else (b[1] <= y)
+        if ina:
+            out.append(a)
+        if ina != inb:
+            t = (y - a[1]) / (b[1] - a[1])
+            out.append(a + t * (b - a))
+    return np.array(out) if out else np.zeros((0, 2))
+
+
+def _slab_area(poly: np.ndarray, lo: float, hi: float) -> float:
+    """Area (m^2) of the part of a simple polygon between the heights ``lo`` and ``hi``."""
+    q = _clip(_clip(poly, lo, True), hi, False)
+    if len(q) < 3:
+        return 0.0
+    x, y = q[:, 0], q[:, 1]
+    return float(0.5 * abs(np.dot(x, np.roll(y, -1)) - np.dot(y, np.roll(x, -1))))
+
+
+def profile(args: argparse.Namespace) -> None:
+    """Layer densities of the final states of the Janssen runs, ``mu_wall`` 0.3 against 0, for each
+    aspect asked (the first is the figure's main panel)."""
+    import json
+
+    out: dict[str, Any] = {
+        "stamp": S.stamp(),
+        "count": args.count,
+        "aspects": args.aspects,
+        "mu": args.mu,
+        "layers": args.layers,
+        "cases": {},
+    }
+    for aspect in args.aspects:
+        for mw in (0.0, 0.3):
+            name = case_name(args.count, aspect, args.mu, mw)
+            rd = S.RUNS / name
+            if not (rd / "checkpoint.npz").exists():
+                print(f"  {name}: not run (run janssen first)")
+                continue
+            try:
+                status = json.loads((rd / "run.json").read_text()).get("status")
+            except (OSError, ValueError):
+                status = None
+            c = {
+                "name": name,
+                "aspect": aspect,
+                "mu_wall": mw,
+                "status": status,
+                **layer_profile(rd, args.layers),
+            }
+            out["cases"][f"a{aspect:g}_mw{mw:g}"] = c
+            print(
+                f"  H0/W={aspect:g} mu_wall={mw:g} ({status}, D {c['mean']:.3f}): layers "
+                f"{np.round(c['density'], 3)}, top-bottom {c['top_minus_bottom']:+.3f}"
+            )
+    S.write_json("friction_profile", out)
+    _figure(out)
+
+
+def _figure(out: dict[str, Any]) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    aspects = [a for a in out["aspects"] if any(c["aspect"] == a for c in out["cases"].values())]
+    fig, axes = plt.subplots(1, len(aspects), figsize=(3.3 * len(aspects), 3.8), sharey=True, squeeze=False)
+    for ax, aspect in zip(axes[0], aspects, strict=True):
+        for c in out["cases"].values():
+            if c["aspect"] != aspect:
+                continue
+            z = np.asarray(c["mid_height"]) / c["H"]
+            extra = "" if c["status"] == "finished" else f", stopped at D {c['mean']:.3f}"
+            ax.plot(
+                c["density"],
+                z,
+                "o-",
+                label=f"mu_wall = {c['mu_wall']:g}: top-bottom {c['top_minus_bottom']:+.3f}{extra}",
+            )
+        ax.set_xlabel("layer density")
+        ax.set_title(f"H0/W = {aspect:g}", fontsize=9)
+        ax.legend(fontsize=6, loc="best")
+        ax.set_ylim(0.0, 1.0)
+    axes[0][0].set_ylabel("height / compact height (punch at 1)")
+    fig.suptitle(
+        f"{out['count']} particles, mu = {out['mu']:g}, {out['layers']} layers, end of compaction", fontsize=9
+    )
+    fig.tight_layout()
+    S.FIGURES.mkdir(parents=True, exist_ok=True)
+    fig.savefig(S.FIGURES / "friction_density_profile.png", dpi=120)
+    plt.close(fig)
+
+
+# -- 4. jitter -----------------------------------------------------------------------------------
+def jitter_counts(forces: np.ndarray, window: int) -> dict[str, Any]:
+    """``forces`` (steps, S) per-spike axial forces. A *drop* is a step ``k`` where a spike's force
+    was > 0 at ``k-1``, is 0 at ``k`` and is > 0 again within ``window`` steps after ``k`` (the
+    zero run lasting at most ``window`` steps); a contact-step is a (step, spike) with force > 0.
+    Returns the drops over the contact-steps, and the zero runs of any length for comparison."""
+    on = forces > 0.0
+    n_steps, n_spikes = on.shape
+    drops = 0
+    openings = 0
+    for s in range(n_spikes):
+        col = on[:, s]
+        k = 1
+        while k < n_steps:
+            if col[k - 1] and not col[k]:
+                openings += 1
+                j = k
+                while j < n_steps and not col[j]:
+                    j += 1
+                if j < n_steps and j - k <= window:
+                    drops += 1
+                k = j
+            else:
+                k += 1
+    contact_steps = int(on.sum())
+    return {
+        "window": window,
+        "drops": drops,
+        "openings": openings,
+        "contact_steps": contact_steps,
+        "fraction": drops / contact_steps if contact_steps else float("nan"),
+        "openings_fraction": openings / contact_steps if contact_steps else float("nan"),
+    }
+
+
+def increment_counts(forces: np.ndarray, f_y: np.ndarray) -> dict[str, Any]:
+    """The force increments of the contact-steps (a spike with force > 0 at both ``k-1`` and ``k``):
+    the fraction with ``|f_k - f_{k-1}| > 0.1 f_y`` (``f_y = sigma_y A``, a tenth of a yield force: the
+    paper's jitter as docs/model.md §5 measures it), and the fraction of *reversals*: the increment
+    changes sign from one step to the next with both increments above ``0.01 f_y`` (a force that
+    oscillates rather than follows the load)."""
+    on = forces > 0.0
+    d = np.diff(forces, axis=0) / f_y[None, :]
+    both = on[1:] & on[:-1]
+    big = both & (np.abs(d) > 0.1)
+    rev = both[1:] & both[:-1] & (d[1:] * d[:-1] < 0) & (np.abs(d[1:]) > 0.01) & (np.abs(d[:-1]) > 0.01)
+    n = int(both.sum())
+    return {
+        "contact_steps": n,
+        "big_increment_fraction": float(big.sum() / n) if n else float("nan"),
+        "reversal_fraction": float(rev.sum() / max(1, int((both[1:] & both[:-1]).sum()))),
+    }
+
+
+def jitter_case(
+    mu: float, windows: tuple[int, ...] = (1, 3, 10), kappa: float | None = None, seed: int | None = None
+) -> dict[str, Any]:
+    from hedgehog.config import parse_config
+    from hedgehog.runner.build import build_simulation
+    from hedgehog.stages import StageController
+
+    doc = S.load_document("paper_poc.toml")
+    doc = S.with_overrides(doc, {"friction.particle": mu, "friction.wall": mu})
+    if kappa is not None:
+        doc["integrator"]["kappa"] = float(kappa)
+    if seed is not None:
+        doc["particles"]["seed"] = int(seed)
+    doc["die"]["stages"] = [doc["die"]["stages"][0]]  # the compaction only
+    cfg = parse_config(doc, source=f"friction jitter mu={mu}")
+    sim = build_simulation(cfg)
+    controller = StageController(cfg.die.stages)
+    controller.start(sim)
+    rows: list[np.ndarray] = []
+    load0, t0, c0 = S._loadavg(), time.perf_counter(), time.process_time()
+    for _ in range(controller.max_steps):
+        sim.step()
+        done = controller(sim)
+        rows.append(np.array(sim.spike_force, copy=True))
+        if done or controller.finished:
+            break
+    forces = np.array(rows)
+    rec: dict[str, Any] = {
+        "mu": mu,
+        "mu_wall": mu,
+        "kappa": doc["integrator"].get("kappa"),
+        "seed": doc["particles"]["seed"],
+        "steps": len(rows),
+        "final_density": None,
+        "wall_time": time.perf_counter() - t0,
+        "cpu_time": time.process_time() - c0,
+        "load_before": load0,
+        "load_after": S._loadavg(),
+    }
+    from hedgehog import measures
+
+    try:
+        rec["final_density"] = float(measures.relative_density(sim))
+    except Exception:
+        pass
+    # the loaded part only: from the first step where any spike touches
+    rec["counts"] = [jitter_counts(forces, w) for w in windows]
+    from hedgehog.simulation import _per_spike
+
+    f_y = _per_spike(sim.groups, sim.topology, "yield_stress") * sim.topology.cross_section
+    rec["increments"] = increment_counts(forces, f_y)
+    print(
+        f"  seed={rec['seed']} kappa={rec['kappa']} mu={mu:g}: {len(rows)} steps, "
+        + ", ".join(f"window {c['window']}: {c['fraction']:.2e}" for c in rec["counts"])
+        + f", |df|>0.1 f_y {rec['increments']['big_increment_fraction']:.4f}, reversals "
+        f"{rec['increments']['reversal_fraction']:.4f}",
+        flush=True,
+    )
+    return rec
+
+
+def _jitter_summary(cases: list[dict[str, Any]]) -> list[dict[str, Any]]:
+    """Per (kappa, mu): the mean and range over the seeds of the three jitter fractions."""
+    rows = []
+    for k in sorted({c["kappa"] for c in cases}):
+        for mu in sorted({c["mu"] for c in cases}):
+            cs = [c for c in cases if c["kappa"] == k and c["mu"] == mu]
+            row: dict[str, Any] = {"kappa": k, "mu": mu, "seeds": [c["seed"] for c in cs]}
+            for key, get in (
+                ("drop_fraction", lambda c: c["counts"][1]["fraction"]),
+                ("big_increment_fraction", lambda c: c["increments"]["big_increment_fraction"]),
+                ("reversal_fraction", lambda c: c["increments"]["reversal_fraction"]),
+            ):
+                v = np.array([get(c) for c in cs])
+                row[key] = {"mean": float(v.mean()), "min": float(v.min()), "max": float(v.max())}
+            rows.append(row)
+    return rows
+
+
+def jitter(args: argparse.Namespace) -> None:
+    out = {
+        "stamp": S.stamp(),
+        "config": "examples/paper_poc.toml (compaction stage only; integrator.kappa as listed)",
+        "definition": jitter_counts.__doc__,
+        "cases": [
+            jitter_case(mu, kappa=k, seed=sd) for sd in args.seeds for k in args.kappas for mu in args.mus
+        ],
+    }
+    out["summary"] = _jitter_summary(out["cases"])
+    S.write_json("friction_jitter", out)
+
+
+# -- 5. exact restart with friction ---------------------------------------------------------------
+def restart_case(doc: dict[str, Any], first: int, second: int, label: str) -> dict[str, Any]:
+    """Run ``first`` steps, save a checkpoint, run ``second`` more; restore the checkpoint into a fresh
+    simulation, run ``second`` steps; compare every state array bit for bit."""
+    import tempfile
+
+    from hedgehog.config import parse_config
+    from hedgehog.io import checkpoint as ckpt
+    from hedgehog.runner.build import build_simulation
+    from hedgehog.stages import StageController
+
+    cfg = parse_config(doc, source=f"friction restart {label}")
+    sim = build_simulation(cfg)
+    controller = StageController(cfg.die.stages)
+    controller.start(sim)
+    sim.run(first, [controller])
+    with tempfile.TemporaryDirectory() as tmp:
+        path = Path(tmp) / "checkpoint.npz"
+        ckpt.save(path, sim, controller, config=cfg)
+        sim.run(second, [controller])
+        _, sim2, controller2, _ = ckpt.restore(ckpt.load(path))
+    sim2.run(second, [controller2])
+    a, b = sim.state, sim2.state
+    names = ["center", "rotation", "length", "plastic_strain", "force", "xi", "partner", "wall"]
+    same = {n: bool(np.array_equal(getattr(a, n), getattr(b, n))) for n in names}
+    same["friction_work"] = a.friction_work == b.friction_work
+    same["wall_force"] = bool(np.array_equal(sim.boundary.force, sim2.boundary.force))
+    rec = {
+        "label": label,
+        "first": first,
+        "second": second,
+        "timestep": int(a.timestep),
+        "bound_with_xi": int(np.count_nonzero(a.xi)),
+        "friction_work": float(a.friction_work),
+        "identical": same,
+        "all_identical": all(same.values()),
+    }
+    print(
+        f"  restart {label}: {'bit-identical' if rec['all_identical'] else same} "
+        f"({rec['bound_with_xi']} spikes with xi != 0)",
+        flush=True,
+    )
+    return rec
+
+
+def restart(args: argparse.Namespace) -> None:
+    poc = S.with_overrides(
+        S.load_document("paper_poc.toml"), {"friction.particle": 0.3, "friction.wall": 0.2}
+    )
+    qs = die_case(20, 1.0, 0.3, 0.2, until=0.7)
+    out = {
+        "stamp": S.stamp(),
+        "cases": [
+            restart_case(poc, 6000, 3000, "paper_poc explicit, mu 0.3, mu_wall 0.2"),
+            restart_case(qs, 12, 6, "20 particles quasi-static, mu 0.3, mu_wall 0.2"),
+        ],
+    }
+    S.write_json("friction_restart", out)
+
+
+# -- the tables of docs/friction.md ------------------------------------------------------------
+def tables(args: argparse.Namespace) -> None:
+    """Print the Markdown tables of docs/friction.md from the results JSON files."""
+    import json
+
+    def load(name: str) -> dict[str, Any] | None:
+        p = S.RESULTS / f"friction_{name}.json"
+        return json.loads(p.read_text()) if p.exists() else None
+
+    eq = load("equilibrium")
+    if eq:
+        r = eq["record"]
+        print(
+            f"equilibrium ({eq['stamp']}): {r.get('count')} particles, mu {r.get('mu')}, "
+            f"mu_wall {r.get('mu_wall')}, "
+            f"D {r.get('density')}, {r.get('loaded_increments')} loaded increments, max imbalance "
+            f"{r.get('max_imbalance'):.2e}, median {r.get('median_imbalance'):.2e}, cpu {r.get('cpu_time')}, "
+            f"wall {r.get('wall_time')}, load {r.get('load_before')} -> {r.get('load_after')}\n"
+        )
+    ja = load("janssen")
+    if ja:
+        print(f"Janssen ({ja['stamp']}):\n")
+        print(
+            "| H0/W | mu_wall | D | sigma_a (Pa) | H/W | K | B/P | Janssen | Janssen, K_mean | "
+            "last 10: B/P mean (std) | last 10: Janssen | max imbalance | CPU s (wall s) |"
+        )
+        print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+        walls = []
+        rows = sorted(ja["rows"], key=lambda r: (r["aspect"], r["mu_wall"]))
+        for r in rows:
+            if "ratio" not in r:
+                print(f"| {r['aspect']:g} | {r['mu_wall']:g} | {r.get('status')} | | | | | | | | | |")
+                continue
+            cpu = r.get("cpu_time")
+            done = "" if r.get("status") == "finished" else f" ({r.get('status')})"
+            print(
+                f"| {r['aspect']:g} | {r['mu_wall']:g} | {r['density']:.3f}{done} | "
+                f"{r['axial_stress']:.2f} | "
+                f"{r['H_over_W']:.2f} | {r['K']:.2f} | **{r['ratio']:.3f}** | {r['janssen']:.3f} | "
+                f"{r['janssen_K_mean']:.3f} | {r['ratio_mean10']:.3f} ({r['ratio_std10']:.3f}) | "
+                f"{r['janssen_mean10']:.3f} | {r['max_imbalance']:.1e} | "
+                + (f"{cpu:.0f} ({r['wall_time']:.0f}) |" if cpu is not None else "- |")
+            )
+            w = r.get("walls_final")
+            if w and "error" not in w:
+                walls.append(
+                    f"| {r['aspect']:g} | {r['mu_wall']:g} | "
+                    f"{w['side_spikes']} ({w['side_slipping']} slipping) | "
+                    f"{w['side_y_axial'] / w['punch']:+.3f} | {w['side_y_friction'] / w['punch']:+.3f} | "
+                    f"{w['mobilised']:.2f} | {w.get('net_over_abs', float('nan')):+.2f} |"
+                )
+        print("\nside walls at the final state:\n")
+        print(
+            "| H0/W | mu_wall | spikes on the side walls | axial part of side F_y / P | friction part / P | "
+            "sum abs(F_t) / sum mu N | -(friction part) / sum abs(F_t) |"
+        )
+        print("| --- | --- | --- | --- | --- | --- | --- |")
+        print("\n".join(walls))
+        print()
+    pr = load("profile")
+    if pr:
+        print(f"profile ({pr['stamp']}):\n")
+        for k, c in pr["cases"].items():
+            print(
+                f"{k} ({c.get('status')}): "
+                + ", ".join(f"{x:.3f}" for x in c["density"])
+                + f" (bottom to top; particles "
+                f"{c['particles']}); top - bottom {c['top_minus_bottom']:+.3f}; mean {c['mean']:.3f}"
+            )
+        print()
+    ji = load("jitter")
+    if ji:
+        print(f"jitter ({ji['stamp']}):\n")
+        print("| kappa | mu = mu_wall | drop and back (window 3) | abs(df) > 0.1 f_y | reversals |")
+        print("| --- | --- | --- | --- | --- |")
+        for r in ji["summary"]:
+            cells = [
+                f"{r[k]['mean']:.1e} ({r[k]['min']:.1e}-{r[k]['max']:.1e})"
+                for k in ("drop_fraction", "big_increment_fraction", "reversal_fraction")
+            ]
+            print(f"| {r['kappa']:g} | {r['mu']:g} | " + " | ".join(cells) + " |")
+        cpu = sum(c["cpu_time"] for c in ji["cases"])
+        print(f"\n{len(ji['cases'])} runs, {cpu:.0f} s CPU\n")
+    rs = load("restart")
+    if rs:
+        for c in rs["cases"]:
+            print(f"restart {c['label']}: {c['all_identical']} ({c['bound_with_xi']} spikes with xi != 0)")
+
+
+def main(argv: list[str] | None = None) -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    sub = p.add_subparsers(dest="what", required=True)
+    e = sub.add_parser("equilibrium")
+    e.add_argument("--count", type=int, default=40)
+    e.add_argument("--analyse-only", action="store_true", help="run nothing: analyse the run folder as it is")
+    j = sub.add_parser("janssen")
+    j.add_argument("--count", type=int, default=40)
+    j.add_argument("--mu", type=float, default=0.0)
+    j.add_argument("--aspects", type=float, nargs="+", default=[0.5, 1.0, 2.0])
+    j.add_argument("--mus", type=float, nargs="+", default=[0.0, 0.1, 0.3])
+    j.add_argument(
+        "--analyse-only",
+        action="store_true",
+        help="run nothing: analyse the run folders as they are (a stopped run at its last increment)",
+    )
+    pr = sub.add_parser("profile")
+    pr.add_argument("--count", type=int, default=40)
+    pr.add_argument("--mu", type=float, default=0.0)
+    pr.add_argument("--aspects", type=float, nargs="+", default=[2.0, 1.0, 0.5])
+    pr.add_argument("--layers", type=int, default=4)
+    ji = sub.add_parser("jitter")
+    ji.add_argument("--mus", type=float, nargs="+", default=[0.0, 0.05, 0.1])
+    ji.add_argument(
+        "--kappas",
+        type=float,
+        nargs="+",
+        default=[0.25, 0.5, 1.0],
+        help="integrator.kappa (paper_poc.toml: 0.25)",
+    )
+    ji.add_argument("--seeds", type=int, nargs="+", default=[7, 8, 9], help="particles.seed (paper_poc: 7)")
+    sub.add_parser("restart")
+    sub.add_parser("tables")
+    args = p.parse_args(argv)
+    {
+        "tables": tables,
+        "restart": restart,
+        "equilibrium": equilibrium,
+        "janssen": janssen,
+        "profile": profile,
+        "jitter": jitter,
+    }[args.what](args)
+
+
+if __name__ == "__main__":
+    main()
