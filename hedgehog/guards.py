@@ -87,6 +87,9 @@ class Guard:
     period: int = 1
 
     def __init__(self, max_indentation: float = 0.1) -> None:
+        from hedgehog._validate import number
+
+        max_indentation = number("guards.max_indentation", max_indentation)
         if not (math.isfinite(max_indentation) and max_indentation > 0.0):
             from hedgehog.errors import ValidationError
 

@@ -19,6 +19,8 @@ import pytest
 import hedgehog as hh
 from hedgehog.config import load_config, parse_config
 from hedgehog.errors import HedgehogError, ValidationError
+from hedgehog.guards import Guard
+from hedgehog.integrators.quasistatic import QuasiStatic
 from hedgehog.runner import resume, run
 from tests.configs import die_config
 
@@ -178,6 +180,15 @@ CASES: list[tuple[str, Callable[[], Any], str]] = [
         ),
         "integrator.dt: must be a number",
     ),
+    (
+        "direct_integrator_string_dt",
+        lambda: hh.OverdampedEuler(dt="0.1", translational_resistance=1.0, rotational_resistance=1.0),
+        "integrator.dt: must be a number",
+    ),
+    ("direct_quasi_static_string_tolerance", lambda: QuasiStatic(dt=1.0, tolerance="1e-6"),
+     "integrator.tolerance: must be a number"),
+    ("guard_string_indentation", lambda: Guard(max_indentation="0.1"),
+     "guards.max_indentation: must be a number"),
     (
         "integrator_none_resistance",
         lambda: builder().integrator(

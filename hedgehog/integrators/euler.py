@@ -2,17 +2,29 @@
 
 from __future__ import annotations
 
-from typing import TYPE_CHECKING, ClassVar, Literal
+from typing import TYPE_CHECKING, Any, ClassVar, Literal
 
 import attrs
 import numpy as np
 
-from hedgehog._validate import positive_finite
+from hedgehog._validate import number, positive_finite
 from hedgehog.errors import ValidationError
 from hedgehog.integrators import ExplicitIntegrator
 
 if TYPE_CHECKING:
     from hedgehog.boundary import Boundary
+
+
+def _to_dt(value: Any) -> float:
+    return float(number("integrator.dt", value))
+
+
+def _to_translational_resistance(value: Any) -> float:
+    return float(number("integrator.translational_resistance", value))
+
+
+def _to_rotational_resistance(value: Any) -> float:
+    return float(number("integrator.rotational_resistance", value))
 
 
 def _check_positive(instance: object, attribute: attrs.Attribute, value: float) -> None:
@@ -38,9 +50,11 @@ class OverdampedEuler(ExplicitIntegrator):
             (:attr:`Boundary.die <hedgehog.boundary.Boundary.die>`), as :class:`~hedgehog.walls.Die` makes.
     """
 
-    dt: float = attrs.field(converter=float, validator=_check_positive)
-    translational_resistance: float = attrs.field(converter=float, validator=_check_positive)
-    rotational_resistance: float = attrs.field(converter=float, validator=_check_positive)
+    dt: float = attrs.field(converter=_to_dt, validator=_check_positive)
+    translational_resistance: float = attrs.field(
+        converter=_to_translational_resistance, validator=_check_positive)
+    rotational_resistance: float = attrs.field(converter=_to_rotational_resistance,
+                                               validator=_check_positive)
     background: Literal["none", "die"] = attrs.field(default="none", validator=_check_background)
 
     units: ClassVar[dict[str, str]] = {"dt": "s", "translational_resistance": "N s/m^2",

@@ -41,12 +41,12 @@ from __future__ import annotations
 
 import math
 from collections.abc import Callable
-from typing import ClassVar, Literal
+from typing import Any, ClassVar, Literal
 
 import attrs
 import numpy as np
 
-from hedgehog._validate import positive_finite
+from hedgehog._validate import number, positive_finite
 from hedgehog.errors import SimulationError, ValidationError
 from hedgehog.integrators import Integrator, Problem
 from hedgehog.state import Configuration
@@ -61,6 +61,22 @@ class ConvergenceError(SimulationError):
         self.particle = particle
         self.residual = residual
         super().__init__(message)
+
+
+def _to_dt(value: Any) -> float:
+    return float(number("integrator.dt", value))
+
+
+def _to_tolerance(value: Any) -> float:
+    return float(number("integrator.tolerance", value))
+
+
+def _to_momentum(value: Any) -> float:
+    return float(number("integrator.momentum", value))
+
+
+def _to_step_limit(value: Any) -> float:
+    return float(number("integrator.step_limit", value))
 
 
 def _positive(instance: object, attribute: attrs.Attribute, value: float) -> None:
@@ -288,17 +304,20 @@ class QuasiStatic(Integrator):
             spike lengths and radians: no iterate jumps a particle through a wall.
     """
 
-    dt: float = attrs.field(converter=float, validator=_positive)
-    tolerance: float = attrs.field(default=1e-6, converter=float, validator=_tolerance)
+    dt: float = attrs.field(converter=_to_dt, validator=_positive)
+    tolerance: float = attrs.field(default=1e-6, converter=_to_tolerance,
+                                   validator=_tolerance)
     max_iterations: int = attrs.field(default=20_000, validator=_count(1))
     max_cuts: int = attrs.field(default=4, validator=_count(0))
     background: Literal["none", "die"] = attrs.field(default="die", validator=_check_background)
     translational_resistance: float | None = attrs.field(default=None, validator=_optional_positive)
     rotational_resistance: float | None = attrs.field(default=None, validator=_optional_positive)
-    momentum: float = attrs.field(default=0.5, converter=float, validator=_fraction)
+    momentum: float = attrs.field(default=0.5, converter=_to_momentum,
+                                  validator=_fraction)
     newton_every: int = attrs.field(default=100, validator=_count(1))
     newton_iterations: int = attrs.field(default=15, validator=_count(1))
-    step_limit: float = attrs.field(default=0.1, converter=float, validator=_positive)
+    step_limit: float = attrs.field(default=0.1, converter=_to_step_limit,
+                                    validator=_positive)
 
     units: ClassVar[dict[str, str]] = {
         "dt": "s", "tolerance": "1", "max_iterations": "", "max_cuts": "", "background": "",
