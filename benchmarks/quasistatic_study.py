@@ -44,6 +44,14 @@ LAMBDAS = (1.0, 0.25, 0.0625)
 WINDOWS = ((0.75, 0.8), (0.8, 0.85))
 
 
+def _add_distances(row: dict, ref: tuple) -> None:
+    """``row["distance"]`` from the reference's jammed range, ``row["distance_full"]`` over the whole
+    loading branch, the loose packing included (where the explicit stress is all drag)."""
+    curve = studies.loading_curve(row["dir"])
+    row["distance"] = studies.curve_distance(curve, ref)
+    row["distance_full"] = studies.curve_distance(curve, ref, lo=float(ref[0][0]))
+
+
 def window_means(run_dir: Path | str) -> list[float]:
     """Mean axial stress (Pa) of the loading branch over each of :data:`WINDOWS` (NaN if not covered)."""
     d, s = studies.loading_curve(run_dir)
@@ -347,11 +355,7 @@ def section_poc(args: argparse.Namespace) -> dict[str, Any]:
     for v in variants.values():
         v["distance_from_reference"] = studies.curve_distance(studies.loading_curve(v["dir"]), ref)
     for row in table:
-        row["distance"] = studies.curve_distance(studies.loading_curve(row["dir"]), ref)
-        # over the whole loading branch, the loose packing included (where the drag is all there is)
-        row["distance_full"] = studies.curve_distance(
-            studies.loading_curve(row["dir"]), ref, lo=float(ref[0][0])
-        )
+        _add_distances(row, ref)
     out["lambda_table"] = table
     out["stamp_end"] = studies.stamp()
     studies.write_json("quasistatic_poc", out)
@@ -465,10 +469,7 @@ def section_explicit(args: argparse.Namespace) -> dict[str, Any]:
         ref_curve = studies.loading_curve(ref["dir"])
         out["reference"] = summary(ref) | {"stress": studies.stress_at(ref["dir"], DENSITIES)}
         for row in rows:
-            row["distance"] = studies.curve_distance(studies.loading_curve(row["dir"]), ref_curve)
-            row["distance_full"] = studies.curve_distance(
-                studies.loading_curve(row["dir"]), ref_curve, lo=float(ref_curve[0][0])
-            )
+            _add_distances(row, ref_curve)
     out["rows"] = rows
     out["stamp_end"] = studies.stamp()
     studies.write_json(f"quasistatic_explicit_{MEDIUM}", out)
