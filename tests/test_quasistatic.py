@@ -13,6 +13,7 @@ from hypothesis import strategies as st
 import hedgehog as hh
 from hedgehog import measures
 from hedgehog.integrators.quasistatic import ConvergenceError, QuasiStatic, residuals
+from hedgehog.io.history import equilibrium_row, resolved_force
 from hedgehog.state import Configuration
 from hedgehog.stiffness import jacobian
 
@@ -86,7 +87,7 @@ def test_small_die_every_increment_in_equilibrium() -> None:
     """Every particle's residual within tol at every increment; the wall forces sum to zero (§6.6)."""
     sim = _die(speed=0.1)
     f_ref = sim.problem.reference_force
-    loaded = 0
+    loaded = unresolved = 0
     for _ in range(34):
         sim.step()
         inc = sim.last_increment
@@ -95,7 +96,11 @@ def test_small_die_every_increment_in_equilibrium() -> None:
         total = sim.wall_force.sum(axis=0)
         assert np.all(np.abs(total) <= sim.n_particles * 1e-6 * f_ref.max() * 1.01)
         loaded += sim.wall_force[2, 1] > 0.05 * f_ref.max()
-    assert loaded > 5
+        ratio = float(equilibrium_row(sim)[-1])
+        resolved = sim.wall_force[2, 1] > resolved_force(sim)
+        assert np.isfinite(ratio) == resolved, "F_bottom_over_F_top is NaN exactly below N tol f_ref"
+        unresolved += not resolved
+    assert loaded > 5 and unresolved > 0
 
 
 def _random_trial(seed: int) -> tuple[hh.Simulation, Configuration]:

@@ -362,5 +362,5 @@ class QuasiStatic(Integrator):
                    f"{self.max_cuts} cuts to dt = {2 * dt:.3g} s and {self.max_iterations} evaluations each, "
                    f"particle {tr.particle} keeps a residual {tr.worst:.3g} f_ref (tolerance "
                    f"{self.tolerance:g}); raise integrator.max_iterations or integrator.max_cuts, or lower "
-                   "integrator.dt")
+                   "integrator.dt (in a new run: a resume continues the stored config)")
         raise ConvergenceError(message, k, tr.particle, tr.worst)

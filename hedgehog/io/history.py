@@ -33,7 +33,7 @@ four more columns follow, per recorded increment:
 ``iterations``           --    evaluations the increment took (all its attempts)
 ``residual``             --    its final relative residual (§6.4, in units of ``f_ref``)
 ``cuts``                 --    how often it was halved before it converged
-``F_bottom_over_F_top``  --    bottom over punch force along the punch normal
+``F_bottom_over_F_top``  --    bottom over punch force along the punch normal (NaN below ``N tol f_ref``)
 =======================  ====  =========================================================
 
 Wall columns use the wall names (``bottom``, ``right``, ``top``, ``left`` for a
@@ -114,6 +114,18 @@ def clean_stage(name: str) -> str:
     return "".join(c if c.isprintable() else " " for c in " ".join(name.splitlines()))
 
 
+def resolved_force(sim: Simulation) -> float:
+    """The smallest punch force (N/m) an equilibrium resolves: ``N tol mean(f_ref)``.
+
+    Every particle may keep a residual force up to ``tol f_ref`` (docs/model.md §6.4), so the
+    walls balance only to the sum of those; below it (a loose packing before it jams) the
+    ratio of two wall forces is noise, recorded as NaN.
+    """
+    tol = float(getattr(sim.integrator, "tolerance", 0.0))
+    ref = sim.problem.reference_force
+    return tol * float(np.sum(ref)) if len(ref) else 0.0
+
+
 def equilibrium_row(sim: Simulation) -> list[str]:
     """The :data:`EQUILIBRIUM_COLUMNS` of the last increment (zeros and NaN before the first)."""
     inc = sim.last_increment
@@ -123,7 +135,7 @@ def equilibrium_row(sim: Simulation) -> list[str]:
         normal = measures._punch_normal(sim, die.top, die.bottom)
         top = float(sim.boundary.force[die.top] @ normal)
         bottom = -float(sim.boundary.force[die.bottom] @ normal)
-    ratio = bottom / top if top > 0.0 else float("nan")
+    ratio = bottom / top if top > resolved_force(sim) else float("nan")
     if inc is None:
         return ["0", _fmt(float("nan")), "0", _fmt(ratio)]
     return [str(int(inc.iterations)), _fmt(inc.residual), str(int(inc.cuts)), _fmt(ratio)]
