@@ -173,13 +173,16 @@ class Monitor:
         self.compact_sum.append(float(np.sum(along)))
         self.compact_side.append(float(along[die.left] + along[die.right]))
 
-    def balance(self, loaded: float = 0.01) -> tuple[float, float]:
+    def balance(self, loaded: float = 0.01, floor: float = 0.0) -> tuple[float, float]:
         """Largest ``|sum of the wall forces| / F_top`` and ``|side walls| / F_top`` over the compaction
-        increments whose punch force exceeds ``loaded`` times its final value (NaN without any)."""
+        increments whose punch force exceeds ``loaded`` times its final value and ``floor`` (N/m:
+        below ``N tol f_ref`` the residuals alone could make the ratios; NaN without any)."""
         top = np.asarray(self.compact_top)[-len(self.compact_sum):] if self.compact_sum else np.empty(0)
         if not len(top) or not top[-1] > 0.0:
             return float("nan"), float("nan")
-        m = top > loaded * top[-1]
+        m = (top > loaded * top[-1]) & (top > floor)
+        if not np.any(m):
+            return float("nan"), float("nan")
         return (float(np.max(np.abs(np.asarray(self.compact_sum)[m]) / top[m])),
                 float(np.max(np.abs(np.asarray(self.compact_side)[m]) / top[m])))
 
@@ -279,7 +282,9 @@ def summarize(sim: Simulation, monitor: Monitor, stages: Sequence[StageRecord], 
             warn.append(f"{len(monitor.escaped)} particle(s) left the die at step {monitor.escaped_step} "
                         f"(first: {int(monitor.escaped[0])}): the run is invalid")
         n = max(monitor.increments, 1)
-        imbalance, side = monitor.balance()
+        from hedgehog.io.history import resolved_force
+
+        imbalance, side = monitor.balance(floor=resolved_force(sim))
         equilibrium = {"increments": monitor.increments, "mean_iterations": monitor.iterations / n,
                        "max_iterations": monitor.max_iterations, "max_residual": monitor.max_residual,
                        "cuts": monitor.cuts, "tolerance": float(getattr(sim.integrator, "tolerance", np.nan)),
