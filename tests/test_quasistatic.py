@@ -211,15 +211,26 @@ def test_every_first_party_operation_reaches_equilibrium(case: str) -> None:
 
 
 def _load_unload_reload(law: hh.SpikeLaw) -> list[tuple[str, float, float, float]]:
-    """A 2 x 2 die: compaction to 0.78, unload until the punch is free, reload to 0.79 (stage, D,
-    stress, eps_p)."""
+    """Two columns of two regular 16-spike particles in a die 4.1 m wide: compaction to 0.80,
+    unload until the punch is free, reload to 0.81 (stage, D, stress, eps_p per increment).
+
+    Regular particles on a lattice, so that the equilibrium path has no branch to choose: a
+    random 2 x 2 packing rearranges (slips) during unloading at some increments and not at
+    others, depending on the solver's path (its plastic strain changed by 0.5-5.7 % on unloading
+    between dt = 0.25 and 1 s and between two solver variants), which is not what is tested here.
+    """
     from hedgehog.config.schema import StageConfig
     from hedgehog.stages import StageController
 
-    sim = _die(n_side=2, speed=0.1, integrator=_qs(1.0, background="die"), law=law)
-    ctl = StageController([StageConfig("compact", "c", velocity=0.1, until_density=0.78),
+    a = 2.05
+    ps = [hh.Particle.regular(16, 1.0, ((i + 0.5) * a, (j + 0.5) * a), law)
+          for j in range(2) for i in range(2)]
+    sim = (hh.SimulationBuilder().add_particles(ps)
+           .add_die(hh.Die(2 * a, 2 * a, punch_velocity=0.1, overhang=0.5))
+           .integrator(_qs(1.0, background="die")).build())
+    ctl = StageController([StageConfig("compact", "c", velocity=0.1, until_density=0.80),
                            StageConfig("unload", "u", velocity=0.1, settle_steps=3),
-                           StageConfig("compact", "r", velocity=0.1, until_density=0.79)])
+                           StageConfig("compact", "r", velocity=0.1, until_density=0.81)])
     ctl.start(sim)
     rows = []
     for _ in range(200):
@@ -234,11 +245,10 @@ def _load_unload_reload(law: hh.SpikeLaw) -> list[tuple[str, float, float, float
 
 
 def test_path_dependence_spring_back_and_a_stiffer_reload_with_hardening() -> None:
-    """Loaded to 0.78 and unloaded, the compact springs back elastically (the plastic strain stays);
-    reloaded, it retraces the unloading curve, stiffer than the virgin curve at the same stresses,
-    until it nears the stress it had reached (measured: from D = 0.788 the punch is free at D = 0.681, a
-    spring-back of 0.106; the reload secant between 0.1 and 2 Pa is 35.3 Pa against the virgin 25.1,
-    1.40x)."""
+    """Loaded to 0.80 and unloaded, the compact springs back elastically (the plastic strain stays
+    exactly); reloaded, it retraces the unloading line, stiffer than the virgin curve at the same
+    stresses (measured: from D = 0.8058 at 2.38 Pa the punch is free at D = 0.7602, a spring-back of
+    0.046; the reload secant between 0.1 and 2 Pa is 197 Pa against the virgin 26.7, 7.4x)."""
     from hedgehog_plugins.laws.hardening import LinearHardening
 
     rows = _load_unload_reload(LinearHardening(E=E, yield_stress=SY, isotropic_modulus=50.0))
@@ -247,8 +257,9 @@ def test_path_dependence_spring_back_and_a_stiffer_reload_with_hardening() -> No
     load, unload, reload = stage == "c", stage == "u", stage == "r"
     peak = int(np.flatnonzero(load)[-1]) + 1          # the first unload increment starts from the peak
     free = np.flatnonzero(unload & (s == 0.0))[0]
-    assert d[peak] - d[free] > 0.05                       # spring-back in relative density
-    assert abs(eps[free] - eps[peak]) <= 0.01 * eps[peak]  # elastic: the plastic strain stays
+    assert d[peak] - d[free] > 0.04                       # spring-back in relative density
+    assert eps[peak] > 0.5                                # the compaction was plastic ...
+    assert abs(eps[free] - eps[peak]) <= 1e-9 * eps[peak]  # ... the unloading elastic: eps_p stays
 
     def secant(mask: np.ndarray, lo: float, hi: float) -> float:
         """d(stress)/dD between the first increments of ``mask`` above ``lo`` and above ``hi`` (Pa)."""

@@ -236,7 +236,8 @@ class _Increment:
         v_c, v_phi = np.zeros_like(c), np.zeros_like(phi)
         it = 0
         while self.evaluations < stop:
-            k = local_stiffness(pb.topology, tr.ev, pb.spike_stiffness, self.floor).reshape(n, 3)
+            if it % integ.STIFFNESS_EVERY == 0:
+                k = local_stiffness(pb.topology, tr.ev, pb.spike_stiffness, self.floor).reshape(n, 3)
             step_c = tr.ev.particle_force / k[:, :2]
             k_phi = k[:, 2] * ratio
             step_phi = tr.ev.moment / k_phi
@@ -327,6 +328,9 @@ class QuasiStatic(Integrator):
     #: under-relaxation of the edge lengths between relaxation iterates: two spikes indenting each
     #: other's edges tip to tip make the plain update alternate (a ratio near -1)
     LENGTH_MIXING: ClassVar[float] = 0.5
+    #: relaxation iterations between two updates of its per-particle contact stiffness (a
+    #: preconditioner: it changes slowly, and computing it costs half an evaluation)
+    STIFFNESS_EVERY: ClassVar[int] = 10
     #: weight of the newest iterate in the relaxation's running average
     AVERAGE: ClassVar[float] = 0.02
     #: Levenberg-Marquardt damping of Newton, in units of each particle's contact stiffness
