@@ -5,6 +5,8 @@ wall-friction law, the density gradient, and the explicit scheme's contact jitte
     HEDGEHOG_THREADS=1 python benchmarks/friction_study.py janssen [--count 40] [--aspects 0.5 1 2] \
         [--mus 0 0.1 0.3]
     HEDGEHOG_THREADS=1 python benchmarks/friction_study.py profile   # from the janssen runs' final states
+    HEDGEHOG_THREADS=1 python benchmarks/friction_study.py gradient [--mus 0 0.3] [--mus-wall 0 0.3] \
+        [--widths 80 40] [--layers 8 6 10] [--jobs 2]   # 1,000 particles, explicit scheme
     HEDGEHOG_THREADS=1 python benchmarks/friction_study.py jitter [--mus 0 0.05 0.1]
 
 Results go to benchmarks/results/friction_<name>.json, the figure to
@@ -235,14 +237,15 @@ def janssen(args: argparse.Namespace) -> None:
 
 
 # -- 3. density profile ------------------------------------------------------------------------
-def layer_profile(run_dir: Path | str, layers: int) -> dict[str, Any]:
+def layer_profile(run_dir: Path | str, layers: int, *, previous: bool = False) -> dict[str, Any]:
     """Per-layer density of a run's final state: the particle area inside the layer (each polygon
     clipped to the layer) over the layer's area, ``layers`` equal slices between the bottom wall and
-    the punch; ``density_by_centre`` counts each particle's whole area in the layer of its centre."""
+    the punch; ``density_by_centre`` counts each particle's whole area in the layer of its centre.
+    ``previous``: the run's previous checkpoint (``checkpoint.prev.npz``) instead of the last."""
     from hedgehog import measures
     from hedgehog.io import checkpoint as ckpt
 
-    _, sim, _, _ = ckpt.restore(ckpt.load(ckpt.find(run_dir)))
+    _, sim, _, _ = ckpt.restore(ckpt.load(ckpt.find(run_dir, previous=previous)))
     y = sim.centers[:, 1]
     area = sim.area
     b = sim.boundary
@@ -421,6 +424,292 @@ def _figure(out: dict[str, Any]) -> None:
     fig.tight_layout()
     S.FIGURES.mkdir(parents=True, exist_ok=True)
     fig.savefig(S.FIGURES / "friction_density_profile.png", dpi=120)
+    plt.close(fig)
+
+
+# -- 3b. density gradient in the 1,000-particle explicit die -----------------------------------
+#: the states the gradient is read at: the end of the first compaction stage and of the second
+GRADIENT_DENSITIES = (0.80, 0.85)
+
+
+def gradient_case(
+    mu: float, mu_wall: float, width: float = 80.0, seed: int = 1, background: str = "die"
+) -> dict[str, Any]:
+    """examples/die_1000_explicit.toml, compaction only, in two stages (to ``D = 0.80``, then to
+    ``0.85``; with ``checkpoint_period = 0`` the run's checkpoints are then the two stage ends:
+    ``checkpoint.prev.npz`` at 0.80, ``checkpoint.npz`` at 0.85), die ``width`` (80 m: initial
+    height/width ~1; 40 m: ~2, the same 1,000 particles), friction ``mu`` and ``mu_wall``;
+    ``background`` ``"none"`` instead of the die's affine flow: the drag resists all motion."""
+    doc = S.load_document("die_1000_explicit.toml")
+    doc["particles"]["seed"] = int(seed)
+    doc["die"]["width"] = float(width)
+    doc["die"]["stages"] = [
+        {"kind": "compact", "velocity": 0.01, "until_density": float(d)} for d in GRADIENT_DENSITIES
+    ]
+    doc["friction"] = {"particle": float(mu), "wall": float(mu_wall), "stiffness_ratio": 0.5}
+    doc["integrator"] = {**doc["integrator"], "background": background}
+    doc["output"] = {"frame_period": 1_000_000, "history_period": 20, "checkpoint_period": 0,
+                     "formats": ["history"]}
+    return doc
+
+
+def gradient_name(
+    mu: float, mu_wall: float, width: float = 80.0, seed: int = 1, background: str = "die"
+) -> str:
+    bg = "" if background == "die" else f"_bg{background}"
+    return f"grad1000_w{width:g}_mu{mu:g}_mw{mu_wall:g}_s{seed}{bg}"
+
+
+def _run_gradient(args: tuple[float, float, float, int, str]) -> dict[str, Any]:
+    return S.run_case(gradient_name(*args), gradient_case(*args))
+
+
+def fit_slope(z: np.ndarray, d: np.ndarray) -> dict[str, float]:
+    """Least-squares line ``d = a + b z`` (``z`` height over the compact's height, 0 bottom, 1 punch):
+    the slope ``b`` (density per compact height) and its standard error from the residuals."""
+    z, d = np.asarray(z, float), np.asarray(d, float)
+    n = len(z)
+    zc = z - z.mean()
+    sxx = float(zc @ zc)
+    b = float(zc @ (d - d.mean()) / sxx)
+    res = d - d.mean() - b * zc
+    se = float(np.sqrt(res @ res / (n - 2) / sxx)) if n > 2 else float("nan")
+    return {"slope": b, "se": se, "n": n}
+
+
+def gradient_numbers(prof: dict[str, Any]) -> dict[str, Any]:
+    """From :func:`layer_profile`: the wall layers (first, last) apart; on the interior layers the
+    top-minus-bottom difference (last interior layer minus first) and the fitted slope."""
+    d = np.asarray(prof["density"])
+    z = np.asarray(prof["mid_height"]) / prof["H"]
+    inner = slice(1, len(d) - 1)
+    fit = fit_slope(z[inner], d[inner])
+    return {
+        "bottom_layer": float(d[0]),
+        "punch_layer": float(d[-1]),
+        "interior_mean": float(d[inner].mean()),
+        "interior_top_minus_bottom": float(d[-2] - d[1]),
+        "slope": fit["slope"],
+        "slope_se": fit["se"],
+    }
+
+
+def force_ratio(run_dir: Path | str, density: float, width: float, window: int = 10) -> dict[str, float]:
+    """Bottom over punch force ``B / P`` in history.csv at the first row with ``D >= density``: that
+    row's and the mean (std) over the ``window`` rows ending there (the explicit scheme's forces
+    fluctuate), with the side walls' vertical force over ``P`` (negative: the walls hold the compact
+    up), the share of ``P`` the drag carries (``(P - B + F_side_y) / P``, 0 in equilibrium) and ``K``, the
+    lateral over the axial stress at the punch."""
+    h = S.history(run_dir)
+    D = np.asarray(h["relative_density"], float)
+    P = np.asarray(h["F_top_y"], float)
+    B = -np.asarray(h["F_bottom_y"], float)
+    side = np.asarray(h["F_left_y"], float) + np.asarray(h["F_right_y"], float)
+    hits = np.flatnonzero(D >= density - 1e-9)
+    k = int(hits[0]) if len(hits) else len(D) - 1
+    sl = slice(max(0, k - window + 1), k + 1)
+    with np.errstate(divide="ignore", invalid="ignore"):
+        r = B[sl] / P[sl]
+    H = float(h["punch_position"][k])
+    lateral = 0.5 * (abs(float(h["F_left_x"][k])) + abs(float(h["F_right_x"][k]))) / H
+    return {
+        "row_density": float(D[k]),
+        "step": int(h["step"][k]),
+        "ratio": float(B[k] / P[k]),
+        "ratio_mean": float(np.mean(r)),
+        "ratio_std": float(np.std(r)),
+        "side_over_P": float(side[k] / P[k]),
+        # the particles' balance: P = B + (-side) + drag, the explicit scheme's drag carrying the rest
+        "drag_over_P": float((P[k] - B[k] + side[k]) / P[k]),
+        "axial_stress": float(h["axial_stress"][k]),
+        "H": H,
+        "K": float(lateral / (P[k] / width)) if P[k] > 0 else float("nan"),
+    }
+
+
+def gradient(args: argparse.Namespace) -> None:
+    """Run (or read) the 1,000-particle explicit dies and measure the per-layer density profiles."""
+    import json
+    from concurrent.futures import ProcessPoolExecutor
+
+    combos = [
+        (mu, mw, w, sd, bg)
+        for bg in args.backgrounds
+        for w in args.widths
+        for sd in args.seeds
+        for mu in args.mus
+        for mw in args.mus_wall
+    ]
+    if not args.analyse_only:
+        if args.jobs > 1:
+            with ProcessPoolExecutor(args.jobs) as ex:
+                recs = list(ex.map(_run_gradient, combos))
+        else:
+            recs = [_run_gradient(c) for c in combos]
+    else:
+        recs = []
+        for c in combos:
+            rd = S.RUNS / gradient_name(*c)
+            rec = {"name": rd.name, "dir": str(rd), "reused": True}
+            try:
+                rec.update(json.loads((rd / "study_timing.json").read_text()))
+            except (OSError, ValueError):
+                pass
+            recs.append(rec)
+    out: dict[str, Any] = {"stamp": S.stamp(), "command": " ".join(sys.argv), "layers": args.layers,
+                           "densities": list(GRADIENT_DENSITIES), "cases": []}
+    for (mu, mw, w, sd, bg), rec in zip(combos, recs, strict=True):
+        rd = Path(rec["dir"])
+        try:
+            status = json.loads((rd / "run.json").read_text()).get("status")
+        except (OSError, ValueError):
+            status = None
+        case: dict[str, Any] = {
+            "name": rec["name"], "mu": mu, "mu_wall": mw, "width": w, "seed": sd, "background": bg,
+            "status": status,
+            **{k: rec.get(k) for k in ("wall_time", "cpu_time", "load_before", "load_after", "steps")},
+            "reused": rec.get("reused"),
+            "states": {},
+        }
+        for d, previous in zip(GRADIENT_DENSITIES, (True, False), strict=True):
+            path = rd / ("checkpoint.prev.npz" if previous else "checkpoint.npz")
+            if status != "finished" or not path.exists():
+                continue
+            st: dict[str, Any] = {"forces": force_ratio(rd, d, w), "profiles": {}}
+            for n in args.layers:
+                prof = layer_profile(rd, n, previous=previous)
+                st["profiles"][str(n)] = {**prof, **gradient_numbers(prof)}
+            st["mean"] = st["profiles"][str(args.layers[0])]["mean"]
+            case["states"][f"{d:g}"] = st
+            p = st["profiles"][str(args.layers[0])]
+            print(
+                f"  {rec['name']} D={d:g} (D {st['mean']:.3f}): B/P {st['forces']['ratio_mean']:.3f}; "
+                f"{args.layers[0]} layers {np.round(p['density'], 3)}; interior top-bottom "
+                + ", ".join(
+                    f"{n}: {st['profiles'][str(n)]['interior_top_minus_bottom']:+.4f}" for n in args.layers
+                )
+                + "; slope "
+                + ", ".join(
+                    f"{n}: {st['profiles'][str(n)]['slope']:+.4f}+-{st['profiles'][str(n)]['slope_se']:.4f}"
+                    for n in args.layers
+                ),
+                flush=True,
+            )
+        out["cases"].append(case)
+    out["pairs"] = gradient_pairs(out["cases"], args.layers)
+    for pr in out["pairs"]:
+        p = pr["profiles"][str(args.layers[0])]
+        print(
+            f"  pair width {pr['width']:g} mu {pr['mu']:g} seed {pr['seed']} D={pr['density']}: mu_wall "
+            f"{pr['mu_wall']:g} - 0 per layer {np.round(p['difference'], 4)}; interior slope "
+            + ", ".join(
+                f"{n}: {pr['profiles'][str(n)]['slope']:+.4f}+-{pr['profiles'][str(n)]['slope_se']:.4f}"
+                for n in args.layers
+            )
+            + f"; B/P {pr['ratio_0']:.3f} -> {pr['ratio']:.3f}",
+            flush=True,
+        )
+    S.write_json("friction_gradient", out)
+    _gradient_figure(out)
+
+
+def gradient_pairs(cases: list[dict[str, Any]], layers: list[int]) -> list[dict[str, Any]]:
+    """Each case with wall friction against the case without it of the same particle friction, die
+    and seed (the same initial packing, scheme, drag and background): the per-layer difference of
+    the densities, its interior top-minus-bottom and its fitted slope (wall layers excluded)."""
+    rows = []
+    for c in cases:
+        if c["mu_wall"] == 0:
+            continue
+        same = ("mu", "width", "seed", "background")
+        ref = next((r for r in cases if r["mu_wall"] == 0 and all(r[k] == c[k] for k in same)), None)
+        if ref is None:
+            continue
+        for d, st in c["states"].items():
+            st0 = ref["states"].get(d)
+            if st0 is None:
+                continue
+            row: dict[str, Any] = {
+                "mu": c["mu"], "mu_wall": c["mu_wall"], "width": c["width"], "seed": c["seed"],
+                "background": c["background"], "density": d,
+                "ratio": st["forces"]["ratio_mean"], "ratio_0": st0["forces"]["ratio_mean"], "profiles": {},
+            }
+            for n in layers:
+                a, b = st["profiles"][str(n)], st0["profiles"][str(n)]
+                diff = np.asarray(a["density"]) - np.asarray(b["density"])
+                z = np.asarray(a["mid_height"]) / a["H"]
+                fit = fit_slope(z[1:-1], diff[1:-1])
+                row["profiles"][str(n)] = {
+                    "difference": diff.tolist(),
+                    "mid_height_over_H": z.tolist(),
+                    "interior_top_minus_bottom": float(diff[-2] - diff[1]),
+                    "slope": fit["slope"],
+                    "slope_se": fit["se"],
+                }
+            rows.append(row)
+    return rows
+
+
+def _gradient_figure(out: dict[str, Any]) -> None:
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    n = str(out["layers"][0])
+    panels = sorted(
+        {(c["background"], c["width"]) for c in out["cases"] if c["states"]}, key=lambda k: (k[0], -k[1])
+    )
+    if not panels:
+        return
+    fig, axes = plt.subplots(
+        1, len(panels) + 1, figsize=(4.6 * (len(panels) + 1), 4.6), sharey=True, squeeze=False
+    )
+    for ax, (bg, w) in zip(axes[0][:-1], panels, strict=True):
+        for c in out["cases"]:
+            st = c["states"].get("0.85")
+            if c["width"] != w or c["background"] != bg or st is None:
+                continue
+            p = st["profiles"][n]
+            z = np.asarray(p["mid_height"]) / p["H"]
+            ls = "-" if c["mu"] == 0 else "--"
+            color = "C0" if c["mu_wall"] == 0 else "C3"
+            ax.plot(
+                p["density"], z, "o" + ls, color=color, ms=4, mfc="none" if c["mu"] else color,
+                label=(f"mu {c['mu']:g}, mu_wall {c['mu_wall']:g}: slope {p['slope']:+.3f} "
+                       f"+- {p['slope_se']:.3f}, B/P {st['forces']['ratio_mean']:.2f}"),
+            )
+        h0w = "1" if w == 80 else ("2" if w == 40 else f"{80 / w:g}")
+        ax.set_title(f"width {w:g} m (H0/W ~{h0w}), background {bg}, D = 0.85", fontsize=9)
+        ax.set_xlabel("layer density (particle area in the layer / layer area)")
+        ax.set_ylim(0.0, 1.0)
+        ax.legend(fontsize=6, loc="lower left")
+        ax.grid(alpha=0.3)
+    ax = axes[0][-1]
+    for k, pr in enumerate(r for r in out.get("pairs", []) if r["density"] == "0.85"):
+        p = pr["profiles"][n]
+        ax.plot(
+            p["difference"], p["mid_height_over_H"], "o-" if pr["mu"] == 0 else "s--", ms=4, color=f"C{k}",
+            label=(
+                f"W {pr['width']:g}, bg {pr['background']}, mu {pr['mu']:g}, mu_wall {pr['mu_wall']:g}: "
+                f"slope "
+                f"{p['slope']:+.4f} +- {p['slope_se']:.4f}"
+            ),
+        )
+    ax.axvline(0.0, color="k", lw=0.6)
+    ax.set_title("with wall friction minus without, same packing, D = 0.85", fontsize=9)
+    ax.set_xlabel("layer density difference")
+    ax.legend(fontsize=6, loc="lower left")
+    ax.grid(alpha=0.3)
+    axes[0][0].set_ylabel("height / compact height (punch at 1)")
+    fig.suptitle(
+        f"1,000 particles, explicit overdamped scheme (Lambda 2), {n} layers; "
+        "slope fitted on the interior layers (wall layers excluded)",
+        fontsize=8,
+    )
+    fig.tight_layout()
+    S.FIGURES.mkdir(parents=True, exist_ok=True)
+    fig.savefig(S.FIGURES / "friction_density_gradient.png", dpi=120)
     plt.close(fig)
 
 
@@ -750,6 +1039,16 @@ def main(argv: list[str] | None = None) -> None:
         help="integrator.kappa (paper_poc.toml: 0.25)",
     )
     ji.add_argument("--seeds", type=int, nargs="+", default=[7, 8, 9], help="particles.seed (paper_poc: 7)")
+    gr = sub.add_parser("gradient", help="the density gradient in the 1,000-particle explicit die")
+    gr.add_argument("--mus", type=float, nargs="+", default=[0.0], help="friction.particle")
+    gr.add_argument("--mus-wall", type=float, nargs="+", default=[0.0, 0.3], help="friction.wall")
+    gr.add_argument("--widths", type=float, nargs="+", default=[80.0], help="die.width (m); 40: H0/W ~2")
+    gr.add_argument("--seeds", type=int, nargs="+", default=[1])
+    gr.add_argument("--backgrounds", nargs="+", default=["die"], choices=["die", "none"],
+                    help="integrator.background (die_1000_explicit: die)")
+    gr.add_argument("--layers", type=int, nargs="+", default=[8, 6, 10], help="the first is the figure's")
+    gr.add_argument("--jobs", type=int, default=1, help="runs in parallel (processes)")
+    gr.add_argument("--analyse-only", action="store_true", help="run nothing: read the run folders")
     sub.add_parser("restart")
     sub.add_parser("tables")
     args = p.parse_args(argv)
@@ -759,6 +1058,7 @@ def main(argv: list[str] | None = None) -> None:
         "equilibrium": equilibrium,
         "janssen": janssen,
         "profile": profile,
+        "gradient": gradient,
         "jitter": jitter,
     }[args.what](args)
 
