@@ -9,8 +9,9 @@ wall-friction law, the density gradient, and the explicit scheme's contact jitte
         [--widths 80 40] [--layers 8 6 10] [--jobs 2]   # 1,000 particles, explicit scheme
     HEDGEHOG_THREADS=1 python benchmarks/friction_study.py jitter [--mus 0 0.05 0.1]
 
-Results go to benchmarks/results/friction_<name>.json, the figure to
-docs/figures/friction_density_profile.png; run folders to /work/studies_runs (reused when
+Results go to benchmarks/results/friction_<name>.json, the figures to
+docs/figures/friction_density_profile.png (``profile``) and friction_density_gradient.png
+(``gradient``); run folders to /work/studies_runs (reused when
 finished with the same config, benchmarks/studies.py).
 
 Conventions (forces per unit depth, N/m; the history's ``F_<wall>_y`` is the force the
@@ -433,13 +434,14 @@ GRADIENT_DENSITIES = (0.80, 0.85)
 
 
 def gradient_case(
-    mu: float, mu_wall: float, width: float = 80.0, seed: int = 1, background: str = "die"
+    mu: float, mu_wall: float, width: float = 80.0, seed: int = 1, background: str = "die", walls: str = "all"
 ) -> dict[str, Any]:
     """examples/die_1000_explicit.toml, compaction only, in two stages (to ``D = 0.80``, then to
     ``0.85``; with ``checkpoint_period = 0`` the run's checkpoints are then the two stage ends:
     ``checkpoint.prev.npz`` at 0.80, ``checkpoint.npz`` at 0.85), die ``width`` (80 m: initial
     height/width ~1; 40 m: ~2, the same 1,000 particles), friction ``mu`` and ``mu_wall``;
-    ``background`` ``"none"`` instead of the die's affine flow: the drag resists all motion."""
+    ``background`` ``"none"`` instead of the die's affine flow: the drag resists all motion;
+    ``walls`` ``"sides"``: ``mu_wall`` on the left and right walls only (punch and bottom smooth)."""
     doc = S.load_document("die_1000_explicit.toml")
     doc["particles"]["seed"] = int(seed)
     doc["die"]["width"] = float(width)
@@ -447,6 +449,8 @@ def gradient_case(
         {"kind": "compact", "velocity": 0.01, "until_density": float(d)} for d in GRADIENT_DENSITIES
     ]
     doc["friction"] = {"particle": float(mu), "wall": float(mu_wall), "stiffness_ratio": 0.5}
+    if walls == "sides" and mu_wall > 0:
+        doc["friction"].update(wall=0.0, walls={"left": float(mu_wall), "right": float(mu_wall)})
     doc["integrator"] = {**doc["integrator"], "background": background}
     doc["output"] = {"frame_period": 1_000_000, "history_period": 20, "checkpoint_period": 0,
                      "formats": ["history"]}
@@ -454,13 +458,14 @@ def gradient_case(
 
 
 def gradient_name(
-    mu: float, mu_wall: float, width: float = 80.0, seed: int = 1, background: str = "die"
+    mu: float, mu_wall: float, width: float = 80.0, seed: int = 1, background: str = "die", walls: str = "all"
 ) -> str:
     bg = "" if background == "die" else f"_bg{background}"
-    return f"grad1000_w{width:g}_mu{mu:g}_mw{mu_wall:g}_s{seed}{bg}"
+    sides = "_sides" if walls == "sides" and mu_wall > 0 else ""
+    return f"grad1000_w{width:g}_mu{mu:g}_mw{mu_wall:g}{sides}_s{seed}{bg}"
 
 
-def _run_gradient(args: tuple[float, float, float, int, str]) -> dict[str, Any]:
+def _run_gradient(args: tuple[float, float, float, int, str, str]) -> dict[str, Any]:
     return S.run_case(gradient_name(*args), gradient_case(*args))
 
 
@@ -533,13 +538,16 @@ def gradient(args: argparse.Namespace) -> None:
     from concurrent.futures import ProcessPoolExecutor
 
     combos = [
-        (mu, mw, w, sd, bg)
+        (mu, mw, w, sd, bg, wl)
+        for wl in args.walls
         for bg in args.backgrounds
         for w in args.widths
         for sd in args.seeds
         for mu in args.mus
         for mw in args.mus_wall
     ]
+    # without wall friction "all" and "sides" are the same run
+    combos = list(dict.fromkeys((*c[:5], c[5] if c[1] > 0 else "all") for c in combos))
     if not args.analyse_only:
         if args.jobs > 1:
             with ProcessPoolExecutor(args.jobs) as ex:
@@ -547,6 +555,7 @@ def gradient(args: argparse.Namespace) -> None:
         else:
             recs = [_run_gradient(c) for c in combos]
     else:
+        combos = [c for c in combos if (S.RUNS / gradient_name(*c)).exists()]  # the runs made only
         recs = []
         for c in combos:
             rd = S.RUNS / gradient_name(*c)
@@ -558,7 +567,7 @@ def gradient(args: argparse.Namespace) -> None:
             recs.append(rec)
     out: dict[str, Any] = {"stamp": S.stamp(), "command": " ".join(sys.argv), "layers": args.layers,
                            "densities": list(GRADIENT_DENSITIES), "cases": []}
-    for (mu, mw, w, sd, bg), rec in zip(combos, recs, strict=True):
+    for (mu, mw, w, sd, bg, wl), rec in zip(combos, recs, strict=True):
         rd = Path(rec["dir"])
         try:
             status = json.loads((rd / "run.json").read_text()).get("status")
@@ -566,15 +575,24 @@ def gradient(args: argparse.Namespace) -> None:
             status = None
         case: dict[str, Any] = {
             "name": rec["name"], "mu": mu, "mu_wall": mw, "width": w, "seed": sd, "background": bg,
-            "status": status,
+            "walls": wl if mw > 0 else "all", "status": status,
             **{k: rec.get(k) for k in ("wall_time", "cpu_time", "load_before", "load_after", "steps")},
             "reused": rec.get("reused"),
             "states": {},
         }
         for d, previous in zip(GRADIENT_DENSITIES, (True, False), strict=True):
             path = rd / ("checkpoint.prev.npz" if previous else "checkpoint.npz")
-            if status != "finished" or not path.exists():
+            if not path.exists():
                 continue
+            if status != "finished":
+                # a run still going (or stopped): its last checkpoint is the end of the first stage
+                # (D = 0.80) once that stage has ended, the only checkpoints being the stage ends
+                if previous or status is None:
+                    continue
+                prof = layer_profile(rd, args.layers[0])
+                if not abs(prof["mean"] - GRADIENT_DENSITIES[0]) < 2e-3:
+                    continue
+                d, previous = GRADIENT_DENSITIES[0], False
             st: dict[str, Any] = {"forces": force_ratio(rd, d, w), "profiles": {}}
             for n in args.layers:
                 prof = layer_profile(rd, n, previous=previous)
@@ -616,7 +634,8 @@ def gradient(args: argparse.Namespace) -> None:
 def gradient_pairs(cases: list[dict[str, Any]], layers: list[int]) -> list[dict[str, Any]]:
     """Each case with wall friction against the case without it of the same particle friction, die
     and seed (the same initial packing, scheme, drag and background): the per-layer difference of
-    the densities, its interior top-minus-bottom and its fitted slope (wall layers excluded)."""
+    the densities, its interior top-minus-bottom and its fitted slope (wall layers excluded), and the
+    wall layers' top-minus-bottom (the layer at the punch minus the layer on the bottom)."""
     rows = []
     for c in cases:
         if c["mu_wall"] == 0:
@@ -631,7 +650,7 @@ def gradient_pairs(cases: list[dict[str, Any]], layers: list[int]) -> list[dict[
                 continue
             row: dict[str, Any] = {
                 "mu": c["mu"], "mu_wall": c["mu_wall"], "width": c["width"], "seed": c["seed"],
-                "background": c["background"], "density": d,
+                "background": c["background"], "walls": c["walls"], "density": d,
                 "ratio": st["forces"]["ratio_mean"], "ratio_0": st0["forces"]["ratio_mean"], "profiles": {},
             }
             for n in layers:
@@ -643,6 +662,7 @@ def gradient_pairs(cases: list[dict[str, Any]], layers: list[int]) -> list[dict[
                     "difference": diff.tolist(),
                     "mid_height_over_H": z.tolist(),
                     "interior_top_minus_bottom": float(diff[-2] - diff[1]),
+                    "wall_layers_top_minus_bottom": float(diff[-1] - diff[0]),
                     "slope": fit["slope"],
                     "slope_se": fit["se"],
                 }
@@ -650,66 +670,68 @@ def gradient_pairs(cases: list[dict[str, Any]], layers: list[int]) -> list[dict[
     return rows
 
 
+def _case_label(c: dict[str, Any]) -> str:
+    walls = " (side walls only)" if c.get("walls") == "sides" else ""
+    return f"mu {c['mu']:g}, mu_wall {c['mu_wall']:g}{walls}, seed {c['seed']}"
+
+
 def _gradient_figure(out: dict[str, Any]) -> None:
+    """Top row: the per-layer density at ``D = 0.85`` of every case, one panel per die width; bottom
+    row: the per-layer difference of each case with wall friction from its partner without."""
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
     n = str(out["layers"][0])
-    panels = sorted(
-        {(c["background"], c["width"]) for c in out["cases"] if c["states"]}, key=lambda k: (k[0], -k[1])
-    )
-    if not panels:
+    widths = sorted({c["width"] for c in out["cases"] if c["states"]}, reverse=True)
+    if not widths:
         return
     fig, axes = plt.subplots(
-        1, len(panels) + 1, figsize=(4.6 * (len(panels) + 1), 4.6), sharey=True, squeeze=False
+        2, len(widths), figsize=(6.0 * len(widths), 11.0), sharey=True, squeeze=False
     )
-    for ax, (bg, w) in zip(axes[0][:-1], panels, strict=True):
-        for c in out["cases"]:
-            st = c["states"].get("0.85")
-            if c["width"] != w or c["background"] != bg or st is None:
-                continue
+    for col, w in enumerate(widths):
+        ax = axes[0][col]
+        for k, c in enumerate(c for c in out["cases"] if c["width"] == w and "0.85" in c["states"]):
+            st = c["states"]["0.85"]
             p = st["profiles"][n]
             z = np.asarray(p["mid_height"]) / p["H"]
-            ls = "-" if c["mu"] == 0 else "--"
-            color = "C0" if c["mu_wall"] == 0 else "C3"
             ax.plot(
-                p["density"], z, "o" + ls, color=color, ms=4, mfc="none" if c["mu"] else color,
-                label=(f"mu {c['mu']:g}, mu_wall {c['mu_wall']:g}: slope {p['slope']:+.3f} "
-                       f"+- {p['slope_se']:.3f}, B/P {st['forces']['ratio_mean']:.2f}"),
+                p["density"], z, ("o-" if c["mu"] == 0 else "s--"), color=f"C{k}", ms=4,
+                label=(f"{_case_label(c)}: B/P {st['forces']['ratio_mean']:.2f}, interior slope "
+                       f"{p['slope']:+.3f} +- {p['slope_se']:.3f}"),
             )
-        h0w = "1" if w == 80 else ("2" if w == 40 else f"{80 / w:g}")
-        ax.set_title(f"width {w:g} m (H0/W ~{h0w}), background {bg}, D = 0.85", fontsize=9)
+        hw = np.mean([c["states"]["0.85"]["profiles"][n]["H"] / w for c in out["cases"]
+                      if c["width"] == w and "0.85" in c["states"]])
+        ax.set_title(f"die width {w:g} m, 1,000 particles, D = 0.85 (H/W {hw:.2f})", fontsize=9)
         ax.set_xlabel("layer density (particle area in the layer / layer area)")
         ax.set_ylim(0.0, 1.0)
-        ax.legend(fontsize=6, loc="lower left")
+        ax.legend(fontsize=6, loc="upper center", bbox_to_anchor=(0.5, -0.13))
         ax.grid(alpha=0.3)
-    ax = axes[0][-1]
-    for k, pr in enumerate(r for r in out.get("pairs", []) if r["density"] == "0.85"):
-        p = pr["profiles"][n]
-        ax.plot(
-            p["difference"], p["mid_height_over_H"], "o-" if pr["mu"] == 0 else "s--", ms=4, color=f"C{k}",
-            label=(
-                f"W {pr['width']:g}, bg {pr['background']}, mu {pr['mu']:g}, mu_wall {pr['mu_wall']:g}: "
-                f"slope "
-                f"{p['slope']:+.4f} +- {p['slope_se']:.4f}"
-            ),
-        )
-    ax.axvline(0.0, color="k", lw=0.6)
-    ax.set_title("with wall friction minus without, same packing, D = 0.85", fontsize=9)
-    ax.set_xlabel("layer density difference")
-    ax.legend(fontsize=6, loc="lower left")
-    ax.grid(alpha=0.3)
-    axes[0][0].set_ylabel("height / compact height (punch at 1)")
+        ax = axes[1][col]
+        for k, pr in enumerate(r for r in out.get("pairs", []) if r["density"] == "0.85" and r["width"] == w):
+            p = pr["profiles"][n]
+            ax.plot(
+                p["difference"], p["mid_height_over_H"], "o-" if pr["mu"] == 0 else "s--",
+                ms=4, color=f"C{k}",
+                label=(f"{_case_label(pr)}: B/P {pr['ratio_0']:.2f} -> {pr['ratio']:.2f}; interior slope "
+                       f"{p['slope']:+.4f} +- {p['slope_se']:.4f}"),
+            )
+        ax.axvline(0.0, color="k", lw=0.6)
+        ax.set_title(f"die width {w:g} m: with wall friction minus without (same packing)", fontsize=9)
+        ax.set_xlabel("layer density difference")
+        ax.legend(fontsize=6, loc="upper center", bbox_to_anchor=(0.5, -0.13))
+        ax.grid(alpha=0.3)
+    for row in axes:
+        row[0].set_ylabel("layer mid-height / compact height (punch at 1)")
     fig.suptitle(
-        f"1,000 particles, explicit overdamped scheme (Lambda 2), {n} layers; "
-        "slope fitted on the interior layers (wall layers excluded)",
+        f"Explicit overdamped scheme (Lambda 2, the die's affine background), {n} equal layers; slopes "
+        "fitted on the interior layers (the layers on the bottom and at the punch excluded)",
         fontsize=8,
     )
     fig.tight_layout()
     S.FIGURES.mkdir(parents=True, exist_ok=True)
-    fig.savefig(S.FIGURES / "friction_density_gradient.png", dpi=120)
+    fig.savefig(S.FIGURES / "friction_density_gradient.png", dpi=110)
     plt.close(fig)
 
 
@@ -989,6 +1011,9 @@ def tables(args: argparse.Namespace) -> None:
                 f"{c['particles']}); top - bottom {c['top_minus_bottom']:+.3f}; mean {c['mean']:.3f}"
             )
         print()
+    gr = load("gradient")
+    if gr:
+        _gradient_tables(gr)
     ji = load("jitter")
     if ji:
         print(f"jitter ({ji['stamp']}):\n")
@@ -1006,6 +1031,62 @@ def tables(args: argparse.Namespace) -> None:
     if rs:
         for c in rs["cases"]:
             print(f"restart {c['label']}: {c['all_identical']} ({c['bound_with_xi']} spikes with xi != 0)")
+
+
+def _sides(c: dict[str, Any]) -> str:
+    return " (sides)" if c.get("walls") == "sides" else ""
+
+
+def _gradient_tables(gr: dict[str, Any]) -> None:
+    """The two Markdown tables of docs/friction.md section 3 from friction_gradient.json."""
+    ns = [str(n) for n in gr["layers"]]
+    print(f"gradient ({gr['stamp']}):\n")
+    print(
+        "| W (m) | seed | mu | mu_wall | D | B/P | side F_y / P | drag / P | bottom layer "
+        f"| punch layer | interior mean | interior top - bottom ({', '.join(ns)} layers) "
+        f"| interior slope +- s.e. ({', '.join(ns)} layers) | CPU s (wall s) |"
+    )
+    print("| --- " * 14 + "|")
+    for c in gr["cases"]:
+        for d, st in c["states"].items():
+            f = st["forces"]
+            p = st["profiles"]
+            cpu = c.get("cpu_time")
+            print(
+                f"| {c['width']:g} | {c['seed']} | {c['mu']:g} | {c['mu_wall']:g}{_sides(c)} | "
+                f"{st['mean']:.3f} | "
+                f"{f['ratio_mean']:.3f} ({f['ratio_std']:.3f}) | {f['side_over_P']:+.3f} | "
+                f"{f['drag_over_P']:+.3f} | {p[ns[0]]['bottom_layer']:.3f} | {p[ns[0]]['punch_layer']:.3f} | "
+                f"{p[ns[0]]['interior_mean']:.3f} | "
+                + " / ".join(f"{p[n]['interior_top_minus_bottom']:+.4f}" for n in ns)
+                + " | "
+                + " / ".join(f"{p[n]['slope']:+.4f} +- {p[n]['slope_se']:.4f}" for n in ns)
+                + " | "
+                + (f"{cpu:.0f} ({c['wall_time']:.0f})" if cpu is not None and d == "0.85" else "")
+                + " |"
+            )
+    print("\nwall friction minus none, same packing (per layer, interior):\n")
+    print(
+        f"| W (m) | seed | mu | mu_wall | D | B/P without -> with | difference per layer "
+        f"({ns[0]} layers, bottom to top) | interior top - bottom ({', '.join(ns)}) "
+        f"| interior slope +- s.e. ({', '.join(ns)}) | punch layer - bottom layer ({', '.join(ns)}) |"
+    )
+    print("| --- " * 10 + "|")
+    for r in gr.get("pairs", []):
+        p = r["profiles"]
+        print(
+            f"| {r['width']:g} | {r['seed']} | {r['mu']:g} | {r['mu_wall']:g}{_sides(r)} | {r['density']} | "
+            f"{r['ratio_0']:.3f} -> {r['ratio']:.3f} | "
+            + ", ".join(f"{x:+.3f}" for x in p[ns[0]]["difference"])
+            + " | "
+            + " / ".join(f"{p[n]['interior_top_minus_bottom']:+.4f}" for n in ns)
+            + " | "
+            + " / ".join(f"{p[n]['slope']:+.4f} +- {p[n]['slope_se']:.4f}" for n in ns)
+            + " | "
+            + " / ".join(f"{p[n]['wall_layers_top_minus_bottom']:+.4f}" for n in ns)
+            + " |"
+        )
+    print()
 
 
 def main(argv: list[str] | None = None) -> None:
@@ -1044,6 +1125,8 @@ def main(argv: list[str] | None = None) -> None:
     gr.add_argument("--mus-wall", type=float, nargs="+", default=[0.0, 0.3], help="friction.wall")
     gr.add_argument("--widths", type=float, nargs="+", default=[80.0], help="die.width (m); 40: H0/W ~2")
     gr.add_argument("--seeds", type=int, nargs="+", default=[1])
+    gr.add_argument("--walls", nargs="+", default=["all"], choices=["all", "sides"],
+                    help="which walls get mu_wall: all four, or the side walls only")
     gr.add_argument("--backgrounds", nargs="+", default=["die"], choices=["die", "none"],
                     help="integrator.background (die_1000_explicit: die)")
     gr.add_argument("--layers", type=int, nargs="+", default=[8, 6, 10], help="the first is the figure's")
