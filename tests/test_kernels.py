@@ -211,6 +211,50 @@ def test_compiled_geometry_and_assembly_equal_numpy() -> None:
         np.testing.assert_array_equal(getattr(g1, name), getattr(g0, name), err_msg=name)
 
 
+@pytest.mark.parametrize("parallel", [False, True])
+def test_geometry_with_walls_equals_the_separate_passes(monkeypatch: pytest.MonkeyPatch,
+                                                        parallel: bool) -> None:
+    """The wall test in the geometry's pass gives ``wall_pairs``' rows and lists; cos and sin are numpy's."""
+    from hedgehog import compiled
+    from hedgehog.geometry import neighbours, shape
+
+    if parallel:
+        monkeypatch.setattr(compiled, "PARALLEL_MIN", 0)
+    sim = _random_sim(7, 40, 24, True, True)
+    s, b = sim.state, sim.walls
+    args = (s.center, s.rotation, s.first, s.owner, s.angle, s.sector_key, s.next_spike, s.ref_length,
+            s.plastic_strain, s.length, None, None)
+    g, walls = shape.geometry_and_walls(*args, b.p0, b.p1)
+    g0 = shape.compiled_geometry(*args[:-2])
+    for name in ("direction", "probe_length", "tip", "radius"):
+        np.testing.assert_array_equal(getattr(g, name), getattr(g0, name), err_msg=name)
+    np.testing.assert_array_equal(g.cos_rotation, np.cos(s.rotation))
+    np.testing.assert_array_equal(g.sin_rotation, np.sin(s.rotation))
+    rows, first, wl = walls
+    expected = neighbours.wall_pairs(g.center, g.radius, b.p0, b.p1)
+    assert len(expected) > 0
+    np.testing.assert_array_equal(rows, expected)
+    for got, want in zip((first, wl), neighbours.wall_lists(expected, len(s.center)), strict=True):
+        np.testing.assert_array_equal(got, want)
+    assert shape.geometry_and_walls(*args, b.p0[:0], b.p1[:0])[1] is None
+
+
+def test_numba_cos_and_sin_are_numpys() -> None:
+    """The geometry takes the rotations' cosines and sines in numba: the same bits as numpy's, here."""
+    from hedgehog.geometry import shape
+
+    rng = np.random.default_rng(3)
+    phi = np.concatenate([rng.normal(size=20_000) * scale for scale in (1e-3, 1.0, 30.0, 1e4)])
+    n = len(phi)
+    first = np.arange(n + 1, dtype=np.int64)
+    one = np.ones(n)
+    out = [np.empty((n, 2)), np.empty((n, 2)), np.empty(n), np.empty(n), np.empty(n), np.empty(n)]
+    shape.geometry_serial(np.zeros((n, 2)), phi, first, one, 0 * one, one, 0 * one, one, np.empty((0, 2)),
+                          np.empty((0, 2)), *out, np.empty(0, dtype=np.int64))
+    np.testing.assert_array_equal(out[4], np.cos(phi))
+    np.testing.assert_array_equal(out[5], np.sin(phi))
+
+
 @settings(max_examples=200, deadline=None)
 @given(t1=st.floats(0.0, 2 * np.pi, exclude_max=True), t2=st.floats(0.0, 2 * np.pi, exclude_max=True),
        r=st.floats(1e-3, 1e3))
@@ -350,3 +394,19 @@ def test_gathering_assembly_equals_the_scattering_kernel(seed: int, n: int, max_
     scale = 1.0 + np.abs(ref[0]).max() + np.abs(extra_f).max()
     np.testing.assert_allclose(force, ref[0], rtol=0, atol=1e-14 * scale)
     np.testing.assert_allclose(moment, ref[1], rtol=0, atol=1e-14 * (1.0 + np.abs(ref[1]).max()))
+
+
+def test_compiled_euler_advance_equals_numpy() -> None:
+    """The compiled Euler move (no background flow): numpy's ``c + (F / r_t) dt`` bit for bit."""
+    from hedgehog.integrators import euler
+
+    rng = np.random.default_rng(8)
+    n = 500
+    c, f = rng.normal(size=(n, 2)), rng.normal(size=(n, 2)) * 1e3
+    phi, m = rng.normal(size=n), rng.normal(size=n) * 10.0
+    integ = hh.OverdampedEuler(dt=1.3e-3, translational_resistance=7.0, rotational_resistance=0.3)
+    sim = _random_sim(1, 5, 8, True, True)
+    assert euler._plain(c, phi, f, m)
+    got = integ.advance(c, phi, f, m, sim.walls)
+    np.testing.assert_array_equal(got[0], c + f / 7.0 * 1.3e-3)
+    np.testing.assert_array_equal(got[1], phi + m * (1.3e-3 / 0.3))

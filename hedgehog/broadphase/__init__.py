@@ -50,6 +50,18 @@ class BroadPhase(abc.ABC):
         """
         return None
 
+    def compiled_lists(self) -> (Callable[[NDArray[np.float64], NDArray[np.float64]],
+                                          tuple[NDArray[np.int64], NDArray[np.int64], NDArray[np.int64],
+                                                NDArray[np.int64]]] | None):
+        """A compiled function of ``(centers, radii)`` returning ``(pairs, first, partner, mirror)``, or None.
+
+        ``pairs`` is :meth:`particle_pairs`'s array and the rest is
+        :func:`hedgehog.geometry.neighbours.neighbour_lists` of it, bit for bit: for a broad phase
+        that can build the per-particle lists without the serial pass over the pairs. None (the
+        default): the compiled detection builds the lists from :meth:`compiled_pairs`' array.
+        """
+        return None
+
     def compiled_wall_pairs(self) -> Callable[..., NDArray[np.int64]] | None:
         """The compiled twin of :meth:`wall_pairs`: the kernel of the default test, None if overridden."""
         if type(self).wall_pairs is not BroadPhase.wall_pairs:

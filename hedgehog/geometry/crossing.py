@@ -363,18 +363,20 @@ def _rows(a: np.ndarray, dtype: type) -> np.ndarray:
 def compiled_crossings(g: FrozenGeometry, pairs: np.ndarray, wall_pairs: np.ndarray,
                        wall_p0: np.ndarray, wall_p1: np.ndarray, *, sector: bool = True,
                        pseudo_angles: np.ndarray | None = None, max_spikes: int | None = None,
-                       pool: Pool | None = None) -> Crossings:
+                       pool: Pool | None = None,
+                       lists: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None,
+                       walls_of: tuple[np.ndarray, np.ndarray] | None = None) -> Crossings:
     """Binding crossing of every spike, compiled; same contract and result as ``binding_crossings``.
 
     ``pseudo_angles`` (:func:`reference_pseudo_angles` of the angles) and ``max_spikes`` are
     per-topology constants a caller may keep; ``pool`` provides the (S,)-sized outputs.
+    ``lists`` (``neighbour_lists(pairs, N)``) and ``walls_of`` (``wall_lists(wall_pairs, N)``) are
+    the pairs as per-particle lists when the caller has them already.
     """
     n = len(g.first) - 1
     s = len(g.angle)
-    pairs = _rows(pairs, np.int64)
-    wall_pairs = _rows(wall_pairs, np.int64)
-    nfirst, nbr, mirror = neighbour_lists(pairs, n)
-    wfirst, walls = wall_lists(wall_pairs, n)
+    nfirst, nbr, mirror = lists if lists is not None else neighbour_lists(_rows(pairs, np.int64), n)
+    wfirst, walls = walls_of if walls_of is not None else wall_lists(_rows(wall_pairs, np.int64), n)
     if pseudo_angles is None:
         pseudo_angles = reference_pseudo_angles(np.cos(g.angle), np.sin(g.angle))
     if max_spikes is None:

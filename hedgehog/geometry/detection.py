@@ -85,6 +85,10 @@ class CompiledDetection(Detection):
             compiled_walls if compiled_walls is not None else broad_phase.wall_pairs)
         #: geometry, all pairs, wall pairs and crossings in one kernel call
         self.fused = compiled_pairs is neighbours.all_pairs and compiled_walls is neighbours.wall_pairs
+        #: the default wall test runs in the geometry's pass (:func:`.shape.geometry_and_walls`)
+        self.walls_in_geometry = compiled_walls is neighbours.wall_pairs
+        #: the broad phase's pairs with their per-particle lists (None: the lists from the pairs)
+        self._lists = broad_phase.compiled_lists()
         self.pool = Pool()
         self._constants: tuple[Topology, np.ndarray, int] | None = None
 
@@ -110,11 +114,25 @@ class CompiledDetection(Detection):
             return fused.detect_all_pairs(cfg.center, cfg.rotation, t.first, t.owner, t.angle, t.sector_key,
                                           t.next_spike, t.ref_length, plastic_strain, cfg.length,
                                           t.angle_trig, cfg.wall_p0, cfg.wall_p1, self.sector, pa, most)
-        g = self.geometry(topology, cfg, plastic_strain)
-        pairs = self._pairs(g.center, g.radius)
-        wall_pairs = self._wall_pairs(g.center, g.radius, cfg.wall_p0, cfg.wall_p1)
+        g, walls = shape.geometry_and_walls(
+            cfg.center, cfg.rotation, t.first, t.owner, t.angle, t.sector_key, t.next_spike, t.ref_length,
+            plastic_strain, cfg.length, t.angle_trig, self.pool,
+            *((cfg.wall_p0, cfg.wall_p1) if self.walls_in_geometry else (None, None)))
+        lists = None
+        if self._lists is not None:
+            pairs, *rest = self._lists(g.center, g.radius)
+            lists = tuple(rest)
+        else:
+            pairs = self._pairs(g.center, g.radius)
+        walls_of = None
+        if walls is not None:
+            wall_pairs, *wl = walls
+            walls_of = tuple(wl)
+        else:
+            wall_pairs = self._wall_pairs(g.center, g.radius, cfg.wall_p0, cfg.wall_p1)
         cr = crossing.compiled_crossings(g, pairs, wall_pairs, cfg.wall_p0, cfg.wall_p1, sector=self.sector,
-                                         pseudo_angles=pa, max_spikes=most, pool=self.pool)
+                                         pseudo_angles=pa, max_spikes=most, pool=self.pool, lists=lists,
+                                         walls_of=walls_of)
         return g, pairs, wall_pairs, cr
 
 

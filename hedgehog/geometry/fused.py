@@ -17,8 +17,9 @@ from hedgehog.geometry.polygon import FrozenGeometry
 
 
 @nb.njit(cache=True)
-def _detect(center: np.ndarray, cos_rotation: np.ndarray, sin_rotation: np.ndarray, first: np.ndarray,
-            cos_angle: np.ndarray, sin_angle: np.ndarray, ref_length: np.ndarray, plastic_strain: np.ndarray,
+def _detect(center: np.ndarray, rotation: np.ndarray, cos_rotation: np.ndarray, sin_rotation: np.ndarray,
+            first: np.ndarray, cos_angle: np.ndarray, sin_angle: np.ndarray, ref_length: np.ndarray,
+            plastic_strain: np.ndarray,
             length: np.ndarray, wall_p0: np.ndarray, wall_p1: np.ndarray, pa: np.ndarray, sector: bool,
             max_spikes: int, direction: np.ndarray, tip: np.ndarray, dist: np.ndarray,
             ints: np.ndarray) -> tuple:
@@ -26,8 +27,9 @@ def _detect(center: np.ndarray, cos_rotation: np.ndarray, sin_rotation: np.ndarr
     s = ref_length.shape[0]
     probe = np.empty(s)
     radius = np.empty(n)
-    shape.geometry_serial(center, first, cos_rotation, sin_rotation, cos_angle, sin_angle, ref_length,
-                           plastic_strain, length, direction, tip, probe, radius)
+    shape.geometry_serial(center, rotation, first, cos_angle, sin_angle, ref_length, plastic_strain, length,
+                          np.empty((0, 2)), np.empty((0, 2)), direction, tip, probe, radius, cos_rotation,
+                          sin_rotation, np.empty(0, dtype=np.int64))
     pairs = neighbours.all_pairs(center, radius)
     count = np.empty(n + 1, dtype=np.int64)
     n_walls = neighbours.wall_count_serial(center, radius, wall_p0, wall_p1, count)
@@ -57,13 +59,13 @@ def detect_all_pairs(center: np.ndarray, rotation: np.ndarray, first: np.ndarray
                      sector: bool, pseudo_angles: np.ndarray, max_spikes: int
                      ) -> tuple[FrozenGeometry, np.ndarray, np.ndarray, Crossings]:
     """Steps 1-2 with the NSquared broad phase and the default wall test, in one compiled call."""
-    cr, sr = np.cos(rotation), np.sin(rotation)
     s = len(angle)
+    cr, sr = np.empty(len(first) - 1), np.empty(len(first) - 1)
     direction, tip = np.empty((s, 2)), np.empty((s, 2))
     dist = np.empty(s)
     ints = np.empty((4, s), dtype=np.int64)
     probe, radius, pairs, walls, n_tests, nfirst, nbr, mirror = _detect(
-        center, cr, sr, first, angle_trig[0], angle_trig[1], ref_length, plastic_strain, length,
+        center, rotation, cr, sr, first, angle_trig[0], angle_trig[1], ref_length, plastic_strain, length,
         crossing._rows(wall_p0, np.float64), crossing._rows(wall_p1, np.float64), pseudo_angles, bool(sector),
         int(max_spikes), direction, tip, dist, ints)
     g = FrozenGeometry(center=center, rotation=rotation, first=first, owner=owner, angle=angle,

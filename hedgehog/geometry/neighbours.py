@@ -126,7 +126,7 @@ def all_pairs(center: np.ndarray, radius: np.ndarray) -> np.ndarray:
 
 
 @nb.njit(cache=True, inline="always")
-def _touches_wall(center: np.ndarray, radius: np.ndarray, p0: np.ndarray, p1: np.ndarray, p: int,
+def touches_wall(center: np.ndarray, radius: np.ndarray, p0: np.ndarray, p1: np.ndarray, p: int,
                   w: int) -> bool:
     """Whether particle ``p``'s enveloping circle touches wall ``w`` (the default wall test)."""
     sx = p1[w, 0] - p0[w, 0]
@@ -148,7 +148,7 @@ def _wall_count_body(center: np.ndarray, radius: np.ndarray, p0: np.ndarray, p1:
     for p in nb.prange(n):
         c = 0
         for w in range(p0.shape[0]):
-            c += _touches_wall(center, radius, p0, p1, p, w)
+            c += touches_wall(center, radius, p0, p1, p, w)
         count[p + 1] = c
     count[0] = 0
     for p in range(n):
@@ -162,7 +162,7 @@ def _wall_fill_body(center: np.ndarray, radius: np.ndarray, p0: np.ndarray, p1: 
         k = count[p]
         if count[p + 1] > k:
             for w in range(p0.shape[0]):
-                if _touches_wall(center, radius, p0, p1, p, w):
+                if touches_wall(center, radius, p0, p1, p, w):
                     out[k, 0] = p
                     out[k, 1] = w
                     k += 1

@@ -5,6 +5,7 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Any, ClassVar, Literal
 
 import attrs
+import numba as nb
 import numpy as np
 
 from hedgehog._validate import number, positive_finite
@@ -72,7 +73,33 @@ class OverdampedEuler(ExplicitIntegrator):
 
     def advance(self, center: np.ndarray, rotation: np.ndarray, force: np.ndarray,
                 moment: np.ndarray, walls: Boundary) -> tuple[np.ndarray, np.ndarray]:
+        if self.flow(walls) == "none" and _plain(center, rotation, force, moment):
+            return _advance(center, rotation, force, moment, self.translational_resistance, self.dt,
+                            self.dt / self.rotational_resistance)
         velocity = force / self.translational_resistance
         if self.flow(walls) != "none":
             velocity = velocity + self.background_velocity(center, walls)
         return center + velocity * self.dt, rotation + moment * (self.dt / self.rotational_resistance)
+
+
+def _plain(center: np.ndarray, rotation: np.ndarray, force: np.ndarray, moment: np.ndarray) -> bool:
+    """Whether the compiled advance applies: float64 arrays of shapes (N, 2), (N,), (N, 2), (N,)."""
+    arrays = (center, rotation, force, moment)
+    if not all(type(a) is np.ndarray and a.dtype == np.float64 for a in arrays):
+        return False
+    n = len(rotation)
+    return center.shape == force.shape == (n, 2) and moment.shape == (n,) and rotation.ndim == 1
+
+
+@nb.njit(cache=True)
+def _advance(center: np.ndarray, rotation: np.ndarray, force: np.ndarray, moment: np.ndarray,
+             resistance: float, dt: float, turn: float) -> tuple[np.ndarray, np.ndarray]:
+    """``center + (force / resistance) dt`` and ``rotation + moment turn``: numpy's operations in one pass."""
+    n = rotation.shape[0]
+    c = np.empty((n, 2))
+    r = np.empty(n)
+    for p in range(n):
+        c[p, 0] = center[p, 0] + (force[p, 0] / resistance) * dt
+        c[p, 1] = center[p, 1] + (force[p, 1] / resistance) * dt
+        r[p] = rotation[p] + moment[p] * turn
+    return c, r

@@ -57,6 +57,31 @@ def test_compiled_twin_equals_the_numpy_path_over_frames(frames: list[tuple[np.n
         assert twin.n_builds == ref.n_builds
 
 
+@pytest.mark.parametrize("parallel", [False, True])
+@settings(max_examples=30, deadline=None)
+@given(frames=moving_configurations(max_size=60))
+def test_compiled_lists_equal_the_lists_of_the_pairs(frames: list[tuple[np.ndarray, np.ndarray]],
+                                                     parallel: bool) -> None:
+    """``compiled_particle_lists``: ``compiled_particle_pairs``' array and its ``neighbour_lists``."""
+    from hedgehog import compiled
+    from hedgehog.geometry.neighbours import neighbour_lists
+
+    old = compiled.PARALLEL_MIN
+    compiled.PARALLEL_MIN = 0 if parallel else old
+    try:
+        ref, twin = CellList(skin=0.5), CellList(skin=0.5)
+        assert twin.compiled_lists() == twin.compiled_particle_lists
+        for c, r in frames:
+            pairs, *lists = twin.compiled_particle_lists(c, r)
+            want = ref.compiled_particle_pairs(c, r)
+            assert np.array_equal(pairs, want) and pairs.dtype == np.int64
+            for got, expected in zip(lists, neighbour_lists(want, len(c)), strict=True):
+                assert np.array_equal(got, expected)
+            assert twin.n_builds == ref.n_builds
+    finally:
+        compiled.PARALLEL_MIN = old
+
+
 def test_rows_sorted_like_nsquared() -> None:
     c, r = uniform(500, np.random.default_rng(1))
     pairs = CellList().particle_pairs(c, r)

@@ -15,8 +15,12 @@ import numpy as np
 from hedgehog.broadphase import BroadPhase
 from hedgehog.compiled import pick, twins
 from hedgehog.errors import SimulationError, ValidationError
+from hedgehog.geometry.neighbours import neighbour_lists
 
 _MAX_CELLS_PER_AXIS = 2**30
+#: Work of one cached slot in the list kernels, in units of the spike kernels' items
+#: (:data:`hedgehog.compiled.PARALLEL_MIN`): a slot's random gathers cost a few spikes' streaming.
+SLOT_WEIGHT = 4
 _DENSE_CELLS_PER_PARTICLE = 4
 _DENSE_CELLS_MIN = 1024
 
@@ -85,6 +89,9 @@ class CellList(BroadPhase):
     _gram_inv: np.ndarray | None = attrs.field(default=None, init=False, repr=False)
     _i: np.ndarray = attrs.field(factory=lambda: np.empty(0, np.int64), init=False, repr=False)
     _j: np.ndarray = attrs.field(factory=lambda: np.empty(0, np.int64), init=False, repr=False)
+    #: the cached pairs as per-particle lists (first, partner, mirror, owner), built on first use
+    _lists: tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray] | None = attrs.field(
+        default=None, init=False, repr=False)
 
     @property
     def n_listed(self) -> int:
@@ -98,6 +105,7 @@ class CellList(BroadPhase):
         self._gram_inv = None
         self._i = np.empty(0, np.int64)
         self._j = np.empty(0, np.int64)
+        self._lists = None
 
     def particle_pairs(self, centers: np.ndarray, radii: np.ndarray) -> np.ndarray:
         centers = np.asarray(centers, dtype=float)
@@ -120,6 +128,57 @@ class CellList(BroadPhase):
             return None
         return self.compiled_particle_pairs
 
+    def compiled_lists(self) -> Callable[[np.ndarray, np.ndarray],
+                                         tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]] | None:
+        """:meth:`compiled_particle_lists` (None for a subclass that changes the pairs)."""
+        if type(self).particle_pairs is not CellList.particle_pairs:
+            return None
+        return self.compiled_particle_lists
+
+    def _refresh(self, centers: np.ndarray, radii: np.ndarray) -> None:
+        """Rebuild the cached list if the compiled raw skin test, then the affine one in numpy, fail."""
+        ref = self._ref_center
+        n = len(centers)
+        fresh = (ref is not None and ref.shape == centers.shape and radii.shape == (n,)
+                 and (n < 2 or pick(_raw_fits, SLOT_WEIGHT * n)(centers, ref, radii, self._ref_radius,
+                                                                 self._skin_abs)))
+        if not fresh and self._stale(centers, radii):
+            self._build(centers, radii)
+
+    def compiled_particle_lists(self, centers: np.ndarray, radii: np.ndarray
+                                ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
+        """``(pairs, first, partner, mirror)``: :meth:`compiled_particle_pairs` and its per-particle lists.
+
+        The lists (:func:`~hedgehog.geometry.neighbours.neighbour_lists` of the pairs, bit for bit)
+        are the cached list's per-particle lists (built once per cached list) filtered by the exact
+        test: three flat passes over the cached slots in fixed blocks (parallel with threads), the
+        test, the compaction and the mirrors; no serial pass over the pairs.
+        """
+        centers = np.ascontiguousarray(centers, dtype=np.float64)
+        radii = np.ascontiguousarray(radii, dtype=np.float64)
+        self._refresh(centers, radii)
+        n = len(centers)
+        if self._lists is None or len(self._lists[0]) != n + 1:
+            cfirst, cnbr, cmirror = neighbour_lists(np.stack([self._i, self._j], axis=1), n)
+            cowner = np.repeat(np.arange(n, dtype=np.int64), np.diff(cfirst))
+            self._lists = (cfirst, cnbr, cmirror, cowner)
+        cfirst, cnbr, cmirror, cowner = self._lists
+        m = len(cnbr)
+        keep = np.empty(m, dtype=np.bool_)
+        counts = np.empty(((m + _SLOT_BLOCK - 1) // _SLOT_BLOCK + 1, 2), dtype=np.int64)
+        work = SLOT_WEIGHT * m
+        pick(_slot_keep, work)(centers, radii, cowner, cnbr, keep, counts)
+        kept, upper = int(counts[-1, 0]), int(counts[-1, 1])
+        rank = np.empty(m + 1, dtype=np.int64)
+        nbr = np.empty(kept, dtype=np.int64)
+        src = np.empty(kept, dtype=np.int64)
+        pairs = np.empty((upper, 2), dtype=np.int64)
+        pick(_slot_compact, work)(cowner, cnbr, keep, counts, rank, nbr, src, pairs)
+        first = np.empty(n + 1, dtype=np.int64)
+        mirror = np.empty(kept, dtype=np.int64)
+        pick(_slot_mirror, work)(cfirst, cmirror, rank, src, first, mirror)
+        return pairs, first, nbr, mirror
+
     def compiled_particle_pairs(self, centers: np.ndarray, radii: np.ndarray) -> np.ndarray:
         """:meth:`particle_pairs` with the raw skin test and the exact filter compiled (and parallel).
 
@@ -127,12 +186,7 @@ class CellList(BroadPhase):
         """
         centers = np.ascontiguousarray(centers, dtype=np.float64)
         radii = np.ascontiguousarray(radii, dtype=np.float64)
-        ref = self._ref_center
-        n = len(centers)
-        fresh = (ref is not None and ref.shape == centers.shape and radii.shape == (n,)
-                 and (n < 2 or pick(_raw_fits, n)(centers, ref, radii, self._ref_radius, self._skin_abs)))
-        if not fresh and self._stale(centers, radii):
-            self._build(centers, radii)
+        self._refresh(centers, radii)
         i, j = self._i, self._j
         if len(i) == 0:
             return np.empty((0, 2), dtype=np.int64)
@@ -190,6 +244,7 @@ class CellList(BroadPhase):
             bad = int(np.flatnonzero(~(np.isfinite(centers).all(axis=1) & np.isfinite(radii)))[0])
             raise SimulationError(f"cell list: particle {bad} has a non-finite centre or radius")
         self.n_builds += 1
+        self._lists = None
         self._ref_center = centers.copy()
         self._ref_radius = radii.copy()
         if n < 2:
@@ -409,3 +464,88 @@ def _filter_fill_body(centers: np.ndarray, radii: np.ndarray, i: np.ndarray, j: 
 _raw_fits = twins(_raw_fits_body)
 _filter_count = twins(_filter_count_body)
 _filter_fill = twins(_filter_fill_body)
+
+
+#: Slots per block of the list kernels (the blocks do not depend on the thread count).
+_SLOT_BLOCK = 4096
+
+
+def _slot_keep_body(centers: np.ndarray, radii: np.ndarray, cowner: np.ndarray, cnbr: np.ndarray,
+                    keep: np.ndarray, counts: np.ndarray) -> None:
+    """Per slot of the cached lists, whether its pair passes the exact test (the filter's arithmetic, in
+    the row order ``p < q``); per block of slots, the running sums of the kept slots (``counts[:, 0]``)
+    and of those whose partner is the larger index (``counts[:, 1]``: the pairs' rows)."""
+    m = cnbr.shape[0]
+    n_blocks = counts.shape[0] - 1
+    for b in nb.prange(n_blocks):
+        c = 0
+        u = 0
+        for kk in range(b * _SLOT_BLOCK, min(m, (b + 1) * _SLOT_BLOCK)):
+            k = np.uint64(kk)
+            x = cowner[k]
+            y = cnbr[k]
+            lower = y < x
+            p = y if lower else x
+            q = x if lower else y
+            dx = centers[p, 0] - centers[q, 0]
+            dy = centers[p, 1] - centers[q, 1]
+            r = radii[p] + radii[q]
+            ok = dx * dx + dy * dy <= r * r
+            keep[k] = ok
+            c += ok
+            u += ok & (not lower)
+        counts[b + 1, 0] = c
+        counts[b + 1, 1] = u
+    counts[0, 0] = 0
+    counts[0, 1] = 0
+    for b in range(n_blocks):
+        counts[b + 1, 0] += counts[b, 0]
+        counts[b + 1, 1] += counts[b, 1]
+
+
+def _slot_compact_body(cowner: np.ndarray, cnbr: np.ndarray, keep: np.ndarray, counts: np.ndarray,
+                       rank: np.ndarray, nbr: np.ndarray, src: np.ndarray, pairs: np.ndarray) -> None:
+    """The kept slots in the cached order (``nbr``, and ``src``: each one's cached slot), ``rank[k]``: the
+    kept slots before cached slot ``k``, and the rows ``(x, y > x)`` in order. Writes without branches:
+    a slot's values go to the next free position, which the next kept slot of the block overwrites
+    (a block never writes past its own range)."""
+    m = cnbr.shape[0]
+    n_blocks = counts.shape[0] - 1
+    for b in nb.prange(n_blocks):
+        o = counts[b, 0]
+        u = counts[b, 1]
+        o_end = counts[b + 1, 0]
+        u_end = counts[b + 1, 1]
+        for kk in range(b * _SLOT_BLOCK, min(m, (b + 1) * _SLOT_BLOCK)):
+            k = np.uint64(kk)
+            x = cowner[k]
+            y = cnbr[k]
+            ok = keep[k]
+            rank[k] = o
+            if o < o_end:
+                nbr[np.uint64(o)] = y
+                src[np.uint64(o)] = kk
+            if u < u_end:
+                pairs[np.uint64(u), 0] = x
+                pairs[np.uint64(u), 1] = y
+            o += ok
+            u += ok & (y > x)
+    rank[m] = counts[n_blocks, 0]
+
+
+def _slot_mirror_body(cfirst: np.ndarray, cmirror: np.ndarray, rank: np.ndarray, src: np.ndarray,
+                      first: np.ndarray, mirror: np.ndarray) -> None:
+    """``mirror``: the kept position of each kept slot's cached mirror; ``first``: each particle's first
+    kept position."""
+    m = src.shape[0]
+    n1 = cfirst.shape[0]
+    for t in nb.prange(max(m, n1)):
+        if t < m:
+            mirror[t] = rank[cmirror[src[t]]]
+        if t < n1:
+            first[t] = rank[cfirst[t]]
+
+
+_slot_keep = twins(_slot_keep_body)
+_slot_compact = twins(_slot_compact_body)
+_slot_mirror = twins(_slot_mirror_body)
