@@ -95,6 +95,64 @@ def _better(d: float, is_wall: int, other: int, e: int, best_d: float, best_wall
     return e < best_e
 
 
+@nb.njit(cache=True, inline="always")
+def _pseudo_angle_flat(y: float, x: float) -> float:
+    """:func:`pseudo_angle` written as flat selects (the same value), so that a loop around it vectorises."""
+    s = abs(x) + abs(y)
+    r = x / s
+    r = r if s > 0.0 else 1.0
+    below = 3.0 + r
+    r = 1.0 - r
+    return r if y >= 0.0 else below
+
+
+@nb.njit(cache=True, error_model="numpy")
+def _lens_block(wx_: np.ndarray, wy_: np.ndarray, ra_: np.ndarray, rb_: np.ndarray, cbc_: np.ndarray,
+                cbs_: np.ndarray, cac_: np.ndarray, cas_: np.ndarray, lens: np.ndarray, o: int) -> None:
+    """The lens ranges of a run of slots from their gathered inputs (contiguous: the loop vectorises).
+
+    ``w = c_a - c_b``, the padded radii, the rotations' cosines and sines of ``b`` and ``a``; writes
+    ``lens[:, o + i]``.
+    """
+    for i in range(wx_.shape[0]):
+        q = np.uint64(o + i)
+        wx = wx_[i]
+        wy = wy_[i]
+        ra = ra_[i]
+        rb = rb_[i]
+        ww = wx * wx + wy * wy
+        dw = np.sqrt(ww)
+        tangent = np.sqrt(max(ww - ra * ra, 0.0)) / dw
+        cg = (ww + rb * rb - ra * ra) / (2.0 * dw * rb)
+        cg = cg if ww - ra * ra > rb * rb else tangent
+        cg -= COS_PAD
+        wide = (not ww > ra * ra) | (not cg > COS_MIN)
+        sg = np.sqrt(max(1.0 - cg * cg, 0.0))
+        cb_c = cbc_[i]
+        cb_s = cbs_[i]
+        hx = (cb_c * wx + cb_s * wy) / dw
+        hy = (cb_c * wy - cb_s * wx) / dw
+        lo = _pseudo_angle_flat(cg * hy - sg * hx, cg * hx + sg * hy) - ANGLE_PAD
+        lo = lo + 4.0 if lo < 0.0 else lo
+        hi = _pseudo_angle_flat(cg * hy + sg * hx, cg * hx - sg * hy) + ANGLE_PAD
+        hi = hi - 4.0 if hi >= 4.0 else hi
+        lens[0, q] = -1.0 if wide else lo
+        lens[1, q] = hi
+        # the tangent cone from c_a to b's disc, axis -w, half-angle asin(rb / |w|)
+        cb = np.sqrt(max(ww - rb * rb, 0.0)) / dw - COS_PAD
+        sb = np.sqrt(max(1.0 - cb * cb, 0.0))
+        ca_c = cac_[i]
+        ca_s = cas_[i]
+        ax = -(ca_c * wx + ca_s * wy) / dw
+        ay = -(ca_c * wy - ca_s * wx) / dw
+        lo = _pseudo_angle_flat(cb * ay - sb * ax, cb * ax + sb * ay) - ANGLE_PAD
+        lo = lo + 4.0 if lo < 0.0 else lo
+        hi = _pseudo_angle_flat(cb * ay + sb * ax, cb * ax - sb * ay) + ANGLE_PAD
+        hi = hi - 4.0 if hi >= 4.0 else hi
+        lens[2, q] = -1.0 if (not ww > rb * rb) | (not cb > COS_MIN) else lo
+        lens[3, q] = hi
+
+
 def _lens_body(center: np.ndarray, cos_rotation: np.ndarray, sin_rotation: np.ndarray, radius: np.ndarray,
                nfirst: np.ndarray, nbr: np.ndarray, lens: np.ndarray) -> None:
     """Per list slot ``(a, b)``: the padded pseudo-angle ranges that prune the slot's tests.
@@ -102,50 +160,38 @@ def _lens_body(center: np.ndarray, cos_rotation: np.ndarray, sin_rotation: np.nd
     ``lens[0:2]``: the lens seen from ``c_b`` (in ``b``'s frame: the edges of ``b`` to test);
     ``lens[2:4]``: the cone of directions from ``c_a`` that meet ``b``'s disc (in ``a``'s frame:
     the spikes of ``a`` to test). A lower bound of -1 means all. A separate pass over the slots,
-    so that the square roots and divisions of different slots overlap instead of waiting in
-    the narrow phase's loop.
+    chunk of particles by chunk: their slots' inputs are gathered into contiguous scratch, then
+    one loop over them computes the ranges, vectorised (the square roots and divisions of
+    different slots run side by side instead of waiting in the narrow phase's loop).
     """
-    for a in nb.prange(nfirst.shape[0] - 1):
-        cax = center[a, 0]
-        cay = center[a, 1]
-        ra = radius[a] * (1.0 + _RADIUS_PAD)
-        for kk in range(nfirst[a], nfirst[a + 1]):
-            q = np.uint64(kk)
-            b = np.uint64(nbr[q])
-            wx = cax - center[b, 0]
-            wy = cay - center[b, 1]
-            ww = wx * wx + wy * wy
-            rb = radius[b] * (1.0 + _RADIUS_PAD)
-            dw = np.sqrt(ww)
-            tangent = np.sqrt(max(ww - ra * ra, 0.0)) / dw
-            cg = (ww + rb * rb - ra * ra) / (2.0 * dw * rb)
-            cg = cg if ww - ra * ra > rb * rb else tangent
-            cg -= COS_PAD
-            wide = (not ww > ra * ra) | (not cg > COS_MIN)
-            sg = np.sqrt(max(1.0 - cg * cg, 0.0))
-            cb_c = cos_rotation[b]
-            cb_s = sin_rotation[b]
-            hx = (cb_c * wx + cb_s * wy) / dw
-            hy = (cb_c * wy - cb_s * wx) / dw
-            lo = pseudo_angle(cg * hy - sg * hx, cg * hx + sg * hy) - ANGLE_PAD
-            lo = lo + 4.0 if lo < 0.0 else lo
-            hi = pseudo_angle(cg * hy + sg * hx, cg * hx - sg * hy) + ANGLE_PAD
-            hi = hi - 4.0 if hi >= 4.0 else hi
-            lens[0, q] = -1.0 if wide else lo
-            lens[1, q] = hi
-            # the tangent cone from c_a to b's disc, axis -w, half-angle asin(rb / |w|)
-            cb = np.sqrt(max(ww - rb * rb, 0.0)) / dw - COS_PAD
-            sb = np.sqrt(max(1.0 - cb * cb, 0.0))
-            ca_c = cos_rotation[a]
-            ca_s = sin_rotation[a]
-            ax = -(ca_c * wx + ca_s * wy) / dw
-            ay = -(ca_c * wy - ca_s * wx) / dw
-            lo = pseudo_angle(cb * ay - sb * ax, cb * ax + sb * ay) - ANGLE_PAD
-            lo = lo + 4.0 if lo < 0.0 else lo
-            hi = pseudo_angle(cb * ay + sb * ax, cb * ax - sb * ay) + ANGLE_PAD
-            hi = hi - 4.0 if hi >= 4.0 else hi
-            lens[2, q] = -1.0 if (not ww > rb * rb) | (not cb > COS_MIN) else lo
-            lens[3, q] = hi
+    n = nfirst.shape[0] - 1
+    for chunk in nb.prange((n + CHUNK - 1) // CHUNK):
+        a0 = chunk * CHUNK
+        a1 = min(n, a0 + CHUNK)
+        o = nfirst[a0]
+        m = nfirst[a1] - o
+        buf = np.empty((8, m))
+        t = 0
+        for a in range(a0, a1):
+            ua = np.uint64(a)
+            cax = center[ua, 0]
+            cay = center[ua, 1]
+            ra = radius[ua] * (1.0 + _RADIUS_PAD)
+            ca_c = cos_rotation[ua]
+            ca_s = sin_rotation[ua]
+            for kk in range(nfirst[ua], nfirst[ua + np.uint64(1)]):
+                b = np.uint64(nbr[np.uint64(kk)])
+                ut = np.uint64(t)
+                buf[0, ut] = cax - center[b, 0]
+                buf[1, ut] = cay - center[b, 1]
+                buf[2, ut] = ra
+                buf[3, ut] = radius[b] * (1.0 + _RADIUS_PAD)
+                buf[4, ut] = cos_rotation[b]
+                buf[5, ut] = sin_rotation[b]
+                buf[6, ut] = ca_c
+                buf[7, ut] = ca_s
+                t += 1
+        _lens_block(buf[0], buf[1], buf[2], buf[3], buf[4], buf[5], buf[6], buf[7], lens, o)
 
 
 lens_into = twins(_lens_body, error_model="numpy")
