@@ -23,6 +23,14 @@ from typing import Any
 
 import numba as nb
 
+try:
+    from numba.np.ufunc import parallel as _npp
+except ImportError:  # pragma: no cover - another numba layout: the public function only
+    _npp = None
+else:
+    if not hasattr(_npp, "_is_initialized"):  # pragma: no cover
+        _npp = None
+
 #: Spikes per block of the deterministic sums.
 BLOCK = 4096
 #: Fewer items than this run serially: starting the threads costs more than it saves.
@@ -40,9 +48,23 @@ def twins(fn: Callable[..., Any], **options: Any) -> tuple[Any, Any]:
     return serial, par
 
 
+def active_threads() -> int:
+    """``numba.get_num_threads()`` for this thread, without its Python-level locking once numba's threads run.
+
+    ``numba.get_num_threads`` takes two locks on every call to make sure the thread pool is up
+    (about 4 us, ten times a step); once it is, numba's own C function answers directly.
+    """
+    get = getattr(_npp, "_get_num_threads", None) if _npp is not None and _npp._is_initialized else None
+    if get is not None:
+        n = int(get())
+        if n > 0:
+            return n
+    return int(nb.get_num_threads())
+
+
 def parallel(items: int) -> bool:
     """Whether a kernel over ``items`` items should run its parallel twin now."""
-    return items >= PARALLEL_MIN and nb.get_num_threads() > 1
+    return items >= PARALLEL_MIN and active_threads() > 1
 
 
 def pick(pair: tuple[Any, Any], items: int) -> Any:

@@ -63,5 +63,7 @@ def activate(threads: int) -> None:
     """Make numba's parallel kernels called from this thread use ``threads`` threads."""
     import numba
 
-    if numba.get_num_threads() != threads:
+    from hedgehog.compiled import active_threads
+
+    if active_threads() != threads:
         numba.set_num_threads(threads)
