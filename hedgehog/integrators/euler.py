@@ -9,6 +9,7 @@ import numba as nb
 import numpy as np
 
 from hedgehog._validate import number, positive_finite
+from hedgehog.compiled import pick, twins
 from hedgehog.errors import ValidationError
 from hedgehog.integrators import ExplicitIntegrator
 
@@ -74,8 +75,11 @@ class OverdampedEuler(ExplicitIntegrator):
     def advance(self, center: np.ndarray, rotation: np.ndarray, force: np.ndarray,
                 moment: np.ndarray, walls: Boundary) -> tuple[np.ndarray, np.ndarray]:
         if self.flow(walls) == "none" and _plain(center, rotation, force, moment):
-            return _advance(center, rotation, force, moment, self.translational_resistance, self.dt,
-                            self.dt / self.rotational_resistance)
+            c, r = np.empty_like(center), np.empty_like(rotation)
+            pick(_advance, ADVANCE_WEIGHT * len(rotation))(center, rotation, force, moment,
+                                                           self.translational_resistance, self.dt,
+                                                           self.dt / self.rotational_resistance, c, r)
+            return c, r
         velocity = force / self.translational_resistance
         if self.flow(walls) != "none":
             velocity = velocity + self.background_velocity(center, walls)
@@ -91,15 +95,16 @@ def _plain(center: np.ndarray, rotation: np.ndarray, force: np.ndarray, moment: 
     return center.shape == force.shape == (n, 2) and moment.shape == (n,) and rotation.ndim == 1
 
 
-@nb.njit(cache=True)
-def _advance(center: np.ndarray, rotation: np.ndarray, force: np.ndarray, moment: np.ndarray,
-             resistance: float, dt: float, turn: float) -> tuple[np.ndarray, np.ndarray]:
-    """``center + (force / resistance) dt`` and ``rotation + moment turn``: numpy's operations in one pass."""
-    n = rotation.shape[0]
-    c = np.empty((n, 2))
-    r = np.empty(n)
-    for p in range(n):
+def _advance_body(center: np.ndarray, rotation: np.ndarray, force: np.ndarray, moment: np.ndarray,
+                  resistance: float, dt: float, turn: float, c: np.ndarray, r: np.ndarray) -> None:
+    """``c = center + (force / resistance) dt``, ``r = rotation + moment turn``: numpy's operations."""
+    for p in nb.prange(rotation.shape[0]):
         c[p, 0] = center[p, 0] + (force[p, 0] / resistance) * dt
         c[p, 1] = center[p, 1] + (force[p, 1] / resistance) * dt
         r[p] = rotation[p] + moment[p] * turn
-    return c, r
+
+
+_advance = twins(_advance_body)
+#: A particle's move against :data:`hedgehog.compiled.PARALLEL_MIN` (in spike-kernel items): parallel
+#: from some 12,500 particles, where the fresh output pages cost more than starting the threads.
+ADVANCE_WEIGHT = 4
