@@ -48,8 +48,10 @@ def timed_step(sim: Simulation, clock: dict[str, float]) -> None:
     """One explicit step through the same operations as ``Simulation.step``, each phase timed into ``clock``.
 
     Geometry, broad and narrow phase are called one by one (the fused small-N detection is not
-    split), so the phase shares are those of the general path; the compiled calls use the
-    detection's own constants and output pool, as :meth:`Simulation.evaluate` does.
+    split), so the phase shares are those of the general path; the compiled calls are those of
+    :meth:`CompiledDetection.detect <hedgehog.geometry.detection.CompiledDetection.detect>` (the
+    default wall test inside the geometry's pass, the broad phase's lists), with the detection's
+    own constants and output pool.
     """
     from hedgehog.constraints import ConstraintInput
     from hedgehog.geometry.crossing import compiled_crossings
@@ -60,11 +62,28 @@ def timed_step(sim: Simulation, clock: dict[str, float]) -> None:
     s, topo, det, b = sim.state, sim.topology, sim.detection, sim.boundary
     cfg = sim.configuration
     t0 = t()
-    g = det.geometry(topo, cfg, s.plastic_strain)
+    lists = walls_of = None
+    if sim.compiled:
+        from hedgehog.geometry import shape
+
+        g, walls = shape.geometry_and_walls(
+            cfg.center, cfg.rotation, topo.first, topo.owner, topo.angle, topo.sector_key, topo.next_spike,
+            topo.ref_length, s.plastic_strain, cfg.length, topo.angle_trig, det.pool,
+            *((cfg.wall_p0, cfg.wall_p1) if det.walls_in_geometry else (None, None)))
+    else:
+        g, walls = det.geometry(topo, cfg, s.plastic_strain), None
     t1 = t()
     if sim.compiled:
-        pairs = det._pairs(g.center, g.radius)
-        wall_pairs = det._wall_pairs(g.center, g.radius, cfg.wall_p0, cfg.wall_p1)
+        if det._lists is not None:
+            pairs, *rest = det._lists(g.center, g.radius)
+            lists = tuple(rest)
+        else:
+            pairs = det._pairs(g.center, g.radius)
+        if walls is not None:
+            wall_pairs, *wl = walls
+            walls_of = tuple(wl)
+        else:
+            wall_pairs = det._wall_pairs(g.center, g.radius, cfg.wall_p0, cfg.wall_p1)
     else:
         pairs = sim.broad_phase.particle_pairs(g.center, g.radius)
         wall_pairs = sim.broad_phase.wall_pairs(g.center, g.radius, cfg.wall_p0, cfg.wall_p1)
@@ -72,7 +91,8 @@ def timed_step(sim: Simulation, clock: dict[str, float]) -> None:
     if sim.compiled:
         pa, most = det.constants(topo)
         cr = compiled_crossings(g, pairs, wall_pairs, cfg.wall_p0, cfg.wall_p1, sector=det.sector,
-                                pseudo_angles=pa, max_spikes=most, pool=det.pool)
+                                pseudo_angles=pa, max_spikes=most, pool=det.pool, lists=lists,
+                                walls_of=walls_of)
     else:
         cr = binding_crossings(g, pairs, wall_pairs, cfg.wall_p0, cfg.wall_p1, sector=det.sector)
     t3 = t()
