@@ -21,6 +21,8 @@ _MAX_CELLS_PER_AXIS = 2**30
 #: Work of one cached slot in the list kernels, in units of the spike kernels' items
 #: (:data:`hedgehog.compiled.PARALLEL_MIN`): a slot's random gathers cost a few spikes' streaming.
 SLOT_WEIGHT = 4
+#: The same for one particle of the compiled skin test (a square root and the running top two).
+PARTICLE_WEIGHT = 8
 _DENSE_CELLS_PER_PARTICLE = 4
 _DENSE_CELLS_MIN = 1024
 
@@ -140,7 +142,7 @@ class CellList(BroadPhase):
         ref = self._ref_center
         n = len(centers)
         fresh = (ref is not None and ref.shape == centers.shape and radii.shape == (n,)
-                 and (n < 2 or pick(_raw_fits, SLOT_WEIGHT * n)(centers, ref, radii, self._ref_radius,
+                 and (n < 2 or pick(_raw_fits, PARTICLE_WEIGHT * n)(centers, ref, radii, self._ref_radius,
                                                                  self._skin_abs)))
         if not fresh and self._stale(centers, radii):
             self._build(centers, radii)
@@ -389,7 +391,7 @@ def _raw_fits_body(centers: np.ndarray, ref: np.ndarray, radii: np.ndarray, ref_
                    budget: float) -> bool:
     """:func:`_fits` of ``|c_p - c_p^build| + (R_p - R_p^build)`` (m): the two largest sum to <= budget."""
     n = centers.shape[0]
-    block = 4096
+    block = 1024  # the result does not depend on it (maxima are exact)
     n_blocks = (n + block - 1) // block
     top = np.empty((n_blocks, 2))
     for b in nb.prange(n_blocks):
