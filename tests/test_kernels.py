@@ -396,10 +396,14 @@ def test_gathering_assembly_equals_the_scattering_kernel(seed: int, n: int, max_
     np.testing.assert_allclose(moment, ref[1], rtol=0, atol=1e-14 * (1.0 + np.abs(ref[1]).max()))
 
 
-def test_compiled_euler_advance_equals_numpy() -> None:
+@pytest.mark.parametrize("parallel", [False, True])
+def test_compiled_euler_advance_equals_numpy(monkeypatch: pytest.MonkeyPatch, parallel: bool) -> None:
     """The compiled Euler move (no background flow): numpy's ``c + (F / r_t) dt`` bit for bit."""
+    from hedgehog import compiled
     from hedgehog.integrators import euler
 
+    if parallel:
+        monkeypatch.setattr(compiled, "PARALLEL_MIN", 0)
     rng = np.random.default_rng(8)
     n = 500
     c, f = rng.normal(size=(n, 2)), rng.normal(size=(n, 2)) * 1e3
