@@ -5,9 +5,11 @@ from __future__ import annotations
 from typing import TYPE_CHECKING, Any, ClassVar, Literal
 
 import attrs
+import numba as nb
 import numpy as np
 
 from hedgehog._validate import number, positive_finite
+from hedgehog.compiled import pick, twins
 from hedgehog.errors import ValidationError
 from hedgehog.integrators import ExplicitIntegrator
 
@@ -72,7 +74,37 @@ class OverdampedEuler(ExplicitIntegrator):
 
     def advance(self, center: np.ndarray, rotation: np.ndarray, force: np.ndarray,
                 moment: np.ndarray, walls: Boundary) -> tuple[np.ndarray, np.ndarray]:
+        if self.flow(walls) == "none" and _plain(center, rotation, force, moment):
+            c, r = np.empty_like(center), np.empty_like(rotation)
+            pick(_advance, ADVANCE_WEIGHT * len(rotation))(center, rotation, force, moment,
+                                                           self.translational_resistance, self.dt,
+                                                           self.dt / self.rotational_resistance, c, r)
+            return c, r
         velocity = force / self.translational_resistance
         if self.flow(walls) != "none":
             velocity = velocity + self.background_velocity(center, walls)
         return center + velocity * self.dt, rotation + moment * (self.dt / self.rotational_resistance)
+
+
+def _plain(center: np.ndarray, rotation: np.ndarray, force: np.ndarray, moment: np.ndarray) -> bool:
+    """Whether the compiled advance applies: float64 arrays of shapes (N, 2), (N,), (N, 2), (N,)."""
+    arrays = (center, rotation, force, moment)
+    if not all(type(a) is np.ndarray and a.dtype == np.float64 for a in arrays):
+        return False
+    n = len(rotation)
+    return center.shape == force.shape == (n, 2) and moment.shape == (n,) and rotation.ndim == 1
+
+
+def _advance_body(center: np.ndarray, rotation: np.ndarray, force: np.ndarray, moment: np.ndarray,
+                  resistance: float, dt: float, turn: float, c: np.ndarray, r: np.ndarray) -> None:
+    """``c = center + (force / resistance) dt``, ``r = rotation + moment turn``: numpy's operations."""
+    for p in nb.prange(rotation.shape[0]):
+        c[p, 0] = center[p, 0] + (force[p, 0] / resistance) * dt
+        c[p, 1] = center[p, 1] + (force[p, 1] / resistance) * dt
+        r[p] = rotation[p] + moment[p] * turn
+
+
+_advance = twins(_advance_body)
+#: A particle's move against :data:`hedgehog.compiled.PARALLEL_MIN` (in spike-kernel items): parallel
+#: from some 12,500 particles, where the fresh output pages cost more than starting the threads.
+ADVANCE_WEIGHT = 4
