@@ -1,0 +1,248 @@
+"""The quasi-static integrator near jamming on die_1000: where its time goes (docs/quasistatic.md 4.5.1).
+
+    python benchmarks/qs_near_jamming.py prepare                  # explicit to D ~ 0.776, then one increment
+    python benchmarks/qs_near_jamming.py increments -n 4          # the shipped solver, 4 increments
+    python benchmarks/qs_near_jamming.py increments -n 4 --set momentum=0.9
+    python benchmarks/qs_near_jamming.py increments -n 4 --set background=none
+    python benchmarks/qs_near_jamming.py increments -n 4 --const STIFFNESS_EVERY=1   # the solver before
+    python benchmarks/qs_near_jamming.py increments -n 3 --variant anderson
+    python benchmarks/qs_near_jamming.py increments -n 4 --variant secant
+    python benchmarks/qs_near_jamming.py newton-probe --eps 1e-7  # Newton from a perturbed equilibrium
+    python benchmarks/qs_near_jamming.py relax-cost               # ms per relaxation iteration
+
+``prepare`` runs ``examples/die_1000_explicit.toml`` for 27,000 steps (D = 0.776, about a minute)
+into ``--work``, loads that state into the quasi-static ``examples/die_1000.toml`` (the same
+particles; the explicit state is not in equilibrium) and solves one increment, which is saved
+as the starting state of the other commands (``qs_start.npz``). Every command runs one thread
+(``HEDGEHOG_THREADS=1``, ``OPENBLAS_NUM_THREADS=1``) and prints CPU seconds and evaluations per
+increment. The variants patch the solver in this process only; ``anderson`` replaces the
+relaxation by ``scipy.optimize.anderson`` (M = 10, alpha = 0.5, no line search) on the
+preconditioned residual, ``secant`` starts each increment from the previous increment's
+displacement scaled to ``dt``.
+"""
+
+from __future__ import annotations
+
+import argparse
+import os
+import time
+from pathlib import Path
+from typing import Any
+
+os.environ.setdefault("HEDGEHOG_THREADS", "1")
+os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
+
+import attrs
+import numpy as np
+
+import hedgehog.integrators.quasistatic as qs
+import hedgehog.io.checkpoint as ckm
+from hedgehog.config import load_config
+from hedgehog.runner import build_simulation
+from hedgehog.simulation import Simulation
+
+ROOT = Path(__file__).resolve().parent.parent
+EXAMPLES = ROOT / "examples"
+
+
+def load_quasi_static(checkpoint: Path, **integrator: Any) -> Simulation:
+    """die_1000's quasi-static simulation with the state of ``checkpoint`` (explicit or quasi-static)."""
+    ck = ckm.load(checkpoint)
+    sim = build_simulation(load_config(EXAMPLES / "die_1000.toml"))
+    if integrator:
+        sim.integrator = attrs.evolve(sim.integrator, **integrator)
+    stored = ck.meta["integrator"]["params"]
+    own = ckm._integrator_params
+    ckm._integrator_params = lambda s: stored  # the state is what is wanted, not the stored integrator
+    try:
+        ckm.restore_into(ck, sim)
+    finally:
+        ckm._integrator_params = own
+    return sim
+
+
+def prepare(args: argparse.Namespace) -> None:
+    from hedgehog.runner.loop import run
+
+    explicit = args.work / "explicit"
+    t0 = time.perf_counter()
+    run(load_config(EXAMPLES / "die_1000_explicit.toml"), explicit, progress=False, max_steps=27_000,
+        overwrite=True)
+    print(f"explicit, 27,000 steps: {time.perf_counter() - t0:.1f} s wall")
+    sim = load_quasi_static(explicit / "checkpoint.npz")
+    t0 = time.process_time()
+    sim.step()
+    inc = sim.last_increment
+    print(f"first quasi-static increment: {time.process_time() - t0:.1f} s CPU, "
+          f"{inc.iterations} evaluations, {inc.cuts} cuts")
+    ckm.save(args.work / "qs_start.npz", sim)
+
+
+class _Done(Exception):
+    def __init__(self, trial: Any) -> None:
+        self.trial = trial
+
+
+def _anderson_relax(self: Any, tr: Any, budget: int) -> Any:
+    """The relaxation replaced by Anderson mixing on ``R / k`` (forces, moments) and the length mismatch."""
+    import scipy.optimize as so
+
+    from hedgehog.stiffness import local_stiffness
+
+    pb, n = self.problem, self.n
+    stop = self.evaluations + budget
+    k = local_stiffness(pb.topology, tr.ev, pb.spike_stiffness, self.floor).reshape(n, 3)
+    kc, kp = k[:, :2].ravel(), k[:, 2] * self.integ.rotation_weight(self.r)
+    best = [tr]
+
+    def f(x: np.ndarray) -> np.ndarray:
+        c, phi, length = x[:2 * n].reshape(n, 2), x[2 * n:3 * n], x[3 * n:]
+        t = self.trial(c.copy(), phi.copy(), length.copy())
+        if t.merit < best[0].merit:
+            best[0] = t
+        if self.converged(t) or self.evaluations >= stop:
+            raise _Done(t)
+        return np.concatenate([t.ev.particle_force.ravel() / kc, t.ev.moment / kp, t.ev.length - length])
+
+    while True:
+        x0 = np.concatenate([best[0].center.ravel(), best[0].rotation, best[0].length])
+        try:
+            so.anderson(f, x0, alpha=0.5, M=10, maxiter=10**7, line_search=None, f_tol=1e-300)
+        except _Done as done:
+            return done.trial if self.converged(done.trial) else best[0]
+        except (so.NoConvergence, np.linalg.LinAlgError, ValueError):
+            continue
+
+
+def _secant(previous: dict[str, Any]) -> Any:
+    plain = qs._Increment.solve
+
+    def solve(self: Any) -> Any:
+        if "center" not in previous:
+            return plain(self)
+        start, s = self.problem.configuration, self.dt / previous["dt"]
+        tr = self.trial(start.center + s * previous["center"], start.rotation + s * previous["rotation"],
+                        start.length + s * previous["length"])
+        if not self.converged(tr):
+            tr = self.newton(tr, self.integ.max_iterations)
+        if not self.converged(tr):
+            tr = self.relax(tr, self.integ.max_iterations - self.evaluations)
+        return tr
+
+    return solve
+
+
+def _value(text: str) -> Any:
+    for kind in (int, float):
+        try:
+            return kind(text)
+        except ValueError:
+            pass
+    return text
+
+
+def increments(args: argparse.Namespace) -> None:
+    for item in args.const:
+        name, value = item.split("=")
+        setattr(qs.QuasiStatic, name, _value(value))
+    previous: dict[str, Any] = {}
+    if args.variant == "anderson":
+        qs._Increment.relax = _anderson_relax  # type: ignore[method-assign]
+    elif args.variant == "secant":
+        qs._Increment.solve = _secant(previous)  # type: ignore[method-assign]
+    sim = load_quasi_static(args.work / "qs_start.npz",
+                            **{k: _value(v) for k, v in (s.split("=") for s in args.set)})
+    total, evaluations = 0.0, 0
+    for i in range(args.n):
+        before = sim.state.center.copy(), sim.state.rotation.copy(), sim.state.length.copy()
+        t0 = time.process_time()
+        sim.step()
+        cpu = time.process_time() - t0
+        inc = sim.last_increment
+        previous.update(center=sim.state.center - before[0], rotation=sim.state.rotation - before[1],
+                        length=sim.state.length - before[2], dt=inc.dt)
+        total += cpu
+        evaluations += inc.iterations
+        print(f"increment {i}: {cpu:.2f} s CPU, {inc.iterations} evaluations, {inc.cuts} cuts, "
+              f"residual {inc.residual:.2e} f_ref (total {total:.1f} s, {evaluations} evaluations)",
+              flush=True)
+
+
+def newton_probe(args: argparse.Namespace) -> None:
+    """Full Newton steps (damping 1e-8 K) from the start state moved by a random ``--eps`` (m)."""
+    import scipy.sparse as sp
+    import scipy.sparse.linalg as spla
+
+    from hedgehog.stiffness import jacobian, local_stiffness
+
+    sim = load_quasi_static(args.work / "qs_start.npz")
+    pb = sim.problem
+    att = qs._Increment(sim.integrator, pb, 1e-9, 0.5)
+    st = pb.configuration
+    rng = np.random.default_rng(0)
+    moved = st.center + args.eps * rng.standard_normal(st.center.shape)
+    tr = att.trial(moved, st.rotation.copy(), st.length.copy())
+    print(f"moved by {args.eps:g} m: worst {tr.worst:.3e} f_ref, {int(tr.ev.active.sum())} indented spikes")
+    for it in range(args.steps):
+        jac = jacobian(pb.topology, tr.ev, pb.tangent(tr.ev, att.dt))
+        k = np.concatenate([local_stiffness(pb.topology, tr.ev, pb.spike_stiffness, att.floor),
+                            np.ones(len(tr.length))])
+        keep = np.concatenate([np.arange(att.nq), att.nq + np.flatnonzero(tr.ev.active)])
+        drop = np.setdiff1d(np.arange(jac.shape[0]), keep)
+        dx = np.empty(jac.shape[0])
+        dx[drop] = tr.residual[drop]
+        jk = jac[keep]
+        dx[keep] = spla.spsolve((sp.diags(1e-8 * k[keep]) - jk[:, keep]).tocsc(),
+                                tr.residual[keep] + jk[:, drop] @ dx[drop])
+        dq = dx[:att.nq].reshape(att.n, 3)
+        new = att.trial(tr.center + dq[:, :2], tr.rotation + dq[:, 2], tr.length + dx[att.nq:])
+        changed = int(np.sum(new.ev.active != tr.ev.active))
+        print(f"step {it}: worst {new.worst:.3e} f_ref, contacts changed {changed}")
+        tr = new
+
+
+def relax_cost(args: argparse.Namespace) -> None:
+    """CPU ms per relaxation iteration (Newton off), the preconditioner every 1 and every 10 iterations."""
+    sim = load_quasi_static(args.work / "qs_start.npz")
+    pb = sim.problem
+    integ = attrs.evolve(sim.integrator, newton_every=10**9)
+    out: dict[int, list[float]] = {1: [], 10: []}
+    for _ in range(args.rounds):
+        for every in out:
+            qs.QuasiStatic.STIFFNESS_EVERY = every
+            att = qs._Increment(integ, pb, integ.dt, integ.momentum)
+            st = pb.configuration
+            tr = att.trial(st.center.copy(), st.rotation.copy(), st.length.copy())
+            t0 = time.process_time()
+            att.relax(tr, args.iterations)
+            out[every].append(1e3 * (time.process_time() - t0) / args.iterations)
+    for every, ms in out.items():
+        print(f"preconditioner every {every:2d}: {', '.join(f'{m:.2f}' for m in ms)} ms per iteration")
+
+
+def main() -> None:
+    p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--work", type=Path, default=Path(os.environ.get("TMPDIR", "/tmp")) / "qs_near_jamming")
+    sub = p.add_subparsers(dest="what", required=True)
+    sub.add_parser("prepare")
+    inc = sub.add_parser("increments")
+    inc.add_argument("-n", type=int, default=4)
+    inc.add_argument("--set", action="append", default=[], help="an integrator field, e.g. momentum=0.9")
+    inc.add_argument("--const", action="append", default=[],
+                     help="a QuasiStatic constant, e.g. STIFFNESS_EVERY=1")
+    inc.add_argument("--variant", choices=("shipped", "anderson", "secant"), default="shipped")
+    probe = sub.add_parser("newton-probe")
+    probe.add_argument("--eps", type=float, default=1e-7)
+    probe.add_argument("--steps", type=int, default=5)
+    cost = sub.add_parser("relax-cost")
+    cost.add_argument("--rounds", type=int, default=3)
+    cost.add_argument("--iterations", type=int, default=400)
+    args = p.parse_args()
+    args.work.mkdir(parents=True, exist_ok=True)
+    commands = {"prepare": prepare, "increments": increments, "newton-probe": newton_probe,
+                "relax-cost": relax_cost}
+    commands[args.what](args)
+
+
+if __name__ == "__main__":
+    main()
