@@ -233,11 +233,12 @@ def test_ctrl_c_stops_after_the_step_with_a_checkpoint(reference: Path, tmp_path
         return original(self, sim)  # type: ignore[arg-type]
 
     monkeypatch.setattr(Monitor, "__call__", ctrl_c_at_step_50)
+    before = signal.getsignal(signal.SIGINT)  # SIG_IGN where the suite runs as a background job
     with pytest.raises(Interrupted) as exc:
         run(tiny_config(), tmp_path, progress=False)
     assert exc.value.signum == signal.SIGINT
     assert ckpt.load(tmp_path / ckpt.CHECKPOINT).step == 50
-    assert signal.getsignal(signal.SIGINT) is signal.default_int_handler
+    assert signal.getsignal(signal.SIGINT) is before  # the run put back the handler it found
     monkeypatch.setattr(Monitor, "__call__", original)
     resume(tmp_path, progress=False)
     assert_same_run(reference, tmp_path)
