@@ -23,6 +23,7 @@ from typing import Any
 
 import numba as nb
 
+_npp: types.ModuleType | None
 try:
     from numba.np.ufunc import parallel as _npp
 except ImportError:  # pragma: no cover - another numba layout: the public function only

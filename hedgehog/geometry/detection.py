@@ -118,16 +118,16 @@ class CompiledDetection(Detection):
             cfg.center, cfg.rotation, t.first, t.owner, t.angle, t.sector_key, t.next_spike, t.ref_length,
             plastic_strain, cfg.length, t.angle_trig, self.pool,
             *((cfg.wall_p0, cfg.wall_p1) if self.walls_in_geometry else (None, None)))
-        lists = None
+        lists: tuple[np.ndarray, np.ndarray, np.ndarray] | None = None
         if self._lists is not None:
-            pairs, *rest = self._lists(g.center, g.radius)
-            lists = tuple(rest)
+            pairs, first, count, partners = self._lists(g.center, g.radius)
+            lists = (first, count, partners)
         else:
             pairs = self._pairs(g.center, g.radius)
-        walls_of = None
+        walls_of: tuple[np.ndarray, np.ndarray] | None = None
         if walls is not None:
-            wall_pairs, *wl = walls
-            walls_of = tuple(wl)
+            wall_pairs, first_wall, wall_count = walls
+            walls_of = (first_wall, wall_count)
         else:
             wall_pairs = self._wall_pairs(g.center, g.radius, cfg.wall_p0, cfg.wall_p1)
         cr = crossing.compiled_crossings(g, pairs, wall_pairs, cfg.wall_p0, cfg.wall_p1, sector=self.sector,
