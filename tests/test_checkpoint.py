@@ -16,7 +16,7 @@ import pytest
 
 from hedgehog.cli import main
 from hedgehog.config import parse_config
-from hedgehog.errors import CheckpointError
+from hedgehog.errors import CheckpointError, ValidationError
 from hedgehog.io import checkpoint as ckpt
 from hedgehog.io.datasets import SERIES
 from hedgehog.io.vtu import read_pvd
@@ -172,13 +172,40 @@ def test_checkpoint_of_another_config_is_refused(tmp_path: Path) -> None:
 
 
 def test_checkpoint_written_atomically_at_stage_ends(tmp_path: Path) -> None:
-    """checkpoint_period = 0: only stage ends and the end; no temporary file is left behind."""
-    res = run(tiny_config(checkpoint_period=0, formats=["history"]), tmp_path, progress=False)
+    """checkpoint_period = checkpoint_interval = 0: only stage ends and the end; no temporary file is left."""
+    res = run(tiny_config(checkpoint_period=0, checkpoint_interval=0, formats=["history"]), tmp_path,
+              progress=False)
     assert ckpt.load(tmp_path / ckpt.CHECKPOINT).step == res.sim.timestep == res.stages[-1].end_step
     assert ckpt.load(tmp_path / ckpt.PREVIOUS).step == res.stages[1].end_step
     assert not list(tmp_path.glob(".*.tmp"))
     header = ckpt.load(tmp_path / ckpt.CHECKPOINT).header
     assert header["format_version"] == ckpt.FORMAT_VERSION and len(header["sha256"]) == 64
+
+
+def test_timed_checkpoint_every_step_when_the_interval_has_passed(tmp_path: Path) -> None:
+    """checkpoint_period = 0 and an interval shorter than a step: every step is checkpointed, so
+    the previous checkpoint is the step before the last (what a killed long run keeps)."""
+    res = run(tiny_config(checkpoint_period=0, checkpoint_interval=1e-9, formats=["history"]), tmp_path,
+              progress=False, max_steps=40)
+    assert ckpt.load(tmp_path / ckpt.CHECKPOINT).step == res.sim.timestep == 40
+    assert ckpt.load(tmp_path / ckpt.PREVIOUS).step == 39
+
+
+def test_checkpoint_due_by_steps_or_by_wall_time(monkeypatch: pytest.MonkeyPatch) -> None:
+    import hedgehog.writers.checkpoint as module
+
+    clock = [100.0]
+    monkeypatch.setattr(module.time, "monotonic", lambda: clock[0])
+    w = module.Checkpoints(period=50, interval=30.0)
+    w.saved_at = clock[0]
+    assert w.due(50) and w.due(100) and not w.due(51)
+    clock[0] = 129.9
+    assert not w.due(51)
+    clock[0] = 130.0
+    assert w.due(51)
+    assert not module.Checkpoints(period=0, interval=0).due(7)
+    with pytest.raises(ValidationError, match=r"output\.checkpoint\.interval.*>= 0"):
+        module.Checkpoints(interval=-1.0)
 
 
 def _wait_for(path: Path, timeout: float = 60.0) -> None:

@@ -151,6 +151,8 @@ def test_a_third_party_writer_is_usable_from_a_config_and_resumes(site: Path, tm
     (["history"], {"vtk": {"period": 5}}, "output.vtk", "unknown key"),
     (["history"], {"checkpoint": {"period": -1}}, "output.checkpoint.period", "must be an integer >= 0"),
     (["history"], {"history": 3}, "output.history", "must be a table"),
+    (["history"], {"checkpoint": {"interval": -1}}, "output.checkpoint.interval", "seconds >= 0"),
+    (["history"], {"checkpoint_interval": -1}, "output.checkpoint_interval", ">= 0"),
 ])
 def test_writer_errors_name_the_key(formats, output, key, message) -> None:
     with pytest.raises(ConfigError) as exc:
@@ -160,12 +162,12 @@ def test_writer_errors_name_the_key(formats, output, key, message) -> None:
 
 def test_writer_tables_and_shorthands_give_the_same_parameters() -> None:
     a = parse_config(punch_config(["vtk", "history"], frame_period=20, vtk_compression="zlib",
-                                  history_period=4, checkpoint_period=50))
+                                  history_period=4, checkpoint_period=50, checkpoint_interval=90))
     b = parse_config(punch_config(["vtk", "history"], vtk={"period": 20, "compression": "zlib"},
-                                  history={"period": 4}, checkpoint={"period": 50}))
+                                  history={"period": 4}, checkpoint={"period": 50, "interval": 90}))
     assert a.output.writers == b.output.writers
     assert dict(b.output.writers) == {"vtk": {"period": 20, "compression": "zlib"}, "history": {"period": 4},
-                                      "checkpoint": {"period": 50}}
+                                      "checkpoint": {"period": 50, "interval": 90}}
     assert (b.output.frame_period, b.output.history_period, b.output.checkpoint_period,
             b.output.vtk_compression) == (20, 4, 50, "zlib")
     assert list(parse_config(punch_config(["checkpoint", "history"])).output.writers) == ["checkpoint",

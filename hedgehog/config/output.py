@@ -27,7 +27,8 @@ ALWAYS = ("checkpoint",)
 #: Shorthand key of ``[output]`` -> (writer, parameter) it sets.
 SHORTHANDS: dict[str, tuple[str, str]] = {
     "frame_period": ("vtk", "period"), "vtk_compression": ("vtk", "compression"),
-    "history_period": ("history", "period"), "checkpoint_period": ("checkpoint", "period")}
+    "history_period": ("history", "period"), "checkpoint_period": ("checkpoint", "period"),
+    "checkpoint_interval": ("checkpoint", "interval")}
 #: The keys of ``[output]`` besides the writers' tables.
 KEYS = ("dir", "formats", "progress_period", *SHORTHANDS)
 
@@ -52,6 +53,7 @@ def parse_output(t: Table) -> OutputConfig:
     shorthand = {"frame_period": t.number("frame_period", 100, ge=1, integer=True),
                  "history_period": t.number("history_period", 10, ge=1, integer=True),
                  "checkpoint_period": t.number("checkpoint_period", 1000, ge=0, integer=True),
+                 "checkpoint_interval": t.number("checkpoint_interval", 600.0, ge=0),
                  "vtk_compression": t.string("vtk_compression", "none", choices=VTK_COMPRESSIONS)}
     progress = t.number("progress_period", 50, ge=1, integer=True)
     formats = t.raw("formats", list(DEFAULT_FORMATS))

@@ -162,16 +162,17 @@ class StageEnds:
 
 
 class PeriodicCheckpoint:
-    """The checkpoint every ``checkpoint.period`` steps, except at the step the last stage ends (see
-    :class:`StageEnds`)."""
+    """The checkpoint every ``checkpoint.period`` steps or ``checkpoint.interval`` seconds, except at
+    the step the last stage ends (see :class:`StageEnds`)."""
+
+    period: int = 1
 
     def __init__(self, controller: StageController, checkpoint: Checkpoints) -> None:
-        self.period = checkpoint.period
         self.controller = controller
         self.checkpoint = checkpoint
 
     def __call__(self, sim: Simulation) -> None:
-        if not self.controller.finished:
+        if not self.controller.finished and self.checkpoint.due(sim.timestep):
             self.checkpoint.write(sim)
 
 

@@ -401,7 +401,8 @@ def _execute_steps(cfg: Config, sim: Simulation, controller: StageController, mo
     callbacks: list[Callback | Callable[[Simulation], Any]] = [
         *guard, *(w for w in others if w.period), monitor, controller,
         StageEnds(controller, checkpoint),
-        *([PeriodicCheckpoint(controller, checkpoint)] if checkpoint.period else []), snapshots,
+        *([PeriodicCheckpoint(controller, checkpoint)] if checkpoint.period or checkpoint.interval else []),
+        snapshots,
         *([bar] if progress else []), stopper]
     error: str | None = None
     failure: HedgehogError | None = None
