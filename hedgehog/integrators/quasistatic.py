@@ -24,7 +24,9 @@ The solver (measured in docs/quasistatic.md, where the alternatives are compared
    of an energy (a spike's force acts along its own axis, no moment on its owner), so the
    relaxation can circle an equilibrium it cannot settle into; every ``newton_every``
    iterations Newton starts again from the running average of the relaxation's iterates,
-   which sits near the centre of such a cycle.
+   which sits near the centre of such a cycle. Where that Newton attempt does not converge
+   but ends closer to equilibrium than the relaxation's iterate (a smaller worst residual),
+   the relaxation continues from it, at rest, with the average restarted there.
 3. An increment that does not converge within ``max_iterations`` evaluations is halved and
    retried from ``H_k``, up to ``max_cuts`` times, each retry with the relaxation's momentum
    raised to ``1 - (1 - momentum) / 2`` (0.5, 0.75, 0.875, ...): where the relaxation circles a
@@ -264,6 +266,13 @@ class _Increment:
                                        max(0, stop - self.evaluations))
                 if self.converged(polished):
                     return polished
+                if polished.worst < tr.worst:
+                    tr = polished
+                    c, phi, length = tr.center.copy(), tr.rotation.copy(), tr.length.copy()
+                    mean_c, mean_phi, mean_l = c.copy(), phi.copy(), length.copy()
+                    v_c[:] = 0.0
+                    v_phi[:] = 0.0
+                    k = local_stiffness(pb.topology, tr.ev, pb.spike_stiffness, self.floor).reshape(n, 3)
         return tr
 
     def solve(self) -> _Trial:
