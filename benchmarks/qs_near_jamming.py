@@ -9,6 +9,9 @@
     python benchmarks/qs_near_jamming.py increments -n 4 --variant secant
     python benchmarks/qs_near_jamming.py newton-probe --eps 1e-7  # Newton from a perturbed equilibrium
     python benchmarks/qs_near_jamming.py relax-cost               # ms per relaxation iteration
+    python benchmarks/qs_near_jamming.py increments -n 4 --start RUN/checkpoint.npz
+    python benchmarks/qs_near_jamming.py paired --start RUN/checkpoint.npz -n 6 \
+        --const CONTINUE_FROM_NEWTON=0          # the same 6 increments, both solvers
 
 ``prepare`` runs ``examples/die_1000_explicit.toml`` for 27,000 steps (D = 0.776, about a minute)
 into ``--work``, loads that state into the quasi-static ``examples/die_1000.toml`` (the same
@@ -18,7 +21,12 @@ as the starting state of the other commands (``qs_start.npz``). Every command ru
 increment. The variants patch the solver in this process only; ``anderson`` replaces the
 relaxation by ``scipy.optimize.anderson`` (M = 10, alpha = 0.5, no line search) on the
 preconditioned residual, ``secant`` starts each increment from the previous increment's
-displacement scaled to ``dt``.
+displacement scaled to ``dt``. ``--start`` takes any checkpoint of the die (a quasi-static
+run's own, e.g. a timed checkpoint of ``examples/die_1000.toml``) instead of ``qs_start.npz``.
+``paired`` saves the states after each of ``-n`` increments along the shipped solver's path
+from ``--start``, then solves one increment from each of them with the shipped solver and with
+the ``--set``/``--const`` variant: the same problems for both, so that the comparison is not
+lost in the chaos of two diverging paths (docs/quasistatic.md 4.5.2).
 """
 
 from __future__ import annotations
@@ -150,7 +158,7 @@ def increments(args: argparse.Namespace) -> None:
         qs._Increment.relax = _anderson_relax  # type: ignore[method-assign]
     elif args.variant == "secant":
         qs._Increment.solve = _secant(previous)  # type: ignore[method-assign]
-    sim = load_quasi_static(args.work / "qs_start.npz",
+    sim = load_quasi_static(args.start or args.work / "qs_start.npz",
                             **{k: _value(v) for k, v in (s.split("=") for s in args.set)})
     total, evaluations = 0.0, 0
     for i in range(args.n):
@@ -166,6 +174,35 @@ def increments(args: argparse.Namespace) -> None:
         print(f"increment {i}: {cpu:.2f} s CPU, {inc.iterations} evaluations, {inc.cuts} cuts, "
               f"residual {inc.residual:.2e} f_ref (total {total:.1f} s, {evaluations} evaluations)",
               flush=True)
+
+
+def paired(args: argparse.Namespace) -> None:
+    """One increment from each of ``-n`` states on the shipped path, shipped against the variant."""
+    start = args.start or args.work / "qs_start.npz"
+    states = [args.work / f"paired_{i}.npz" for i in range(args.n)]
+    sim = load_quasi_static(start)
+    for path in states:
+        ckm.save(path, sim)
+        sim.step()
+    changes = {k: _value(v) for k, v in (s.split("=") for s in args.set)}
+    consts = {k: _value(v) for k, v in (s.split("=") for s in args.const)}
+    shipped = {k: getattr(qs.QuasiStatic, k) for k in consts}
+    totals = {"shipped": [0, 0.0], "variant": [0, 0.0]}
+    for path in states:
+        for name, const, evolve in (("shipped", shipped, {}), ("variant", consts, changes)):
+            for k, v in const.items():
+                setattr(qs.QuasiStatic, k, v)
+            s = load_quasi_static(path, **evolve)
+            t0 = time.process_time()
+            s.step()
+            cpu = time.process_time() - t0
+            inc = s.last_increment
+            totals[name][0] += inc.iterations
+            totals[name][1] += cpu
+            print(f"increment {s.state.timestep} ({name}): {inc.iterations} evaluations, {inc.cuts} cuts, "
+                  f"{cpu:.1f} s CPU", flush=True)
+    for name, (ev, cpu) in totals.items():
+        print(f"{name}: {ev} evaluations, {cpu:.1f} s CPU over {args.n} increments")
 
 
 def newton_probe(args: argparse.Namespace) -> None:
@@ -220,6 +257,9 @@ def relax_cost(args: argparse.Namespace) -> None:
         print(f"preconditioner every {every:2d}: {', '.join(f'{m:.2f}' for m in ms)} ms per iteration")
 
 
+START_HELP = "a checkpoint of the die to start from (default: qs_start.npz)"
+
+
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     p.add_argument("--work", type=Path, default=Path(os.environ.get("TMPDIR", "/tmp")) / "qs_near_jamming")
@@ -231,6 +271,12 @@ def main() -> None:
     inc.add_argument("--const", action="append", default=[],
                      help="a QuasiStatic constant, e.g. STIFFNESS_EVERY=1")
     inc.add_argument("--variant", choices=("shipped", "anderson", "secant"), default="shipped")
+    inc.add_argument("--start", type=Path, help=START_HELP)
+    pair = sub.add_parser("paired")
+    pair.add_argument("-n", type=int, default=6)
+    pair.add_argument("--start", type=Path, help=START_HELP)
+    pair.add_argument("--set", action="append", default=[], help="the variant's integrator field")
+    pair.add_argument("--const", action="append", default=[], help="the variant's QuasiStatic constant")
     probe = sub.add_parser("newton-probe")
     probe.add_argument("--eps", type=float, default=1e-7)
     probe.add_argument("--steps", type=int, default=5)
@@ -240,7 +286,7 @@ def main() -> None:
     args = p.parse_args()
     args.work.mkdir(parents=True, exist_ok=True)
     commands = {"prepare": prepare, "increments": increments, "newton-probe": newton_probe,
-                "relax-cost": relax_cost}
+                "relax-cost": relax_cost, "paired": paired}
     commands[args.what](args)
 
 

@@ -266,7 +266,7 @@ class _Increment:
                                        max(0, stop - self.evaluations))
                 if self.converged(polished):
                     return polished
-                if polished.worst < tr.worst:
+                if integ.CONTINUE_FROM_NEWTON and polished.worst < tr.worst:
                     tr = polished
                     c, phi, length = tr.center.copy(), tr.rotation.copy(), tr.length.copy()
                     mean_c, mean_phi, mean_l = c.copy(), phi.copy(), length.copy()
@@ -340,6 +340,9 @@ class QuasiStatic(Integrator):
     #: relaxation iterations between two updates of its per-particle contact stiffness (a
     #: preconditioner: it changes slowly, and computing it costs half an evaluation)
     STIFFNESS_EVERY: ClassVar[int] = 10
+    #: the relaxation continues from a Newton attempt's end where that is closer to equilibrium
+    #: (smaller worst residual) than its own iterate (docs/quasistatic.md 4.5.2)
+    CONTINUE_FROM_NEWTON: ClassVar[bool] = True
     #: weight of the newest iterate in the relaxation's running average
     AVERAGE: ClassVar[float] = 0.02
     #: Levenberg-Marquardt damping of Newton, in units of each particle's contact stiffness
