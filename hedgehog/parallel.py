@@ -12,7 +12,10 @@ Importing this module sets ``OMP_WAIT_POLICY=PASSIVE`` unless the environment se
 OpenMP threads otherwise spin between parallel regions, and on a machine whose cores are
 busy with other work the spinning thread keeps the working one waiting (measured: two
 threads five times slower than one at 10^4 particles on a loaded two-core machine; passive:
-as fast as one, and faster once a core is free).
+as fast as one, and faster once a core is free). On an idle machine the passive wake-ups cost
+the second thread part of its gain at 10^4 (1.49x against 1.91x with
+``OMP_WAIT_POLICY=ACTIVE GOMP_SPINCOUNT=300000``, docs/performance.md): a user with cores of the
+run's own sets those two in the environment.
 """
 
 from __future__ import annotations
