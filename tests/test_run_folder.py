@@ -352,6 +352,19 @@ def test_check_of_a_million_particles_answers_without_placing(
     assert "estimate: about 1" in out and "GB of memory" in out
 
 
+def test_quasi_static_estimate_gives_increments_and_no_run_time() -> None:
+    """A load increment costs 10 to 10^5 evaluations: the estimate says so instead of a run time."""
+    from hedgehog.config import load_config
+
+    root = Path(__file__).resolve().parent.parent / "examples"
+    qs = est_module.estimate(load_config(root / "paper_poc_qs.toml"))
+    explicit = est_module.estimate(load_config(root / "paper_poc.toml"))
+    assert qs.increments and qs.run_seconds is None and qs.steps is not None and qs.steps > 0
+    assert "load increments of 10 to 10^5 evaluations" in qs.format()
+    assert not explicit.increments and explicit.run_seconds is not None
+    assert "steps of" in explicit.format() and "increments" not in explicit.format()
+
+
 def test_what_does_not_fit_is_refused_unless_forced(
     tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]
 ) -> None:

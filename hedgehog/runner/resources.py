@@ -43,21 +43,26 @@ class Estimate:
     memory: float  #: bytes at the peak of a step
     build_seconds: float  #: placing the particles and building the simulation (s)
     steps: float | None  #: steps to the end of the last stage (None: a stage ends on a force)
-    step_seconds: float  #: one step (s)
+    step_seconds: float  #: one step, or one evaluation of a load increment (s)
+    #: the steps are quasi-static load increments, each 10 to 10^5 evaluations (docs/quasistatic.md)
+    increments: bool = False
 
     @property
     def run_seconds(self) -> float | None:
-        """The whole run (s), None when the step count is unknown."""
-        return None if self.steps is None else self.steps * self.step_seconds
+        """The whole run (s), None when the step count is unknown or the steps are load increments."""
+        return None if self.steps is None or self.increments else self.steps * self.step_seconds
 
     def format(self) -> str:
         """One line: ``about 1.2 GB, placement 4 s, 12,000 steps of 3 ms (40 s)``."""
         run = self.run_seconds
-        steps = (
-            f"{self.steps:,.0f} steps of {_duration(self.step_seconds)} ({_duration(run)})"
-            if run is not None
-            else f"steps of {_duration(self.step_seconds)} (the step count depends on a force criterion)"
-        )
+        if self.increments:
+            count = "" if self.steps is None else f"{self.steps:,.0f} "
+            steps = (f"{count}load increments of 10 to 10^5 evaluations of {_duration(self.step_seconds)} "
+                     "each (most near jamming, docs/quasistatic.md): no run time can be told in advance")
+        elif run is not None:
+            steps = f"{self.steps:,.0f} steps of {_duration(self.step_seconds)} ({_duration(run)})"
+        else:
+            steps = f"steps of {_duration(self.step_seconds)} (the step count depends on a force criterion)"
         return f"about {_bytes(self.memory)} of memory, placement {_duration(self.build_seconds)}, {steps}"
 
 
@@ -121,6 +126,7 @@ def estimate(cfg: Config) -> Estimate:
         build_seconds=n * (PLACE_SECONDS_PER_PARTICLE + SWEEP_SECONDS_PER_PARTICLE * sweeps),
         steps=_steps(cfg, n),
         step_seconds=max(STEP_SECONDS_PER_SPIKE * s, 2e-5),
+        increments=cfg.integrator.name == "quasi_static",
     )
 
 
