@@ -16,7 +16,10 @@
 ``prepare`` runs ``examples/die_1000_explicit.toml`` for 27,000 steps (D = 0.776, about a minute)
 into ``--work``, loads that state into the quasi-static ``examples/die_1000.toml`` (the same
 particles; the explicit state is not in equilibrium) and solves one increment, which is saved
-as the starting state of the other commands (``qs_start.npz``). Every command runs one thread
+as the starting state of the other commands (``qs_start.npz``). On the solver of 2026-12-15
+08:00 (preconditioner every 10 iterations) that first increment no longer converges (0.697
+``f_ref`` after 4 cuts): give the commands a checkpoint of a quasi-static die_1000 run with
+``--start`` instead (docs/quasistatic.md 4.5.2). Every command runs one thread
 (``HEDGEHOG_THREADS=1``, ``OPENBLAS_NUM_THREADS=1``) and prints CPU seconds and evaluations per
 increment. The variants patch the solver in this process only; ``anderson`` replaces the
 relaxation by ``scipy.optimize.anderson`` (M = 10, alpha = 0.5, no line search) on the
