@@ -171,7 +171,8 @@ def build_parser() -> argparse.ArgumentParser:
 
     p = sub.add_parser("resume", help="continue a run from its checkpoint",
                        description="Continue the run in DIR from DIR/checkpoint.npz (written every "
-                                   "output.checkpoint_period steps, at stage ends and on Ctrl-C/SIGTERM): "
+                                   "output.checkpoint_period steps or output.checkpoint_interval "
+                                   "seconds, at stage ends and on Ctrl-C/SIGTERM): "
                                    "the state continues exactly, history.csv and the frames without a "
                                    "gap or a duplicate (docs/reliability.md).")
     p.add_argument("dir", metavar="DIR", help="output folder of `hedgehog run`")

@@ -9,15 +9,16 @@ their state after the step; the writers come before the controller, so that a li
 written at the step a stage ends still names that stage.
 
 Reliability (``docs/reliability.md``): checkpoints every ``output.checkpoint_period``
-steps, at stage ends, at the end and on SIGINT/SIGTERM; :func:`resume` continues a run
-exactly; the per-step :class:`~hedgehog.guards.Guard` stops a run that blew up, and the
-last good state is replayed from the latest snapshot and saved. The run folder is owned by
-one run at a time (:class:`~hedgehog.runner.folder.RunFolder`); a new run does not write
-into an earlier run's outputs unless told to replace them (``overwrite``, which moves them
-aside first); a failed write (a full disk) ends the run with an
-:class:`~hedgehog.errors.OutputError` after a last checkpoint attempt, with ``run.json``
-marked failed; :func:`resume` refuses a checkpoint of another run and a damaged folder
-unless told to ``repair`` it, and leaves a finished run as it is.
+steps or ``output.checkpoint_interval`` seconds, at stage ends, at the end and on
+SIGINT/SIGTERM; :func:`resume` continues a run exactly; the per-step
+:class:`~hedgehog.guards.Guard` stops a run that blew up, and the last good state is
+replayed from the latest snapshot and saved. The run folder is owned by one run at a time
+(:class:`~hedgehog.runner.folder.RunFolder`); a new run does not write into an earlier
+run's outputs unless told to replace them (``overwrite``, which moves them aside first); a
+failed write (a full disk) ends the run with an :class:`~hedgehog.errors.OutputError`
+after a last checkpoint attempt, with ``run.json`` marked failed; :func:`resume` refuses a
+checkpoint of another run and a damaged folder unless told to ``repair`` it, and leaves a
+finished run as it is.
 """
 
 from __future__ import annotations
@@ -136,9 +137,10 @@ def run(cfg: Config, out_dir: str | Path | None = None, *, progress: bool = True
     particle left the die (docs/model.md §5: an error, not a result), a run-time guard
     failed (:mod:`hedgehog.guards`; a checkpoint of the last good state is saved) or the run
     failed. A checkpoint (``checkpoint.npz``, docs/reliability.md) is written at the start,
-    every ``output.checkpoint_period`` steps, at every stage end and when the run stops; on
-    SIGINT/SIGTERM the run stops after the current step, writes it, completes the outputs,
-    figures and ``run.json`` (status ``failed``) and raises :class:`Interrupted`.
+    every ``output.checkpoint_period`` steps or ``output.checkpoint_interval`` seconds, at
+    every stage end and when the run stops; on SIGINT/SIGTERM the run stops after the current
+    step, writes it, completes the outputs, figures and ``run.json`` (status ``failed``) and
+    raises :class:`Interrupted`.
     ``max_steps`` stops the run after that many steps (continue it with :func:`resume`).
 
     The folder is locked for the run (:class:`~hedgehog.errors.RunFolderError` if another run
