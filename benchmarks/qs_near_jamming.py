@@ -48,6 +48,7 @@ import numpy as np
 
 import hedgehog.integrators.quasistatic as qs
 import hedgehog.io.checkpoint as ckm
+from hedgehog import measures
 from hedgehog.config import load_config
 from hedgehog.runner import build_simulation
 from hedgehog.simulation import Simulation
@@ -175,8 +176,9 @@ def increments(args: argparse.Namespace) -> None:
         total += cpu
         evaluations += inc.iterations
         print(f"increment {i}: {cpu:.2f} s CPU, {inc.iterations} evaluations, {inc.cuts} cuts, "
-              f"residual {inc.residual:.2e} f_ref (total {total:.1f} s, {evaluations} evaluations)",
-              flush=True)
+              f"residual {inc.residual:.2e} f_ref (total {total:.1f} s, {evaluations} evaluations); "
+              f"step {sim.state.timestep}, D = {measures.relative_density(sim):.4f}, "
+              f"punch force {measures.punch_force(sim):.3g} N/m", flush=True)
 
 
 def paired(args: argparse.Namespace) -> None:
