@@ -114,3 +114,42 @@ def test_config_key_run_threads(monkeypatch: pytest.MonkeyPatch) -> None:
     with pytest.raises(ConfigError) as info:
         parse_config(data)
     assert info.value.field == "run.workers"
+
+
+_MERIT = """
+import numpy as np
+import hedgehog as hh
+from hedgehog.integrators.quasistatic import QuasiStatic, _Increment
+law = hh.Prandtl(E=1.0, yield_stress=0.02)
+rng = np.random.default_rng(5)
+b = hh.SimulationBuilder().integrator(QuasiStatic(dt=1.0))
+for i in range(30):
+    for j in range(24):
+        b.add_particle(hh.Particle.random_star(16, 1.0, (2.5 * i, 2.5 * j), law, seed=rng))
+sim = b.build()
+cfg = sim.problem.configuration
+attempt = _Increment(sim.integrator, sim.problem, 1.0, 0.5)
+tr = attempt.trial(cfg.center, cfg.rotation, cfg.length * (1 + 1e-3 * rng.standard_normal(len(cfg.length))))
+print(len(cfg.length), tr.merit.hex(), tr.worst.hex())
+"""
+
+
+def test_quasi_static_merit_does_not_depend_on_blas_threads() -> None:
+    """The solver's merit over 11,520 length mismatches has the same bits with 1 and 4 BLAS threads.
+
+    A BLAS dot product above 10,000 entries splits its sum over threads (OpenBLAS): the merit, and
+    with it Newton's accept/reject decisions, then depended on the machine's core count, and the
+    spinning BLAS threads doubled the CPU time of a die_1000 increment (docs/performance.md).
+    """
+    import os
+    import subprocess
+    import sys
+
+    out = []
+    for blas in ("1", "4"):
+        env = dict(os.environ, OPENBLAS_NUM_THREADS=blas, MKL_NUM_THREADS=blas, HEDGEHOG_THREADS="1")
+        run = subprocess.run([sys.executable, "-c", _MERIT], env=env, capture_output=True, text=True,
+                             timeout=600, check=True)
+        out.append(run.stdout.split())
+    assert out[0][0] == "11520"
+    assert out[0] == out[1]

@@ -162,7 +162,7 @@ class _Increment:
         res[2:nq:3] = ev.moment
         res[nq:] = ev.length - length
         lerr = res[nq:] / pb.length_tolerance
-        merit = math.sqrt(float(np.sum((res[:nq] / self.scale) ** 2)) + float(np.dot(lerr, lerr)))
+        merit = math.sqrt(float(np.sum((res[:nq] / self.scale) ** 2)) + float(np.sum(lerr * lerr)))
         per = residuals(ev, pb.reference_force)
         p = int(np.argmax(per)) if len(per) else -1
         worst = max(float(per[p]) if len(per) else 0.0, float(np.max(np.abs(lerr))) if len(lerr) else 0.0)
