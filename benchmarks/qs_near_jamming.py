@@ -7,6 +7,8 @@
     python benchmarks/qs_near_jamming.py increments -n 4 --const STIFFNESS_EVERY=1   # the solver before
     python benchmarks/qs_near_jamming.py increments -n 3 --variant anderson
     python benchmarks/qs_near_jamming.py increments -n 4 --variant secant
+    python benchmarks/qs_near_jamming.py increments -n 1 --variant ptc [--ptc 30,30,30]
+    python benchmarks/qs_near_jamming.py --config examples/die_friction.toml increments --start CKPT
     python benchmarks/qs_near_jamming.py newton-probe --eps 1e-7  # Newton from a perturbed equilibrium
     python benchmarks/qs_near_jamming.py relax-cost               # ms per relaxation iteration
     python benchmarks/qs_near_jamming.py increments -n 4 --start RUN/checkpoint.npz
@@ -23,7 +25,8 @@ as the starting state of the other commands (``qs_start.npz``). On the solver of
 (``HEDGEHOG_THREADS=1``, ``OPENBLAS_NUM_THREADS=1``) and prints CPU seconds and evaluations per
 increment. The variants patch the solver in this process only; ``anderson`` replaces the
 relaxation by ``scipy.optimize.anderson`` (M = 10, alpha = 0.5, no line search) on the
-preconditioned residual, ``secant`` starts each increment from the previous increment's
+preconditioned residual, ``ptc`` by implicit pseudo-time steps (docs/quasistatic.md 4.5.4),
+``secant`` starts each increment from the previous increment's
 displacement scaled to ``dt``. ``--start`` takes any checkpoint of the die (a quasi-static
 run's own, e.g. a timed checkpoint of ``examples/die_1000.toml``) instead of ``qs_start.npz``.
 ``paired`` saves the states after each of ``-n`` increments along the shipped solver's path
@@ -57,10 +60,14 @@ ROOT = Path(__file__).resolve().parent.parent
 EXAMPLES = ROOT / "examples"
 
 
+#: the quasi-static config the commands build (``--config``): its particles must be the checkpoint's
+CONFIG = [EXAMPLES / "die_1000.toml"]
+
+
 def load_quasi_static(checkpoint: Path, **integrator: Any) -> Simulation:
-    """die_1000's quasi-static simulation with the state of ``checkpoint`` (explicit or quasi-static)."""
+    """The quasi-static simulation of ``CONFIG`` with the state of ``checkpoint`` (explicit or QS)."""
     ck = ckm.load(checkpoint)
-    sim = build_simulation(load_config(EXAMPLES / "die_1000.toml"))
+    sim = build_simulation(load_config(CONFIG[0]))
     if integrator:
         sim.integrator = attrs.evolve(sim.integrator, **integrator)
     stored = ck.meta["integrator"]["params"]
@@ -126,6 +133,49 @@ def _anderson_relax(self: Any, tr: Any, budget: int) -> Any:
             continue
 
 
+def _ptc_relax(self: Any, tr: Any, budget: int) -> Any:
+    """The relaxation replaced by pseudo-transient continuation: implicit pseudo-time steps.
+
+    Each step solves ``(K / delta - dR/dx) dx = R`` (the Newton step's system with ``mu = 1 /
+    delta``) and is taken without a merit test; ``delta`` follows switched evolution relaxation
+    (Kelley and Keyes 1998), ``delta <- delta |R_old| / |R_new|`` within ``[PTC_DELTA_MIN,
+    PTC_DELTA_MAX]`` (fixed where the two are equal), from ``PTC_DELTA0``.
+    """
+    import scipy.sparse as sp
+    import scipy.sparse.linalg as spla
+
+    from hedgehog.stiffness import jacobian, local_stiffness
+
+    integ, pb, n, nq, r = self.integ, self.problem, self.n, self.nq, self.r
+    stop = self.evaluations + budget
+    delta = PTC["delta0"]
+    while self.evaluations < stop and not self.converged(tr):
+        jac = jacobian(pb.topology, tr.ev, pb.tangent(tr.ev, self.dt))
+        k = np.concatenate([local_stiffness(pb.topology, tr.ev, pb.spike_stiffness, self.floor),
+                            np.ones(len(tr.length))])
+        keep = np.concatenate([np.arange(nq), nq + np.flatnonzero(tr.ev.active)])
+        drop = np.setdiff1d(np.arange(len(k)), keep, assume_unique=True)
+        jk = jac[keep]
+        dx = np.empty(len(k))
+        dx[drop] = tr.residual[drop] / (1.0 / delta + 1.0)
+        dx[keep] = spla.spsolve((sp.diags(k[keep] / delta) - jk[:, keep]).tocsc(),
+                                tr.residual[keep] + jk[:, drop] @ dx[drop])
+        dq, dl = dx[:nq].reshape(n, 3), dx[nq:]
+        limit = max(float(np.max(np.abs(dq[:, :2]), initial=0.0)) / (integ.step_limit * r),
+                    float(np.max(np.abs(dq[:, 2]), initial=0.0)) / integ.step_limit,
+                    float(np.max(np.abs(dl), initial=0.0)) / (integ.step_limit * r), 1.0)
+        new = self.trial(tr.center + dq[:, :2] / limit, tr.rotation + dq[:, 2] / limit,
+                         tr.length + dl / limit)
+        delta = min(max(delta * tr.merit / max(new.merit, 1e-300), PTC["delta_min"]), PTC["delta_max"])
+        tr = new
+    return tr
+
+
+#: the ``ptc`` variant's pseudo-time steps (``--ptc delta0,delta_min,delta_max``), in units of a
+#: relaxation step (``delta = 1``: each particle moves its force over its contact stiffness)
+PTC = {"delta0": 1.0, "delta_min": 0.1, "delta_max": 1e8}
+
+
 def _secant(previous: dict[str, Any]) -> Any:
     plain = qs._Increment.solve
 
@@ -160,6 +210,10 @@ def increments(args: argparse.Namespace) -> None:
     previous: dict[str, Any] = {}
     if args.variant == "anderson":
         qs._Increment.relax = _anderson_relax  # type: ignore[method-assign]
+    elif args.variant == "ptc":
+        values = [float(x) for x in args.ptc.split(",")]
+        PTC.update(zip(("delta0", "delta_min", "delta_max"), values, strict=True))
+        qs._Increment.relax = _ptc_relax  # type: ignore[method-assign]
     elif args.variant == "secant":
         qs._Increment.solve = _secant(previous)  # type: ignore[method-assign]
     sim = load_quasi_static(args.start or args.work / "qs_start.npz",
@@ -178,7 +232,19 @@ def increments(args: argparse.Namespace) -> None:
         print(f"increment {i}: {cpu:.2f} s CPU, {inc.iterations} evaluations, {inc.cuts} cuts, "
               f"residual {inc.residual:.2e} f_ref (total {total:.1f} s, {evaluations} evaluations); "
               f"step {sim.state.timestep}, D = {measures.relative_density(sim):.4f}, "
-              f"punch force {measures.punch_force(sim):.3g} N/m", flush=True)
+              f"punch force {measures.punch_force(sim):.3g} N/m{_balance(sim)}", flush=True)
+
+
+def _balance(sim: Simulation) -> str:
+    """The walls' vertical forces: the side walls' share and the imbalance, over the punch force."""
+    f = measures.wall_force_by_name(sim)
+    top = float(f["top"][1])
+    if top == 0.0:
+        return ""
+    side = float(f["left"][1] + f["right"][1])
+    total = sum(float(v[1]) for v in f.values())
+    return (f", F_bottom/F_top {-float(f['bottom'][1]) / top:.4f}, side share {-side / top:.4f}, "
+            f"|sum F_y|/F_top {abs(total / top):.2e}")
 
 
 def paired(args: argparse.Namespace) -> None:
@@ -267,6 +333,8 @@ START_HELP = "a checkpoint of the die to start from (default: qs_start.npz)"
 
 def main() -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
+    p.add_argument("--config", type=Path, default=CONFIG[0],
+                   help="the quasi-static config whose die the checkpoints hold (default: die_1000.toml)")
     p.add_argument("--work", type=Path, default=Path(os.environ.get("TMPDIR", "/tmp")) / "qs_near_jamming")
     sub = p.add_subparsers(dest="what", required=True)
     sub.add_parser("prepare")
@@ -275,7 +343,8 @@ def main() -> None:
     inc.add_argument("--set", action="append", default=[], help="an integrator field, e.g. momentum=0.9")
     inc.add_argument("--const", action="append", default=[],
                      help="a QuasiStatic constant, e.g. STIFFNESS_EVERY=1")
-    inc.add_argument("--variant", choices=("shipped", "anderson", "secant"), default="shipped")
+    inc.add_argument("--variant", choices=("shipped", "anderson", "secant", "ptc"), default="shipped")
+    inc.add_argument("--ptc", default="1,0.1,1e8", help="the ptc variant's delta0,delta_min,delta_max")
     inc.add_argument("--start", type=Path, help=START_HELP)
     pair = sub.add_parser("paired")
     pair.add_argument("-n", type=int, default=6)
@@ -289,6 +358,7 @@ def main() -> None:
     cost.add_argument("--rounds", type=int, default=3)
     cost.add_argument("--iterations", type=int, default=400)
     args = p.parse_args()
+    CONFIG[0] = args.config
     args.work.mkdir(parents=True, exist_ok=True)
     commands = {"prepare": prepare, "increments": increments, "newton-probe": newton_probe,
                 "relax-cost": relax_cost, "paired": paired}
