@@ -296,3 +296,18 @@ def test_a_failed_run_names_the_increment_and_keeps_the_last_converged_state(tmp
     assert "found no equilibrium" in msg and "particle " in msg and "f_ref" in msg
     assert f"the last good state (step {increment - 1})" in msg
     assert checkpoint.load(tmp_path / "run" / "checkpoint.npz").step == increment - 1
+
+
+def test_progress_bar_shows_an_increments_evaluations_and_cuts() -> None:
+    """The run's progress bar names each equilibrium increment's cost; an explicit step has none."""
+    from hedgehog.runner.callbacks import Progress
+
+    sim = _die(speed=0.1)
+    sim.step()
+    shown = Progress.postfix(sim)
+    assert shown["evals"] == str(sim.last_increment.iterations) and int(shown["evals"]) >= 1
+    assert shown["cuts"] == "0" and set(shown) >= {"stage", "rho", "F_punch"}
+    explicit = _die(integrator=hh.OverdampedEuler(dt=0.05, translational_resistance=1.0,
+                                                  rotational_resistance=1.0))
+    explicit.step()
+    assert "evals" not in Progress.postfix(explicit)

@@ -61,7 +61,8 @@ def estimate_steps(sim: Simulation, cfg: Config, controller: StageController) ->
 
 
 class Progress:
-    """Updates a tqdm bar (steps, stage, relative density, punch force, ETA) every ``period`` steps."""
+    """Updates a tqdm bar (steps, stage, relative density, punch force, ETA; a quasi-static
+    increment's evaluations and cuts) every ``period`` steps."""
 
     def __init__(self, sim: Simulation, cfg: Config, controller: StageController, enabled: bool) -> None:
         from tqdm.auto import tqdm
@@ -81,9 +82,20 @@ class Progress:
         if self.bar.total is not None and sim.timestep > self.bar.total:
             self.bar.total = sim.timestep
         self.bar.update(sim.timestep - self.bar.n)
-        self.bar.set_postfix(stage=sim.metadata.get("stage", ""),
-                             rho=f"{measures.relative_density(sim):.3f}",
-                             F_punch=f"{measures.punch_force(sim):.3g}", refresh=False)
+        self.bar.set_postfix(self.postfix(sim), refresh=False)
+
+    @staticmethod
+    def postfix(sim: Simulation) -> dict[str, str]:
+        """What the bar shows beside the count: stage, density, punch force (N/m) and, for an
+        equilibrium increment, its evaluations and cuts (the cost of an increment near jamming
+        varies by 10^4, so the step rate alone says little)."""
+        shown = {"stage": str(sim.metadata.get("stage", "")), "rho": f"{measures.relative_density(sim):.3f}",
+                 "F_punch": f"{measures.punch_force(sim):.3g}"}
+        inc = sim.last_increment
+        if inc is not None and inc.iterations:
+            shown["evals"] = str(inc.iterations)
+            shown["cuts"] = str(inc.cuts)
+        return shown
 
     def close(self) -> None:
         self.bar.close()
