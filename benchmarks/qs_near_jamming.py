@@ -136,36 +136,18 @@ def _anderson_relax(self: Any, tr: Any, budget: int) -> Any:
 def _ptc_relax(self: Any, tr: Any, budget: int) -> Any:
     """The relaxation replaced by pseudo-transient continuation: implicit pseudo-time steps.
 
-    Each step solves ``(K / delta - dR/dx) dx = R`` (the Newton step's system with ``mu = 1 /
-    delta``) and is taken without a merit test; ``delta`` follows switched evolution relaxation
-    (Kelley and Keyes 1998), ``delta <- delta |R_old| / |R_new|`` within ``[PTC_DELTA_MIN,
-    PTC_DELTA_MAX]`` (fixed where the two are equal), from ``PTC_DELTA0``.
+    Each step is Newton's damped step ``(K / delta - dR/dx) dx = R`` (``mu = 1 / delta``), taken
+    without a merit test; ``delta`` follows switched evolution relaxation
+    (Kelley and Keyes 1998), ``delta <- delta |R_old| / |R_new|`` within ``PTC``'s ``[delta_min,
+    delta_max]`` (fixed where the two are equal), from its ``delta0``.
     """
-    import scipy.sparse as sp
-    import scipy.sparse.linalg as spla
-
-    from hedgehog.stiffness import jacobian, local_stiffness
-
-    integ, pb, n, nq, r = self.integ, self.problem, self.n, self.nq, self.r
     stop = self.evaluations + budget
     delta = PTC["delta0"]
     while self.evaluations < stop and not self.converged(tr):
-        jac = jacobian(pb.topology, tr.ev, pb.tangent(tr.ev, self.dt))
-        k = np.concatenate([local_stiffness(pb.topology, tr.ev, pb.spike_stiffness, self.floor),
-                            np.ones(len(tr.length))])
-        keep = np.concatenate([np.arange(nq), nq + np.flatnonzero(tr.ev.active)])
-        drop = np.setdiff1d(np.arange(len(k)), keep, assume_unique=True)
-        jk = jac[keep]
-        dx = np.empty(len(k))
-        dx[drop] = tr.residual[drop] / (1.0 / delta + 1.0)
-        dx[keep] = spla.spsolve((sp.diags(k[keep] / delta) - jk[:, keep]).tocsc(),
-                                tr.residual[keep] + jk[:, drop] @ dx[drop])
-        dq, dl = dx[:nq].reshape(n, 3), dx[nq:]
-        limit = max(float(np.max(np.abs(dq[:, :2]), initial=0.0)) / (integ.step_limit * r),
-                    float(np.max(np.abs(dq[:, 2]), initial=0.0)) / integ.step_limit,
-                    float(np.max(np.abs(dl), initial=0.0)) / (integ.step_limit * r), 1.0)
-        new = self.trial(tr.center + dq[:, :2] / limit, tr.rotation + dq[:, 2] / limit,
-                         tr.length + dl / limit)
+        new = self.damped_step(tr, self.linearise(tr), 1.0 / delta)
+        if new is None:
+            delta = max(delta / 10.0, PTC["delta_min"])
+            continue
         delta = min(max(delta * tr.merit / max(new.merit, 1e-300), PTC["delta_min"]), PTC["delta_max"])
         tr = new
     return tr

@@ -134,6 +134,17 @@ class _Trial:
     particle: int         #: the particle with the largest force or moment residual
 
 
+@attrs.frozen(eq=False)
+class _Linear:
+    """The Jacobian of one iterate, split into the unknowns solved together and those solved at once."""
+
+    j_kk: Any          #: sparse dR/dx of the kept rows over the kept unknowns
+    j_kd: Any          #: sparse dR/dx of the kept rows over the dropped unknowns
+    k: np.ndarray      #: (3N + S,) each unknown's contact stiffness (1 for the lengths)
+    keep: np.ndarray   #: the positions, the rotations and the indented spikes' lengths
+    drop: np.ndarray   #: the lengths of the spikes that are not indented
+
+
 class _Increment:
     """The equilibrium problem of one load increment: the walls at ``k+1``, iterates from ``H_k``."""
 
@@ -171,51 +182,63 @@ class _Increment:
     def converged(self, tr: _Trial) -> bool:
         return tr.worst <= self.integ.tolerance
 
-    def newton(self, tr: _Trial, budget: int) -> _Trial:
-        """Levenberg-Marquardt-damped Newton from ``tr`` until converged, stalled or out of ``budget``.
+    def linearise(self, tr: _Trial) -> _Linear:
+        """The Jacobian at ``tr`` split for :meth:`damped_step`, and each unknown's contact stiffness."""
+        from hedgehog.stiffness import jacobian, local_stiffness
 
-        The step solves ``(mu K - dR/dx) dx = R`` with ``K`` each particle's contact stiffness
-        (and 1 for the lengths): ``mu -> 0`` is Newton, a large ``mu`` the preconditioned
-        relaxation. ``mu`` falls after a step that lowers the merit (the scaled norm of ``R``) and
-        rises after one that does not; past :data:`QuasiStatic.MU_MAX` Newton gives up.
+        pb, nq = self.problem, self.nq
+        jac = jacobian(pb.topology, tr.ev, pb.tangent(tr.ev, self.dt))
+        k = np.concatenate([local_stiffness(pb.topology, tr.ev, pb.spike_stiffness, self.floor),
+                            np.ones(len(tr.length))])
+        # A length of a spike that is not indented has dR/dl = -1 alone in its row (G = l_free):
+        # solved at once, the rest is the system of the positions and the indented lengths.
+        keep = np.concatenate([np.arange(nq), nq + np.flatnonzero(tr.ev.active)])
+        drop = np.setdiff1d(np.arange(len(k)), keep, assume_unique=True)
+        jac_keep = jac[keep]
+        return _Linear(jac_keep[:, keep], jac_keep[:, drop], k, keep, drop)
+
+    def damped_step(self, tr: _Trial, lin: _Linear, mu: float) -> _Trial | None:
+        """The trial after the step ``(mu K - dR/dx) dx = R`` from ``tr``, shortened to the step limit.
+
+        ``mu`` is in units of each unknown's contact stiffness ``K``: ``mu -> 0`` is Newton's step,
+        a large ``mu`` the preconditioned relaxation's. None where the system is singular.
         """
         import scipy.sparse as sp
         import scipy.sparse.linalg as spla
 
-        from hedgehog.stiffness import jacobian, local_stiffness
+        integ, n, nq, r = self.integ, self.n, self.nq, self.r
+        dx = np.empty(len(lin.k))
+        dx[lin.drop] = tr.residual[lin.drop] / (mu + 1.0)
+        try:
+            dx[lin.keep] = spla.spsolve((sp.diags(mu * lin.k[lin.keep]) - lin.j_kk).tocsc(),
+                                        tr.residual[lin.keep] + lin.j_kd @ dx[lin.drop])
+        except RuntimeError:
+            return None
+        if not np.all(np.isfinite(dx)):
+            return None
+        dq = dx[:nq].reshape(n, 3)
+        dl = dx[nq:]
+        limit = max(float(np.max(np.abs(dq[:, :2]), initial=0.0)) / (integ.step_limit * r),
+                    float(np.max(np.abs(dq[:, 2]), initial=0.0)) / integ.step_limit,
+                    float(np.max(np.abs(dl), initial=0.0)) / (integ.step_limit * r), 1.0)
+        a = 1.0 / limit
+        return self.trial(tr.center + a * dq[:, :2], tr.rotation + a * dq[:, 2], tr.length + a * dl)
 
-        integ, pb, n, nq, r = self.integ, self.problem, self.n, self.nq, self.r
+    def newton(self, tr: _Trial, budget: int) -> _Trial:
+        """Levenberg-Marquardt-damped Newton from ``tr`` until converged, stalled or out of ``budget``.
+
+        Each step is a :meth:`damped_step`. ``mu`` falls after a step that lowers the merit (the
+        scaled norm of ``R``) and rises after one that does not; past :data:`QuasiStatic.MU_MAX`
+        Newton gives up.
+        """
+        integ = self.integ
         stop = self.evaluations + budget
         for _ in range(integ.newton_iterations):
             if self.converged(tr) or self.evaluations >= stop:
                 return tr
-            jac = jacobian(pb.topology, tr.ev, pb.tangent(tr.ev, self.dt))
-            k = np.concatenate([local_stiffness(pb.topology, tr.ev, pb.spike_stiffness, self.floor),
-                                np.ones(len(tr.length))])
-            # A length of a spike that is not indented has dR/dl = -1 alone in its row (G = l_free):
-            # solved at once, the rest is the system of the positions and the indented lengths.
-            keep = np.concatenate([np.arange(nq), nq + np.flatnonzero(tr.ev.active)])
-            drop = np.setdiff1d(np.arange(len(k)), keep, assume_unique=True)
-            jac_keep = jac[keep]
-            j_kk, j_kd = jac_keep[:, keep], jac_keep[:, drop]
+            lin = self.linearise(tr)
             while True:
-                dx = np.empty(len(k))
-                dx[drop] = tr.residual[drop] / (self.mu + 1.0)
-                try:
-                    dx[keep] = spla.spsolve((sp.diags(self.mu * k[keep]) - j_kk).tocsc(),
-                                            tr.residual[keep] + j_kd @ dx[drop])
-                except RuntimeError:
-                    dx[:] = np.nan
-                new = None
-                if np.all(np.isfinite(dx)):
-                    dq = dx[:nq].reshape(n, 3)
-                    dl = dx[nq:]
-                    limit = max(float(np.max(np.abs(dq[:, :2]), initial=0.0)) / (integ.step_limit * r),
-                                float(np.max(np.abs(dq[:, 2]), initial=0.0)) / integ.step_limit,
-                                float(np.max(np.abs(dl), initial=0.0)) / (integ.step_limit * r), 1.0)
-                    a = 1.0 / limit
-                    new = self.trial(tr.center + a * dq[:, :2], tr.rotation + a * dq[:, 2],
-                                     tr.length + a * dl)
+                new = self.damped_step(tr, lin, self.mu)
                 if new is not None and new.merit < tr.merit:
                     self.mu = max(self.mu / 3.0, integ.MU_MIN)
                     tr = new
