@@ -8,6 +8,7 @@ Subcommands (each writes ``benchmarks/results/quasistatic_<name>.json``; runs go
     python benchmarks/quasistatic_study.py params     # artificial parameters (background, tol, ...)
     python benchmarks/quasistatic_study.py explicit   # the explicit scheme on the medium die
     python benchmarks/quasistatic_study.py seeds      # other packings of the medium die
+    python benchmarks/quasistatic_study.py ensemble   # every seed at every dt: the increment's effect
     python benchmarks/quasistatic_study.py retry      # paper_poc_qs's failing increment, other settings
     python benchmarks/quasistatic_study.py die1000    # balance of a die_1000 run folder (read only)
     python benchmarks/quasistatic_study.py figures    # docs/figures/quasistatic_*.png
@@ -504,6 +505,51 @@ def section_seeds(args: argparse.Namespace) -> dict[str, Any]:
     return out
 
 
+def section_ensemble(args: argparse.Namespace) -> dict[str, Any]:
+    """Convergence in the increment over an ensemble: every seed at every ``dt``, on today's code.
+
+    One packing of the medium die is uncertain by 10 % or more (4.3), so the change per halving of
+    ``dt`` is read from the mean over ``--seeds`` of each window's mean stress, with its standard
+    error (the seeds' standard deviation over ``sqrt(n)``), and from the paired change (each seed
+    against itself at the next ``dt``), whose scatter is the path's and not the packing's. Seeds
+    outer, so that a run stopped early has every ``dt`` of its first seeds.
+    """
+    out: dict[str, Any] = {"stamp_start": studies.stamp(), "count": MEDIUM, "dts": args.dts,
+                           "seeds": args.seeds, "windows": WINDOWS}
+    rows = []
+    for seed in args.seeds:
+        for dt in args.dts:
+            name = f"ens_medium{MEDIUM}_dt{dt:g}_seed{seed}"
+            r = get(name, medium(dt, {"particles.seed": seed}))
+            if r is None:
+                continue
+            rows.append(summary(r) | {"seed": seed, "dt": dt, "window_means": window_means(r["dir"])})
+            out["rows"] = rows
+            studies.write_json(f"quasistatic_ensemble_{MEDIUM}", out)
+    table = {}
+    for dt in args.dts:
+        w = np.array([r["window_means"] for r in rows
+                      if r["dt"] == dt and r.get("status") == "finished"], float)
+        if len(w):
+            n = np.sum(np.isfinite(w), axis=0)
+            sd = np.nanstd(w, axis=0, ddof=1) if len(w) > 1 else np.full(w.shape[1], np.nan)
+            table[f"{dt:g}"] = {"n": n.tolist(), "mean": np.nanmean(w, axis=0).tolist(),
+                                "stderr": (sd / np.sqrt(n)).tolist()}
+    paired = {}
+    for coarse, fine in zip(args.dts, args.dts[1:], strict=False):
+        by = {(r["seed"], r["dt"]): np.array(r["window_means"], float) for r in rows
+              if r.get("status") == "finished"}
+        ch = np.array([by[(sd, coarse)] / by[(sd, fine)] - 1.0 for sd in args.seeds
+                       if (sd, coarse) in by and (sd, fine) in by])
+        if len(ch):
+            err = np.nanstd(ch, axis=0, ddof=1) / np.sqrt(len(ch)) if len(ch) > 1 else None
+            paired[f"{coarse:g}->{fine:g}"] = {"n": len(ch), "mean": np.nanmean(ch, axis=0).tolist(),
+                                               "stderr": None if err is None else err.tolist()}
+    out.update(by_dt=table, paired_change=paired, stamp_end=studies.stamp())
+    studies.write_json(f"quasistatic_ensemble_{MEDIUM}", out)
+    return out
+
+
 RETRY_VARIANTS: tuple[dict[str, Any], ...] = (
     {"momentum": 0.0},
     {"newton_every": 20},
@@ -934,6 +980,9 @@ def main(argv: list[str] | None = None) -> None:
     s = sub.add_parser("seeds")
     s.add_argument("--dt", type=float, default=5.0)
     s.add_argument("--seeds", type=int, nargs="+", default=[2, 3])
+    s = sub.add_parser("ensemble")
+    s.add_argument("--dts", type=float, nargs="+", default=[5.0, 2.5, 1.25])
+    s.add_argument("--seeds", type=int, nargs="+", default=[1, 2, 3, 4])
     s = sub.add_parser("retry")
     s.add_argument("--checkpoint", default=str(studies.RUNS / "qs_poc" / "checkpoint.npz"))
     s.add_argument("--evaluations", type=int, default=20000)
@@ -957,6 +1006,7 @@ def main(argv: list[str] | None = None) -> None:
         "explicit": section_explicit,
         "die1000": section_die1000,
         "seeds": section_seeds,
+        "ensemble": section_ensemble,
         "retry": section_retry,
         "figures": section_figures,
         "tables": section_tables,
