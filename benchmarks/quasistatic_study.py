@@ -939,6 +939,31 @@ def tables() -> dict[str, str]:
             ],
             rows,
         )
+    en = load(f"ensemble_{MEDIUM}")
+    if en and en.get("by_dt"):
+        out["ensemble_runs"] = _table(
+            ["seed", "dt (s)", "status", "CPU s (wall s)", "increments", "cuts",
+             "mean sigma_a (Pa), D 0.75-0.8 / 0.8-0.85"],
+            [[str(r["seed"]), f"{r['dt']:g}", r["status"], _cpu(r), str(r.get("compact_steps")),
+              str((r.get("equilibrium") or {}).get("cuts")),
+              " / ".join(_f(x, ".3f") for x in r["window_means"])] for r in en["rows"]],
+        )
+
+        def pm(mean: float, err: float | None, fmt: str) -> str:
+            return f"{mean:{fmt}}" + ("" if err is None or not np.isfinite(err) else f" ± {err:{fmt}}")
+
+        rows = []
+        for dt, b in en["by_dt"].items():
+            ch = next((v for k, v in en["paired_change"].items() if k.split("->")[0] == dt), None)
+            rows.append([dt, str(min(b["n"])),
+                         " / ".join(pm(m, e, ".3f") for m, e in zip(b["mean"], b["stderr"], strict=True)),
+                         "" if ch is None else f"{ch['n']}: " + " / ".join(
+                             pm(100 * m, None if ch["stderr"] is None else 100 * e, "+.1f") + " %"
+                             for m, e in zip(ch["mean"], ch["stderr"] or [None] * len(ch["mean"]),
+                                             strict=True))])
+        out["ensemble"] = _table(
+            ["dt (s)", "seeds", "mean sigma_a (Pa) over the seeds ± standard error, D 0.75-0.8 / 0.8-0.85",
+             "paired change from the next finer dt (seeds: mean ± standard error)"], rows)
     return out
 
 
