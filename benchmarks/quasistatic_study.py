@@ -950,7 +950,8 @@ def tables() -> dict[str, str]:
         )
 
         def pm(mean: float, err: float | None, fmt: str) -> str:
-            return f"{mean:{fmt}}" + ("" if err is None or not np.isfinite(err) else f" ± {err:{fmt}}")
+            plain = fmt.lstrip("+")
+            return f"{mean:{fmt}}" + ("" if err is None or not np.isfinite(err) else f" ± {err:{plain}}")
 
         rows = []
         for dt, b in en["by_dt"].items():
