@@ -6,8 +6,10 @@
 States as in ``bench_reference.py``: the C reference's dense ``n10000_s16`` (relative density
 0.8) and, for 10^5, that die tiled 5 x 2 (:func:`scenario.tile`). Every run is a fresh process
 (``HEDGEHOG_THREADS``), warms up on a throw-away simulation, then times ``--steps`` steps and
-hashes the final state: the runs of one size must give the same hash whatever the threads.
-Writes ``benchmarks/results/threads.md`` and ``threads.csv``.
+hashes the final state: the runs of one size must give the same hash whatever the threads
+and the threading layer. ``--layers tbb,omp`` alternates numba's threading layers within each
+round (``NUMBA_THREADING_LAYER``; each row records the layer that ran). Writes
+``benchmarks/results/threads.md`` and ``threads.csv``.
 """
 
 from __future__ import annotations
@@ -17,6 +19,7 @@ import csv
 import hashlib
 import json
 import os
+import statistics
 import subprocess
 import sys
 import time
@@ -41,6 +44,7 @@ def state_hash(sim) -> str:
 
 
 def run_case(data: Path, n: int, steps: int) -> dict:
+    import numba
     import scenario
 
     base = scenario.load(data / "dense" / "n10000_s16.dense.txt")
@@ -55,7 +59,7 @@ def run_case(data: Path, n: int, steps: int) -> dict:
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
     return {"N": sim.n_particles, "threads": sim.threads, "steps": steps, "wall_s": wall, "cpu_s": cpu,
             "steps_per_s": steps / wall, "particle_steps_per_s": sim.n_particles * steps / wall,
-            "hash": state_hash(sim)}
+            "layer": numba.threading_layer(), "hash": state_hash(sim)}
 
 
 def main() -> None:
@@ -64,6 +68,9 @@ def main() -> None:
     ap.add_argument("--sizes", default="10000,100000")
     ap.add_argument("--threads", default=None, help="comma-separated counts (default: 1 and every core)")
     ap.add_argument("--rounds", type=int, default=3)
+    ap.add_argument("--layers", default=None,
+                    help="comma-separated numba threading layers to alternate within each round (tbb, omp, "
+                         "workqueue; default: numba's own choice)")
     ap.add_argument("--steps", type=int, default=None, help="timed steps (default: 1e6 particle-steps, >= 5)")
     ap.add_argument("--out", type=Path, default=HERE / "results")
     ap.add_argument("--case", type=int, help=argparse.SUPPRESS)
@@ -77,22 +84,13 @@ def main() -> None:
     counts = [int(x) for x in a.threads.split(",")] if a.threads else sorted({1, parallel.available()})
     meta = {"date": time.strftime("%Y-%m-%d %H:%M UTC", time.gmtime()),
             "load": " ".join(f"{x:.1f}" for x in os.getloadavg())}
+    layers = a.layers.split(",") if a.layers else [None]
     rows = []
     for n in (int(float(x)) for x in a.sizes.split(",")):
         for r in range(a.rounds):
-            for t in counts:
-                args = [sys.executable, __file__, "--case", str(n), "--data", str(data)]
-                if a.steps:
-                    args += ["--steps", str(a.steps)]
-                out = subprocess.run(args, capture_output=True, text=True, check=False,
-                                     env={**os.environ, "HEDGEHOG_THREADS": str(t)})
-                if out.returncode != 0:
-                    raise RuntimeError(out.stderr)
-                row = {"round": r + 1, **json.loads(out.stdout.strip().splitlines()[-1]),
-                       "load": " ".join(f"{x:.1f}" for x in os.getloadavg())}
-                rows.append(row)
-                print(f"N={n} threads={t} round {r + 1}: {row['steps_per_s']:.3g} steps/s ({row['hash']}), "
-                      f"load {row['load']}", file=sys.stderr)
+            for layer in layers:
+                for t in counts:
+                    rows.append(_one(data, n, t, layer, r + 1, a.steps))
     meta["load_end"] = " ".join(f"{x:.1f}" for x in os.getloadavg())
     md = markdown(rows, counts, meta)
     print(md)
@@ -104,20 +102,48 @@ def main() -> None:
         w.writerows(rows)
 
 
+def _one(data: Path, n: int, threads: int, layer: str | None, rd: int, steps: int | None) -> dict:
+    """One case in a fresh process with ``threads`` threads and the threading layer ``layer``."""
+    args = [sys.executable, __file__, "--case", str(n), "--data", str(data)]
+    if steps:
+        args += ["--steps", str(steps)]
+    env = {**os.environ, "HEDGEHOG_THREADS": str(threads)}
+    if layer:
+        env["NUMBA_THREADING_LAYER"] = layer
+    out = subprocess.run(args, capture_output=True, text=True, check=False, env=env)
+    if out.returncode != 0:
+        raise RuntimeError(out.stderr)
+    row = {"round": rd, **json.loads(out.stdout.strip().splitlines()[-1]),
+           "load": " ".join(f"{x:.1f}" for x in os.getloadavg())}
+    print(f"N={n} threads={threads} layer={row['layer']} round {rd}: {row['steps_per_s']:.3g} steps/s "
+          f"({row['hash']}), load {row['load']}", file=sys.stderr)
+    return row
+
+
 def markdown(rows: list[dict], counts: list[int], meta: dict) -> str:
     lines = [f"{meta['date']}, load average {meta['load']} at the start, {meta['load_end']} at the end.", "",
-             "| N | round | " + " | ".join(f"{t} thread{'s' if t > 1 else ''} steps/s" for t in counts)
-             + " | speed-up | same bits |", "|---|---|" + "---|" * (len(counts) + 2)]
+             "| N | layer | round | "
+             + " | ".join(f"{t} thread{'s' if t > 1 else ''} steps/s" for t in counts)
+             + " | speed-up | same bits |", "|---|---|---|" + "---|" * (len(counts) + 2)]
+    summary = []
     for n in sorted({r["N"] for r in rows}):
-        for rd in sorted({r["round"] for r in rows}):
-            rs = {r["threads"]: r for r in rows if r["N"] == n and r["round"] == rd}
-            if len(rs) != len(counts):
-                continue
-            speed = rs[counts[-1]]["steps_per_s"] / rs[counts[0]]["steps_per_s"]
-            same = len({r["hash"] for r in rs.values()}) == 1
-            lines.append(f"| {n:,} | {rd} | " + " | ".join(f"{rs[t]['steps_per_s']:.3g}" for t in counts)
-                         + f" | {speed:.2f} | {'yes' if same else 'NO'} |")
-    return "\n".join(lines) + "\n"
+        hashes = {r["hash"] for r in rows if r["N"] == n}
+        for layer in dict.fromkeys(r["layer"] for r in rows if r["N"] == n):
+            speeds = []
+            for rd in sorted({r["round"] for r in rows}):
+                rs = {r["threads"]: r for r in rows
+                      if r["N"] == n and r["round"] == rd and r["layer"] == layer}
+                if len(rs) != len(counts):
+                    continue
+                speed = rs[counts[-1]]["steps_per_s"] / rs[counts[0]]["steps_per_s"]
+                speeds.append(speed)
+                lines.append(f"| {n:,} | {layer} | {rd} | "
+                             + " | ".join(f"{rs[t]['steps_per_s']:.3g}" for t in counts)
+                             + f" | {speed:.2f} | {'yes' if len(hashes) == 1 else 'NO'} |")
+            if speeds:
+                summary.append(f"- {n:,}, {layer}: speed-up {min(speeds):.2f}-{max(speeds):.2f} "
+                               f"(median {statistics.median(speeds):.2f}) over {len(speeds)} rounds")
+    return "\n".join([*lines, "", *summary]) + "\n"
 
 
 if __name__ == "__main__":

@@ -8,14 +8,16 @@ unless ``NUMBA_NUM_THREADS`` says otherwise). Results do not depend on it: every
 gathers per particle in spike order and every sum runs over fixed blocks of spikes, so one
 thread and many give the same bits (docs/performance.md).
 
-Importing this module sets ``OMP_WAIT_POLICY=PASSIVE`` unless the environment sets it: numba's
-OpenMP threads otherwise spin between parallel regions, and on a machine whose cores are
-busy with other work the spinning thread keeps the working one waiting (measured: two
-threads five times slower than one at 10^4 particles on a loaded two-core machine; passive:
-as fast as one, and faster once a core is free). On an idle machine the passive wake-ups cost
-the second thread part of its gain at 10^4 (1.49x against 1.91x with
-``OMP_WAIT_POLICY=ACTIVE GOMP_SPINCOUNT=300000``, docs/performance.md): a user with cores of the
-run's own sets those two in the environment.
+numba runs the parallel kernels on its TBB threading layer when the ``tbb`` package is
+installed (a dependency on x86-64; numba picks it first): TBB's workers spin briefly before they
+sleep, so a step's ~10 parallel regions do not each pay a wake-up from the operating system,
+and it is thread- and fork-safe. Without TBB (other machines, or ``NUMBA_THREADING_LAYER=omp``)
+numba uses OpenMP, and importing this module sets ``OMP_WAIT_POLICY=PASSIVE`` unless the
+environment sets it: OpenMP's threads otherwise spin between parallel regions, and on a
+machine whose cores are busy with other work the spinning thread keeps the working one waiting
+(measured: two threads five times slower than one at 10^4 particles on a loaded two-core
+machine). A passive wake-up costs 70-140 us a region (TBB: 16-27 us; ``benchmarks/bench_wakeup.py``,
+docs/performance.md "Threads").
 """
 
 from __future__ import annotations
