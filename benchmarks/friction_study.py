@@ -8,6 +8,7 @@ wall-friction law, the density gradient, and the explicit scheme's contact jitte
     HEDGEHOG_THREADS=1 python benchmarks/friction_study.py gradient [--mus 0 0.3] [--mus-wall 0 0.3] \
         [--widths 80 40] [--layers 8 6 10] [--jobs 2]   # 1,000 particles, explicit scheme
     HEDGEHOG_THREADS=1 python benchmarks/friction_study.py jitter [--mus 0 0.05 0.1]
+    HEDGEHOG_THREADS=1 python benchmarks/friction_study.py switch [--grow-after 4] [--start CKPT]
 
 Results go to benchmarks/results/friction_<name>.json, the figures to
 docs/figures/friction_density_profile.png (``profile``) and friction_density_gradient.png
@@ -1089,6 +1090,67 @@ def _gradient_tables(gr: dict[str, Any]) -> None:
     print()
 
 
+# -- friction switched on in a jammed frictionless equilibrium (docs/quasistatic.md 4.5.5) -------
+def _restore_state(checkpoint: Path, doc: dict[str, Any]) -> Any:
+    """The simulation of ``doc`` with the state of ``checkpoint`` (another friction or integrator)."""
+    import hedgehog.io.checkpoint as ckm
+    from hedgehog.config import parse_config
+    from hedgehog.runner import build_simulation
+
+    sim = build_simulation(parse_config(doc, source="friction_study switch"))
+    ck = ckm.load(checkpoint)
+    own = ckm._integrator_params
+    ckm._integrator_params = lambda s: ck.meta["integrator"]["params"]  # the state is wanted, not its solver
+    try:
+        ckm.restore_into(ck, sim)
+    finally:
+        ckm._integrator_params = own
+    return sim
+
+
+def switch(args: argparse.Namespace) -> None:
+    """Restore a frictionless quasi-static die (default: the Janssen table's square die at the end
+    of its compaction, jammed) with friction on (``xi = 0`` there) and compact on, per increment
+    recording the density, the punch force, the wall balance, the evaluations and cuts; the state
+    after every increment goes to ``--work``/switch.npz, from which ``--start`` continues."""
+    import hedgehog.io.checkpoint as ckm
+    from hedgehog import measures
+    from hedgehog.integrators.quasistatic import ConvergenceError
+
+    doc = die_case(40, 1.0, args.mu, args.mu_wall, until=args.until)
+    doc["integrator"].update(max_iterations=args.max_iterations, max_cuts=args.max_cuts,
+                             grow_after=args.grow_after)
+    source = Path(args.start or S.RUNS / case_name(40, 1.0, 0.0, 0.0) / "checkpoint.npz")
+    sim = _restore_state(source, doc)
+    names = list(sim.walls.names)
+    top = names.index("top")
+    sim.boundary.velocity[top] = (0.0, -doc["die"]["stages"][0]["velocity"])  # the stored run had stopped it
+    args.work.mkdir(parents=True, exist_ok=True)
+    rows: list[dict[str, Any]] = []
+    error = None
+    c0 = time.process_time()
+    while measures.relative_density(sim) < args.until and time.process_time() - c0 < args.cpu_budget:
+        c = time.process_time()
+        try:
+            sim.step()
+        except ConvergenceError as exc:
+            error = str(exc)
+            print(error, flush=True)
+            break
+        inc = sim.last_increment
+        wf = sim.wall_force
+        row = {"step": sim.state.timestep, "D": measures.relative_density(sim), "F_top": float(wf[top, 1]),
+               "imbalance": float(abs(wf[:, 1].sum()) / abs(wf[top, 1])), "evaluations": inc.iterations,
+               "cuts": inc.cuts, "dt": inc.dt, "cpu_s": time.process_time() - c}
+        rows.append(row)
+        ckm.save(args.work / "switch.npz", sim)
+        print(" ".join(f"{k} {v:.4g}" if isinstance(v, float) else f"{k} {v}" for k, v in row.items()),
+              flush=True)
+    name = f"friction_switch_mu{args.mu:g}_mw{args.mu_wall:g}_g{args.grow_after}"
+    S.write_json(name, {"stamp": S.stamp(), "source": str(source), "integrator": doc["integrator"],
+                        "rows": rows, "error": error, "command": " ".join(sys.argv)})
+
+
 def main(argv: list[str] | None = None) -> None:
     p = argparse.ArgumentParser(description=__doc__, formatter_class=argparse.RawDescriptionHelpFormatter)
     sub = p.add_subparsers(dest="what", required=True)
@@ -1133,6 +1195,16 @@ def main(argv: list[str] | None = None) -> None:
     gr.add_argument("--jobs", type=int, default=1, help="runs in parallel (processes)")
     gr.add_argument("--analyse-only", action="store_true", help="run nothing: read the run folders")
     sub.add_parser("restart")
+    sw = sub.add_parser("switch", help="friction switched on in a jammed frictionless equilibrium")
+    sw.add_argument("--mu", type=float, default=0.3)
+    sw.add_argument("--mu-wall", type=float, default=0.2)
+    sw.add_argument("--until", type=float, default=0.85)
+    sw.add_argument("--grow-after", type=int, default=0, help="integrator.grow_after")
+    sw.add_argument("--max-iterations", type=int, default=20_000)
+    sw.add_argument("--max-cuts", type=int, default=4)
+    sw.add_argument("--cpu-budget", type=float, default=3600.0, help="s of CPU before it stops")
+    sw.add_argument("--start", help="a checkpoint to start from (default: the frictionless square die)")
+    sw.add_argument("--work", type=Path, default=Path("/tmp/friction_switch"), help="per-increment state")
     sub.add_parser("tables")
     args = p.parse_args(argv)
     {
@@ -1143,6 +1215,7 @@ def main(argv: list[str] | None = None) -> None:
         "profile": profile,
         "gradient": gradient,
         "jitter": jitter,
+        "switch": switch,
     }[args.what](args)
 
 

@@ -298,6 +298,7 @@ class Simulation:
             s.friction_work += ev.friction.work
         s.time += inc.dt
         s.timestep += 1
+        s.increment_level, s.increment_streak = inc.level, inc.streak
         b = self.boundary
         b.p0, b.p1 = inc.wall_p0, inc.wall_p1
         b.force = ev.forces.wall_force

@@ -56,6 +56,10 @@ class State:
     plastic_work: float = 0.0            #: dissipated plastic work sum A L s d(eps_p) (J per unit depth), §3
     elastic_energy: float = 0.0  #: stored elastic energy of the last step's contacts (J per unit depth), §3
     friction_work: float = 0.0           #: dissipated friction work sum mu N |slip| (J per unit depth), §7
+    #: halvings of ``dt`` the next quasi-static increment starts at, and the increments in a row that
+    #: converged there without a cut (``QuasiStatic.grow_after``, docs/quasistatic.md)
+    increment_level: int = 0
+    increment_streak: int = 0
 
     # -- the constant layout, read-only ------------------------------------------------
     @property

@@ -136,6 +136,10 @@ class Increment:
     iterations: int = 0              #: equilibrium iterations used (0 for an explicit step)
     residual: float = float("nan")  #: final relative residual of the equilibrium iteration (NaN: explicit)
     cuts: int = 0                    #: how often the increment was halved before it converged
+    #: halvings of the integrator's ``dt`` the next increment starts at, and how many increments in a
+    #: row converged there without a cut (``QuasiStatic.grow_after``; 0 and 0 otherwise)
+    level: int = 0
+    streak: int = 0
 
 
 #: The former name of :class:`Evaluation` (what ``Simulation.last`` holds).

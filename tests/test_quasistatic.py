@@ -11,6 +11,7 @@ from hypothesis import given, settings
 from hypothesis import strategies as st
 
 import hedgehog as hh
+import hedgehog.integrators.quasistatic as qsmod
 from hedgehog import measures
 from hedgehog.integrators.quasistatic import ConvergenceError, QuasiStatic, residuals
 from hedgehog.io.history import equilibrium_row, resolved_force
@@ -167,7 +168,8 @@ def test_a_hopeless_increment_names_increment_particle_and_residual() -> None:
 
 def test_parameters_are_validated() -> None:
     for kw, field in (({"dt": 0.0}, "dt"), ({"tolerance": 1.5}, "tolerance"), ({"max_cuts": -1}, "max_cuts"),
-                      ({"momentum": 1.0}, "momentum"), ({"background": "up"}, "background")):
+                      ({"momentum": 1.0}, "momentum"), ({"background": "up"}, "background"),
+                      ({"grow_after": -1}, "grow_after")):
         with pytest.raises(hh.ValidationError, match=f"integrator.{field}"):
             QuasiStatic(**{"dt": 1.0, **kw})  # type: ignore[arg-type]
     assert math.isclose(QuasiStatic(dt=2.0).tolerance, 1e-6)
@@ -311,3 +313,65 @@ def test_progress_bar_shows_an_increments_evaluations_and_cuts() -> None:
                                                   rotational_resistance=1.0))
     explicit.step()
     assert "evals" not in Progress.postfix(explicit)
+
+
+class _SizeLimited(qsmod._Increment):
+    """One attempt that converges exactly when its increment is at most ``LIMIT`` s (one evaluation)."""
+
+    LIMIT = 0.3
+
+    def solve(self):  # type: ignore[no-untyped-def]
+        start = self.problem.configuration
+        return self.trial(start.center.copy(), start.rotation.copy(), start.length.copy())
+
+    def converged(self, tr) -> bool:  # type: ignore[no-untyped-def]
+        return self.dt <= self.LIMIT
+
+
+def _sizes(sim: hh.Simulation, n: int) -> list[tuple[float, int, int]]:
+    out = []
+    for _ in range(n):
+        sim.step()
+        inc = sim.last_increment
+        out.append((inc.dt, inc.cuts, inc.iterations))
+    return out
+
+
+def test_grow_after_keeps_the_cut_and_grows_back(monkeypatch: pytest.MonkeyPatch) -> None:
+    """dt = 1 s converging only at <= 0.3 s: without grow_after every increment pays two failed
+    attempts; with grow_after = 2 the next increments start at 0.25 s, and every third one tries
+    0.5 s again (two uncut increments, then one level up, which fails once)."""
+    monkeypatch.setattr(qsmod, "_Increment", _SizeLimited)
+    plain = _sizes(_die(integrator=_qs(1.0)), 7)
+    assert plain == [(0.25, 2, 3)] * 7
+    sim = _die(integrator=_qs(1.0, grow_after=2))
+    kept = _sizes(sim, 7)
+    assert kept == [(0.25, 2, 3), (0.25, 0, 1), (0.25, 0, 1), (0.25, 1, 2), (0.25, 0, 1), (0.25, 0, 1),
+                    (0.25, 1, 2)]
+    assert (sim.state.increment_level, sim.state.increment_streak) == (2, 0)
+    assert sim.time == pytest.approx(7 * 0.25)
+    # the carried level leaves one cut: with max_cuts = 2 it starts at 0.5 s, not at the floor 0.25 s
+    capped = _sizes(_die(integrator=_qs(1.0, grow_after=5, max_cuts=2)), 3)
+    assert capped == [(0.25, 2, 3), (0.25, 1, 2), (0.25, 1, 2)]
+
+
+def test_grow_after_state_restarts_exactly(monkeypatch: pytest.MonkeyPatch) -> None:
+    """The level and the streak are checkpointed: a restart continues the increments unchanged;
+    a checkpoint written before they existed restarts at dt."""
+    from hedgehog.io import checkpoint
+
+    monkeypatch.setattr(qsmod, "_Increment", _SizeLimited)
+    whole = _die(integrator=_qs(1.0, grow_after=2))
+    first = _sizes(whole, 2)
+    snap = checkpoint.capture(whole)
+    rest = _sizes(whole, 4)
+    again = _die(integrator=_qs(1.0, grow_after=2))
+    checkpoint.restore_snapshot(snap, again)
+    assert (again.state.increment_level, again.state.increment_streak) == (2, 1)
+    assert _sizes(again, 4) == rest
+    assert first + rest == _sizes(_die(integrator=_qs(1.0, grow_after=2)), 6)
+    arrays, meta = checkpoint.capture(whole)
+    old = {k: v for k, v in arrays.items() if not k.startswith("state.increment_")}
+    fresh = _die(integrator=_qs(1.0, grow_after=2))
+    checkpoint.restore_snapshot((old, meta), fresh)
+    assert _sizes(fresh, 1) == [(0.25, 2, 3)]

@@ -32,7 +32,16 @@ The solver (measured in docs/quasistatic.md, where the alternatives are compared
    raised to ``1 - (1 - momentum) / 2`` (0.5, 0.75, 0.875, ...): where the relaxation circles a
    contact that opens and closes, heavier momentum carries it through (measured on
    ``paper_poc_qs``, docs/quasistatic.md); then :class:`ConvergenceError` names the
-   increment, the worst particle and its residual.
+   increment, the worst particle and its residual. The smallest increment is ``dt / 2^max_cuts``.
+4. With ``grow_after = n > 0`` the cut is kept (adaptive increments, as implicit finite-element
+   codes cut back and grow again): the next increment starts at the size, and the momentum,
+   the last one converged at, and the size doubles back toward ``dt`` after ``n`` increments
+   in a row converged at it without a cut. Where an increment's full size fails only because
+   of its size (friction's stick-slip: docs/quasistatic.md 4.5.5), this spares each later
+   increment a failed attempt of ``max_iterations`` evaluations. The level and the count are
+   part of the state (:attr:`State.increment_level <hedgehog.state.State.increment_level>`),
+   so a restart continues them exactly. ``grow_after = 0`` (the default): every increment
+   starts at ``dt``.
 
 Inertial relaxation (FIRE, FIRE 2.0) was tried first and fails here: with a non-symmetric
 stiffness the damped second-order dynamics flutter (complex eigenvalues of the stiffness whose
@@ -51,7 +60,7 @@ import numpy as np
 from hedgehog._validate import number, positive_finite
 from hedgehog.errors import SimulationError, ValidationError
 from hedgehog.integrators import Integrator, Problem
-from hedgehog.state import Configuration
+from hedgehog.state import Configuration, State
 from hedgehog.step import Evaluation, Increment
 
 
@@ -333,6 +342,10 @@ class QuasiStatic(Integrator):
             each retry after a cut uses ``1 - (1 - m) / 2`` of the previous attempt's ``m``.
         newton_every: relaxation iterations between two Newton attempts from the running average.
         newton_iterations: Newton iterations per attempt.
+        grow_after: 0 (default): every increment starts at ``dt``. n > 0: an increment starts at the
+            size the last one converged at, and the size doubles back toward ``dt`` after ``n``
+            increments in a row converged at it without a cut (the carried size is at least
+            ``dt / 2^(max_cuts - 1)``, so an increment can always be cut once more).
         step_limit: the largest move of a particle in one iteration (Newton or relaxation), in
             spike lengths and radians: no iterate jumps a particle through a wall.
     """
@@ -351,11 +364,12 @@ class QuasiStatic(Integrator):
     newton_iterations: int = attrs.field(default=15, validator=_count(1))
     step_limit: float = attrs.field(default=0.1, converter=_to_step_limit,
                                     validator=_positive)
+    grow_after: int = attrs.field(default=0, validator=_count(0))
 
     units: ClassVar[dict[str, str]] = {
         "dt": "s", "tolerance": "1", "max_iterations": "", "max_cuts": "", "background": "",
         "translational_resistance": "N s/m^2", "rotational_resistance": "N s", "momentum": "1",
-        "newton_every": "", "newton_iterations": "", "step_limit": "m/m, rad"}
+        "newton_every": "", "newton_iterations": "", "step_limit": "m/m, rad", "grow_after": ""}
 
     #: under-relaxation of the edge lengths between relaxation iterates: two spikes indenting each
     #: other's edges tip to tip make the plain update alternate (a ratio near -1)
@@ -384,21 +398,40 @@ class QuasiStatic(Integrator):
             return 1.0
         return self.rotational_resistance / (self.translational_resistance * r * r)
 
+    def start_level(self, state: State) -> int:
+        """Halvings of ``dt`` an increment starts at: the carried level with ``grow_after``, else 0."""
+        return min(state.increment_level, max(self.max_cuts - 1, 0)) if self.grow_after else 0
+
+    def next_level(self, level: int, cuts: int, streak: int) -> tuple[int, int]:
+        """The level and the count of uncut increments after one converged at ``level`` after ``cuts``."""
+        if not self.grow_after:
+            return 0, 0
+        streak = streak + 1 if cuts == 0 else 0
+        if streak >= self.grow_after and level > 0:
+            return level - 1, 0
+        return level, streak
+
     def increment(self, problem: Problem) -> Increment:
-        dt, momentum = self.dt, self.momentum
+        first = self.start_level(problem.state)
+        dt = self.dt * 0.5 ** first
+        momentum = 1.0 - (1.0 - self.momentum) * 0.5 ** first
         used = 0
-        for cut in range(self.max_cuts + 1):
+        for level in range(first, self.max_cuts + 1):
             attempt = _Increment(self, problem, dt, momentum)
             tr = attempt.solve()
             used += attempt.evaluations
             if attempt.converged(tr):
+                cuts = level - first
+                nxt, streak = self.next_level(level, cuts, problem.state.increment_streak)
                 return Increment(evaluation=tr.ev, center=tr.center, rotation=tr.rotation, wall_p0=attempt.p0,
-                                 wall_p1=attempt.p1, dt=dt, iterations=used, residual=tr.worst, cuts=cut)
+                                 wall_p1=attempt.p1, dt=dt, iterations=used, residual=tr.worst, cuts=cuts,
+                                 level=nxt, streak=streak)
             dt *= 0.5
             momentum = 1.0 - 0.5 * (1.0 - momentum)
         k = problem.state.timestep + 1
         message = (f"load increment {k} (t = {problem.state.time:.6g} s) found no equilibrium: after "
-                   f"{self.max_cuts} cuts to dt = {2 * dt:.3g} s and {self.max_iterations} evaluations each, "
+                   f"{self.max_cuts - first} cuts to dt = {2 * dt:.3g} s and {self.max_iterations} "
+                   "evaluations each, "
                    f"particle {tr.particle} keeps a residual {tr.worst:.3g} f_ref (tolerance "
                    f"{self.tolerance:g}); raise integrator.max_iterations or integrator.max_cuts, or lower "
                    "integrator.dt (in a new run: a resume continues the stored config)")

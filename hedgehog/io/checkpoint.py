@@ -50,7 +50,8 @@ MAGIC = "hedgehog-checkpoint"
 #: State fields fixed at build time: compared with the rebuilt simulation, not overwritten.
 STATIC_FIELDS = ("first", "owner", "angle", "ref_length", "cross_section", "next_spike", "sector_key")
 #: State scalars.
-SCALARS = ("time", "timestep", "plastic_work", "elastic_energy", "friction_work")
+SCALARS = ("time", "timestep", "plastic_work", "elastic_energy", "friction_work", "increment_level",
+           "increment_streak")
 
 
 def _array_fields() -> list[str]:
@@ -396,6 +397,9 @@ def restore_into(ck: Checkpoint, sim: Simulation, controller: StageController | 
     s.plastic_work = float(a["state.plastic_work"])
     s.elastic_energy = float(a["state.elastic_energy"])
     s.friction_work = float(a["state.friction_work"])
+    # checkpoints written before the adaptive increment have no level: they start at dt
+    s.increment_level = int(a.get("state.increment_level", 0))
+    s.increment_streak = int(a.get("state.increment_streak", 0))
     s.law_state = tuple({k: a[f"group{i}.extra.{k}"].copy() for k in extra}
                         for i, extra in enumerate(s.law_state))
     w = sim.boundary
