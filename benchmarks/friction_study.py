@@ -53,6 +53,7 @@ def die_case(
     until: float = UNTIL,
     tolerance: float = TOLERANCE,
     seed: int = 1,
+    grow_after: int = 0,
 ) -> dict[str, Any]:
     """die_1000 scaled to ``count`` particles and initial height/width ``aspect``, quasi-static,
     compacted to ``until`` only, with friction ``mu`` (particles) and ``mu_wall`` (every wall)."""
@@ -60,12 +61,16 @@ def die_case(
     doc["die"]["stages"] = [{"kind": "compact", "velocity": 0.01, "until_density": float(until)}]
     doc["friction"] = {"particle": float(mu), "wall": float(mu_wall), "stiffness_ratio": 0.5}
     doc["integrator"] = {**doc["integrator"], "tolerance": float(tolerance)}
+    if grow_after:
+        doc["integrator"]["grow_after"] = int(grow_after)
     doc["output"] = {"frame_period": 1_000_000, "history_period": 1, "formats": ["history"]}
     return doc
 
 
-def case_name(count: int, aspect: float, mu: float, mu_wall: float, until: float = UNTIL) -> str:
-    return f"fric_n{count}_a{aspect:g}_mu{mu:g}_mw{mu_wall:g}_D{until:g}"
+def case_name(count: int, aspect: float, mu: float, mu_wall: float, until: float = UNTIL,
+              grow_after: int = 0) -> str:
+    grow = f"_g{grow_after}" if grow_after else ""
+    return f"fric_n{count}_a{aspect:g}_mu{mu:g}_mw{mu_wall:g}_D{until:g}{grow}"
 
 
 def wall_analysis(run_dir: Path | str, width: float, mu_wall: float) -> dict[str, Any]:
@@ -132,14 +137,15 @@ def wall_analysis(run_dir: Path | str, width: float, mu_wall: float) -> dict[str
 
 
 def run_die(
-    count: int, aspect: float, mu: float, mu_wall: float, until: float = UNTIL, analyse_only: bool = False
+    count: int, aspect: float, mu: float, mu_wall: float, until: float = UNTIL, analyse_only: bool = False,
+    grow_after: int = 0,
 ) -> dict[str, Any]:
     """Run (or reuse) one die case and analyse it; ``analyse_only``: read what its folder holds
     (a run stopped before ``until`` is analysed at its last recorded increment)."""
     import json
 
-    doc = die_case(count, aspect, mu, mu_wall, until=until)
-    name = case_name(count, aspect, mu, mu_wall, until)
+    doc = die_case(count, aspect, mu, mu_wall, until=until, grow_after=grow_after)
+    name = case_name(count, aspect, mu, mu_wall, until, grow_after)
     if analyse_only:
         rd = S.RUNS / name
         rec = {"name": name, "dir": str(rd), "reused": True}
@@ -156,7 +162,8 @@ def run_die(
                     rec.setdefault(k, info[k])
     else:
         rec = S.run_case(name, doc)
-    rec.update(count=count, aspect=aspect, mu=mu, mu_wall=mu_wall, until=until, tolerance=TOLERANCE)
+    rec.update(count=count, aspect=aspect, mu=mu, mu_wall=mu_wall, until=until, tolerance=TOLERANCE,
+               grow_after=grow_after)
     if Path(rec["dir"], "history.csv").exists():
         rec.update(wall_analysis(rec["dir"], doc["die"]["width"], mu_wall))
     if Path(rec["dir"], "checkpoint.npz").exists() and rec.get("status") != "running":
@@ -170,7 +177,7 @@ def run_die(
 
 # -- 1. global equilibrium -------------------------------------------------------------------
 def equilibrium(args: argparse.Namespace) -> None:
-    rec = run_die(args.count, 1.0, 0.3, 0.2, analyse_only=args.analyse_only)
+    rec = run_die(args.count, 1.0, 0.3, 0.2, analyse_only=args.analyse_only, grow_after=args.grow_after)
     print(
         f"equilibrium: max |sum F_y| / F_top = {rec.get('max_imbalance')}, "
         f"over {rec.get('loaded_increments')} "
@@ -203,7 +210,7 @@ def equilibrium(args: argparse.Namespace) -> None:
         if r.get("mu_wall", 0) > 0 and r.get("max_imbalance") is not None
     ]
     S.write_json(
-        "friction_equilibrium",
+        "friction_equilibrium" + (f"_g{args.grow_after}" if args.grow_after else ""),
         {"stamp": S.stamp(), "record": rec, "janssen_runs": janssen_rows, "command": " ".join(sys.argv)},
     )
 
@@ -1091,23 +1098,6 @@ def _gradient_tables(gr: dict[str, Any]) -> None:
 
 
 # -- friction switched on in a jammed frictionless equilibrium (docs/quasistatic.md 4.5.5) -------
-def _restore_state(checkpoint: Path, doc: dict[str, Any]) -> Any:
-    """The simulation of ``doc`` with the state of ``checkpoint`` (another friction or integrator)."""
-    import hedgehog.io.checkpoint as ckm
-    from hedgehog.config import parse_config
-    from hedgehog.runner import build_simulation
-
-    sim = build_simulation(parse_config(doc, source="friction_study switch"))
-    ck = ckm.load(checkpoint)
-    own = ckm._integrator_params
-    ckm._integrator_params = lambda s: ck.meta["integrator"]["params"]  # the state is wanted, not its solver
-    try:
-        ckm.restore_into(ck, sim)
-    finally:
-        ckm._integrator_params = own
-    return sim
-
-
 def switch(args: argparse.Namespace) -> None:
     """Restore a frictionless quasi-static die (default: the Janssen table's square die at the end
     of its compaction, jammed) with friction on (``xi = 0`` there) and compact on, per increment
@@ -1115,13 +1105,15 @@ def switch(args: argparse.Namespace) -> None:
     after every increment goes to ``--work``/switch.npz, from which ``--start`` continues."""
     import hedgehog.io.checkpoint as ckm
     from hedgehog import measures
+    from hedgehog.config import parse_config
     from hedgehog.integrators.quasistatic import ConvergenceError
+    from hedgehog.runner import build_simulation
 
     doc = die_case(40, 1.0, args.mu, args.mu_wall, until=args.until)
     doc["integrator"].update(max_iterations=args.max_iterations, max_cuts=args.max_cuts,
                              grow_after=args.grow_after)
     source = Path(args.start or S.RUNS / case_name(40, 1.0, 0.0, 0.0) / "checkpoint.npz")
-    sim = _restore_state(source, doc)
+    sim = S.restore_state(source, build_simulation(parse_config(doc, source="friction_study switch")))
     names = list(sim.walls.names)
     top = names.index("top")
     sim.boundary.velocity[top] = (0.0, -doc["die"]["stages"][0]["velocity"])  # the stored run had stopped it
@@ -1157,6 +1149,7 @@ def main(argv: list[str] | None = None) -> None:
     e = sub.add_parser("equilibrium")
     e.add_argument("--count", type=int, default=40)
     e.add_argument("--analyse-only", action="store_true", help="run nothing: analyse the run folder as it is")
+    e.add_argument("--grow-after", type=int, default=0, help="integrator.grow_after")
     j = sub.add_parser("janssen")
     j.add_argument("--count", type=int, default=40)
     j.add_argument("--mu", type=float, default=0.0)

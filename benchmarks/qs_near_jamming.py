@@ -48,6 +48,7 @@ os.environ.setdefault("OPENBLAS_NUM_THREADS", "1")
 
 import attrs
 import numpy as np
+import studies
 
 import hedgehog.integrators.quasistatic as qs
 import hedgehog.io.checkpoint as ckm
@@ -66,18 +67,10 @@ CONFIG = [EXAMPLES / "die_1000.toml"]
 
 def load_quasi_static(checkpoint: Path, **integrator: Any) -> Simulation:
     """The quasi-static simulation of ``CONFIG`` with the state of ``checkpoint`` (explicit or QS)."""
-    ck = ckm.load(checkpoint)
     sim = build_simulation(load_config(CONFIG[0]))
     if integrator:
         sim.integrator = attrs.evolve(sim.integrator, **integrator)
-    stored = ck.meta["integrator"]["params"]
-    own = ckm._integrator_params
-    ckm._integrator_params = lambda s: stored  # the state is what is wanted, not the stored integrator
-    try:
-        ckm.restore_into(ck, sim)
-    finally:
-        ckm._integrator_params = own
-    return sim
+    return studies.restore_state(checkpoint, sim)
 
 
 def prepare(args: argparse.Namespace) -> None:

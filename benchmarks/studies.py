@@ -183,6 +183,21 @@ def stress_at(run_dir: Path | str, densities: Sequence[float]) -> list[float]:
     return [float(x) for x in stress_at_density(read_curve(run_dir), densities)]
 
 
+def restore_state(checkpoint: Path | str, sim: Any) -> Any:
+    """Load the state of ``checkpoint`` into ``sim``, built from another config (the same particles and
+    walls; another integrator, friction or stage): the stored state is wanted, not its solver."""
+    import hedgehog.io.checkpoint as ckm
+
+    ck = ckm.load(checkpoint)
+    own = ckm._integrator_params
+    ckm._integrator_params = lambda s: ck.meta["integrator"]["params"]
+    try:
+        ckm.restore_into(ck, sim)
+    finally:
+        ckm._integrator_params = own
+    return sim
+
+
 def write_json(name: str, data: Any) -> Path:
     """``benchmarks/results/<name>.json`` (atomically), without the records' simulations."""
     from hedgehog.io.atomic import atomic_write_bytes
