@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import importlib.metadata
+import platform
 import subprocess
 import sys
 
@@ -19,12 +20,12 @@ def _requirements(dist: str) -> tuple[set[str], dict[str, set[str]]]:
     extras: dict[str, set[str]] = {}
     for text in importlib.metadata.requires(dist) or []:
         req = Requirement(text)
-        names = [e for e in importlib.metadata.metadata(dist).get_all("Provides-Extra") or []
-                 if req.marker is not None and req.marker.evaluate({"extra": e})]
-        if req.marker is None:
+        if req.marker is None or req.marker.evaluate({"extra": ""}):  # always, or on this platform
             plain.add(req.name)
-        for extra in names:
-            extras.setdefault(extra, set()).add(req.name)
+            continue
+        for extra in importlib.metadata.metadata(dist).get_all("Provides-Extra") or []:
+            if req.marker.evaluate({"extra": extra}):
+                extras.setdefault(extra, set()).add(req.name)
     return plain, extras
 
 
@@ -36,7 +37,9 @@ def test_the_version_comes_from_the_distribution_metadata() -> None:
 
 def test_the_core_depends_only_on_what_it_imports() -> None:
     plain, extras = _requirements(CORE)
-    assert plain == {"numpy", "attrs", "matplotlib", "tqdm", "numba", "filelock"}
+    # tbb is not imported: it is numba's threading layer, where its wheels exist (x86-64)
+    tbb = {"tbb"} if platform.machine() in ("x86_64", "AMD64") else set()
+    assert plain == {"numpy", "attrs", "matplotlib", "tqdm", "numba", "filelock"} | tbb
     assert extras["testing"] == {"pytest", "hypothesis"}
     assert {"mkdocs", "mkdocs-material", "mkdocstrings"} <= extras["docs"]
     assert CORE in extras["dev"]  # dev pulls in testing and docs
