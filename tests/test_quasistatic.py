@@ -25,14 +25,20 @@ def _qs(dt: float = 1.0, **kw: object) -> QuasiStatic:
     return QuasiStatic(dt=dt, **kw)  # type: ignore[arg-type]
 
 
-def _squeeze(speed_top: float, speed_bottom: float, n: int = 6, increments: int = 40, dt: float = 0.05):
-    """A regular particle (spikes 0 and n/2 vertical) between two walls moving towards it."""
+def _squeeze(speed_top: float, speed_bottom: float, n: int = 6, increments: int = 40, dt: float = 0.05,
+             newton_step: str = "shifted"):
+    """A regular particle (spikes 0 and n/2 vertical) between two walls moving towards it.
+
+    Newton's shifted step by default: with both vertical spikes at yield the equilibrium is not
+    unique, and that step keeps the plastic flow in the spike loaded first (the closed form of
+    the tests); Levenberg-Marquardt's splits it (see the test of ``newton_step = "lm"``).
+    """
     law = hh.Prandtl(E=E, yield_stress=SY)
     p = hh.Particle.regular(n, 1.0, (0.0, 0.0), law, rotation=np.pi / 2)
     b = hh.SimulationBuilder().add_particle(p)
     b.add_wall(hh.Wall((-2, -1.001), (2, -1.001), velocity=(0, speed_bottom), name="bottom"))
     b.add_wall(hh.Wall((2, 1.001), (-2, 1.001), velocity=(0, -speed_top), name="top"))
-    sim = b.integrator(_qs(dt)).build()
+    sim = b.integrator(_qs(dt, newton_step=newton_step)).build()
     rows = []
     for _ in range(increments):
         sim.step()
@@ -169,7 +175,7 @@ def test_a_hopeless_increment_names_increment_particle_and_residual() -> None:
 def test_parameters_are_validated() -> None:
     for kw, field in (({"dt": 0.0}, "dt"), ({"tolerance": 1.5}, "tolerance"), ({"max_cuts": -1}, "max_cuts"),
                       ({"momentum": 1.0}, "momentum"), ({"background": "up"}, "background"),
-                      ({"grow_after": -1}, "grow_after")):
+                      ({"grow_after": -1}, "grow_after"), ({"newton_step": "exact"}, "newton_step")):
         with pytest.raises(hh.ValidationError, match=f"integrator.{field}"):
             QuasiStatic(**{"dt": 1.0, **kw})  # type: ignore[arg-type]
     assert math.isclose(QuasiStatic(dt=2.0).tolerance, 1e-6)
@@ -210,6 +216,68 @@ def test_every_first_party_operation_reaches_equilibrium(case: str) -> None:
     assert loaded >= 2
     if case == "viscoplastic":  # the rate-dependent law saw the increment: over-stress above yield
         assert np.max(sim.state.force) > SY * 2 * math.pi / 16 * (1 + 1e-9)
+
+
+@pytest.fixture(scope="module")
+def loaded_die() -> hh.Simulation:
+    """The small die of these tests after 16 increments at 0.1 m/s: near jamming, where the
+    increments start to cost 10^2-10^3 evaluations, the particles in contact."""
+    sim = _die(speed=0.1, integrator=_qs(1.0))
+    for _ in range(16):
+        sim.step()
+    assert int(np.count_nonzero(sim.last.spikes.active)) >= 5
+    return sim
+
+
+@pytest.mark.parametrize("newton_step", ["shifted", "lm"])
+def test_every_newton_step_reaches_equilibrium(newton_step: str, loaded_die: hh.Simulation) -> None:
+    """Four loaded increments of the small die with each of Newton's damped steps: every increment
+    within tol, the wall forces balanced (docs/model.md §6.4, §6.6)."""
+    from hedgehog.io import checkpoint
+
+    sim = _die(speed=0.1, integrator=_qs(1.0, newton_step=newton_step))
+    arrays, meta = checkpoint.capture(loaded_die)
+    meta["integrator"]["params"]["newton_step"] = newton_step
+    checkpoint.restore_snapshot((arrays, meta), sim)
+    f_ref = sim.problem.reference_force
+    for _ in range(4):
+        sim.step()
+        assert sim.last_increment.residual <= 1e-6
+        assert np.all(residuals(sim.last, f_ref) <= 1e-6)
+        assert np.all(np.abs(sim.wall_force.sum(axis=0)) <= sim.n_particles * 1e-6 * f_ref.max() * 1.01)
+
+
+@pytest.mark.parametrize("seed", [0, 1, 2])
+def test_levenberg_marquardt_step_descends_for_a_large_damping(seed: int, loaded_die: hh.Simulation) -> None:
+    """Away from equilibrium (the loaded die perturbed, contacts opening and closing), the
+    Levenberg-Marquardt step with a large damping lowers the merit: a short step down its
+    gradient, whatever the symmetry of the stiffness."""
+    inc = qsmod._Increment(loaded_die.integrator, loaded_die.problem, 1.0, 0.5)
+    st = loaded_die.problem.configuration
+    rng = np.random.default_rng(seed)
+    tr = inc.trial(st.center + 2e-3 * rng.standard_normal(st.center.shape), st.rotation.copy(),
+                   st.length.copy())
+    assert tr.worst > 1e-3
+    big = inc.damped_step(tr, inc.linearise(tr), 1e4, lm=True)
+    assert big is not None and big.merit < tr.merit
+
+
+def test_levenberg_marquardt_keeps_the_closed_form_force_of_a_squeezed_particle() -> None:
+    """With ``newton_step = "lm"`` the squeezed particle of the first test carries the same closed-form
+    force (a Prandtl spike's ``sigma_y A`` once yielding) and the same total plastic strain; with
+    both vertical spikes at yield its equilibrium is not unique (any split of the plastic flow
+    balances), and the least-squares step lets both spikes flow where the shifted step leaves the
+    bottom one at its elastic limit."""
+    results = {}
+    for step in ("shifted", "lm"):
+        sim, h = _squeeze(speed_top=0.4, speed_bottom=0.0, increments=24, newton_step=step)
+        assert sim.last_increment.residual <= 1e-6
+        results[step] = (h[:, 3], sim.plastic_strain.copy())
+    area = 2 * np.pi / 6
+    np.testing.assert_allclose(results["lm"][0], results["shifted"][0], rtol=0, atol=1e-6 * SY * area)
+    lm, shifted = results["lm"][1], results["shifted"][1]
+    assert lm[0] + lm[3] == pytest.approx(shifted[0] + shifted[3], abs=1e-6)
+    assert lm[3] > 1e-3 > abs(shifted[3])
 
 
 def _load_unload_reload(law: hh.SpikeLaw) -> list[tuple[str, float, float, float]]:
@@ -375,3 +443,23 @@ def test_grow_after_state_restarts_exactly(monkeypatch: pytest.MonkeyPatch) -> N
     fresh = _die(integrator=_qs(1.0, grow_after=2))
     checkpoint.restore_snapshot((old, meta), fresh)
     assert _sizes(fresh, 1) == [(0.25, 2, 3)]
+
+
+def test_a_checkpoint_older_than_a_parameter_restores_at_its_default() -> None:
+    """A checkpoint written before ``newton_step`` existed holds no such key: it restores into an
+    integrator at the default (the step it was written with), and is refused by one that is not."""
+    from hedgehog.errors import CheckpointError
+    from hedgehog.io import checkpoint
+
+    sim = _die(speed=0.1)
+    sim.step()
+    arrays, meta = checkpoint.capture(sim)
+    del meta["integrator"]["params"]["newton_step"]
+    fresh = _die(speed=0.1)
+    checkpoint.restore_snapshot((arrays, meta), fresh)
+    assert fresh.state.timestep == 1
+    with pytest.raises(CheckpointError, match="integrator parameters"):
+        checkpoint.restore_snapshot((arrays, meta), _die(speed=0.1, integrator=_qs(1.0, newton_step="lm")))
+    meta["integrator"]["params"]["newton_step"] = "lm"
+    with pytest.raises(CheckpointError, match="integrator parameters"):
+        checkpoint.restore_snapshot((arrays, meta), _die(speed=0.1))

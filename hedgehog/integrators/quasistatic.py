@@ -17,6 +17,9 @@ The solver (measured in docs/quasistatic.md, where the alternatives are compared
 1. Damped Newton on ``R(q, l) = 0`` with the exact contact stiffness of
    :mod:`hedgehog.stiffness` (sparse LU, SciPy), a step limit and a backtracking line search;
    from the committed positions or, with ``background = "die"``, from the die's affine flow.
+   The damping (``newton_step``) shifts the Jacobian by each unknown's contact stiffness
+   (``"shifted"``) or is Levenberg-Marquardt's on the scaled residual (``"lm"``), whose step
+   descends for any damping large enough.
 2. Where Newton stalls (contacts opening and closing, near-singular loose packings),
    pseudo-time relaxation with the walls frozen: the explicit overdamped step, each
    particle's step scaled by its own contact stiffness, heavy-ball momentum restarted when
@@ -122,6 +125,11 @@ def _check_background(instance: object, attribute: attrs.Attribute, value: str) 
         raise ValidationError("integrator.background", f"must be 'none' or 'die', got {value!r}")
 
 
+def _check_newton_step(instance: object, attribute: attrs.Attribute, value: str) -> None:
+    if value not in ("shifted", "lm"):
+        raise ValidationError("integrator.newton_step", f"must be 'shifted' or 'lm', got {value!r}")
+
+
 def residuals(ev: Evaluation, reference_force: np.ndarray) -> np.ndarray:
     """(N,) relative residual of each particle: ``max(|F_p| / f_ref, |m_p| / (f_ref R_p))`` (§6.4)."""
     force = np.hypot(ev.particle_force[:, 0], ev.particle_force[:, 1])
@@ -143,7 +151,7 @@ class _Trial:
     particle: int         #: the particle with the largest force or moment residual
 
 
-@attrs.frozen(eq=False)
+@attrs.define(eq=False)
 class _Linear:
     """The Jacobian of one iterate, split into the unknowns solved together and those solved at once."""
 
@@ -152,6 +160,17 @@ class _Linear:
     k: np.ndarray      #: (3N + S,) each unknown's contact stiffness (1 for the lengths)
     keep: np.ndarray   #: the positions, the rotations and the indented spikes' lengths
     drop: np.ndarray   #: the lengths of the spikes that are not indented
+    weight: np.ndarray  #: (len(keep),) the merit's scale of each kept row (1/N, 1/(N m), 1/m)
+    _normal: Any = None
+
+    def normal(self) -> Any:
+        """Sparse ``A^T A`` with ``A = diag(weight) j_kk``, formed on first use (Levenberg-Marquardt)."""
+        if self._normal is None:
+            import scipy.sparse as sp
+
+            a = (sp.diags(self.weight) @ self.j_kk).tocsc()
+            self._normal = (a.T @ a).tocsc()
+        return self._normal
 
 
 class _Increment:
@@ -204,23 +223,41 @@ class _Increment:
         keep = np.concatenate([np.arange(nq), nq + np.flatnonzero(tr.ev.active)])
         drop = np.setdiff1d(np.arange(len(k)), keep, assume_unique=True)
         jac_keep = jac[keep]
-        return _Linear(jac_keep[:, keep], jac_keep[:, drop], k, keep, drop)
+        weight = np.concatenate([1.0 / self.scale, 1.0 / pb.length_tolerance[keep[nq:] - nq]])
+        return _Linear(jac_keep[:, keep], jac_keep[:, drop], k, keep, drop, weight)
 
-    def damped_step(self, tr: _Trial, lin: _Linear, mu: float) -> _Trial | None:
-        """The trial after the step ``(mu K - dR/dx) dx = R`` from ``tr``, shortened to the step limit.
+    def damped_step(self, tr: _Trial, lin: _Linear, mu: float, lm: bool = False) -> _Trial | None:
+        """The trial after one damped Newton step from ``tr``, shortened to the step limit.
 
-        ``mu`` is in units of each unknown's contact stiffness ``K``: ``mu -> 0`` is Newton's step,
-        a large ``mu`` the preconditioned relaxation's. None where the system is singular.
+        ``lm``: Levenberg-Marquardt on the merit, the scaled residual ``A dx + b``
+        (``A = W dR/dx``, ``W`` the merit's row scales): ``(A^T A + mu D) dx = -A^T b``, with ``D``
+        the larger of ``diag(A^T A)`` and ``(W K)^2`` (``K`` each unknown's contact stiffness, so
+        that a direction the residual hardly depends on, such as the free turn of a particle held
+        by two opposite spikes, is damped too);
+        ``mu -> 0`` is Newton's step, a large ``mu`` a short step down the merit's gradient, so
+        a step that lowers the merit exists for every ``mu`` large enough (away from a
+        stationary point), whether or not ``dR/dx`` is symmetric. Otherwise (shifted):
+        ``(mu K - dR/dx) dx = R`` with ``K`` each unknown's contact stiffness, which turns into the
+        preconditioned relaxation's step for a large ``mu`` (not a descent direction of the merit
+        where the stiffness is not symmetric). The lengths of spikes that are not indented
+        (``dR/dl = -1`` alone in their rows) are solved at once. None where the system is singular.
         """
         import scipy.sparse as sp
         import scipy.sparse.linalg as spla
 
         integ, n, nq, r = self.integ, self.n, self.nq, self.r
         dx = np.empty(len(lin.k))
-        dx[lin.drop] = tr.residual[lin.drop] / (mu + 1.0)
         try:
-            dx[lin.keep] = spla.spsolve((sp.diags(mu * lin.k[lin.keep]) - lin.j_kk).tocsc(),
-                                        tr.residual[lin.keep] + lin.j_kd @ dx[lin.drop])
+            if lm:
+                w, normal = lin.weight, lin.normal()
+                dx[lin.drop] = tr.residual[lin.drop]
+                b = w * (tr.residual[lin.keep] + lin.j_kd @ dx[lin.drop])
+                d = np.maximum(normal.diagonal(), (w * lin.k[lin.keep]) ** 2)
+                dx[lin.keep] = spla.spsolve((normal + sp.diags(mu * d)).tocsc(), -(lin.j_kk.T @ (w * b)))
+            else:
+                dx[lin.drop] = tr.residual[lin.drop] / (mu + 1.0)
+                dx[lin.keep] = spla.spsolve((sp.diags(mu * lin.k[lin.keep]) - lin.j_kk).tocsc(),
+                                            tr.residual[lin.keep] + lin.j_kd @ dx[lin.drop])
         except RuntimeError:
             return None
         if not np.all(np.isfinite(dx)):
@@ -234,26 +271,30 @@ class _Increment:
         return self.trial(tr.center + a * dq[:, :2], tr.rotation + a * dq[:, 2], tr.length + a * dl)
 
     def newton(self, tr: _Trial, budget: int) -> _Trial:
-        """Levenberg-Marquardt-damped Newton from ``tr`` until converged, stalled or out of ``budget``.
+        """Damped Newton from ``tr`` until converged, stalled or out of ``budget``.
 
         Each step is a :meth:`damped_step`. ``mu`` falls after a step that lowers the merit (the
-        scaled norm of ``R``) and rises after one that does not; past :data:`QuasiStatic.MU_MAX`
-        Newton gives up.
+        scaled norm of ``R``) and rises after one that does not; past the largest damping of the
+        step in use (``newton_step``) Newton gives up.
         """
         integ = self.integ
         stop = self.evaluations + budget
+        lm = integ.newton_step == "lm"
         for _ in range(integ.newton_iterations):
             if self.converged(tr) or self.evaluations >= stop:
                 return tr
             lin = self.linearise(tr)
             while True:
-                new = self.damped_step(tr, lin, self.mu)
+                new = self.damped_step(tr, lin, self.mu, lm)
                 if new is not None and new.merit < tr.merit:
                     self.mu = max(self.mu / 3.0, integ.MU_MIN)
                     tr = new
                     break
                 self.mu *= 10.0
-                if self.mu > integ.MU_MAX or self.evaluations >= stop:
+                if self.evaluations >= stop:
+                    self.mu = integ.MU_START
+                    return tr
+                if self.mu > (integ.MU_MAX_LM if lm else integ.MU_MAX):
                     self.mu = integ.MU_START
                     return tr
         return tr
@@ -348,6 +389,11 @@ class QuasiStatic(Integrator):
             ``dt / 2^(max_cuts - 1)``, so an increment can always be cut once more).
         step_limit: the largest move of a particle in one iteration (Newton or relaxation), in
             spike lengths and radians: no iterate jumps a particle through a wall.
+        newton_step: Newton's damped step: ``"shifted"`` (default), the Jacobian shifted by the
+            damping times each unknown's contact stiffness; ``"lm"``, Levenberg-Marquardt on the
+            scaled residual's norm (the normal equations of the Jacobian: a descent step for any
+            damping large enough), 5-8 times fewer evaluations on die_1000 before jamming and 3
+            times more on a small jammed die in plastic flow (docs/quasistatic.md 4.5.6).
     """
 
     dt: float = attrs.field(converter=_to_dt, validator=_positive)
@@ -365,11 +411,13 @@ class QuasiStatic(Integrator):
     step_limit: float = attrs.field(default=0.1, converter=_to_step_limit,
                                     validator=_positive)
     grow_after: int = attrs.field(default=0, validator=_count(0))
+    newton_step: Literal["shifted", "lm"] = attrs.field(default="shifted", validator=_check_newton_step)
 
     units: ClassVar[dict[str, str]] = {
         "dt": "s", "tolerance": "1", "max_iterations": "", "max_cuts": "", "background": "",
         "translational_resistance": "N s/m^2", "rotational_resistance": "N s", "momentum": "1",
-        "newton_every": "", "newton_iterations": "", "step_limit": "m/m, rad", "grow_after": ""}
+        "newton_every": "", "newton_iterations": "", "step_limit": "m/m, rad", "grow_after": "",
+        "newton_step": ""}
 
     #: under-relaxation of the edge lengths between relaxation iterates: two spikes indenting each
     #: other's edges tip to tip make the plain update alternate (a ratio near -1)
@@ -382,10 +430,13 @@ class QuasiStatic(Integrator):
     CONTINUE_FROM_NEWTON: ClassVar[bool] = True
     #: weight of the newest iterate in the relaxation's running average
     AVERAGE: ClassVar[float] = 0.02
-    #: Levenberg-Marquardt damping of Newton, in units of each particle's contact stiffness
+    #: Levenberg-Marquardt damping of Newton: in units of ``diag(A^T A)`` (``"lm"``) or of each
+    #: unknown's contact stiffness (``"shifted"``); Newton gives up past the largest
     MU_START: ClassVar[float] = 1e-4
     MU_MIN: ClassVar[float] = 1e-10
     MU_MAX: ClassVar[float] = 1e3
+    #: the same for Levenberg-Marquardt, whose step still descends for a large ``mu``
+    MU_MAX_LM: ClassVar[float] = 1e8
 
     def flow(self, walls: object) -> str:
         """The predictor's flow: the boundary's override where a stage set one, else ``background``."""

@@ -139,6 +139,19 @@ def _integrator_params(sim: Simulation) -> dict[str, Any]:
     return out
 
 
+def _same_params(stored: dict[str, Any], sim: Simulation) -> bool:
+    """The stored integrator parameters are the rebuilt ones; a parameter the checkpoint predates
+    (absent from ``stored``) must be at its default, which the resumed run then uses."""
+    rebuilt = _integrator_params(sim)
+    if any(rebuilt.get(k) != v for k, v in stored.items()):
+        return False
+    if not rebuilt:
+        return True
+    fields = attrs.fields(type(sim.integrator))  # type: ignore[arg-type]
+    defaults = {f.alias: f.default for f in fields}
+    return all(rebuilt[k] == defaults.get(k) for k in rebuilt.keys() - stored.keys())
+
+
 def capture(sim: Simulation, controller: StageController | None = None, monitor: Monitor | None = None,
             *, config: Config | None = None, writers: Mapping[str, Any] | None = None,
             extra: Mapping[str, Any] | None = None) -> tuple[dict[str, np.ndarray], dict[str, Any]]:
@@ -409,7 +422,7 @@ def restore_into(ck: Checkpoint, sim: Simulation, controller: StageController | 
     sim.initial_area = a["sim.initial_area"].copy()
     sim.metadata.clear()
     sim.metadata.update(m["metadata"])
-    if m["integrator"]["params"] != _integrator_params(sim):
+    if not _same_params(m["integrator"]["params"], sim):
         raise CheckpointError(where, f"integrator parameters {m['integrator']['params']} stored, "
                                      f"{_integrator_params(sim)} rebuilt")
     sim.constraint.set_state(_unpack("constraint", m["constraint"]["keys"], a))
