@@ -14,6 +14,8 @@
     python benchmarks/qs_near_jamming.py increments -n 4 --start RUN/checkpoint.npz
     python benchmarks/qs_near_jamming.py paired --start RUN/checkpoint.npz -n 6 \
         --const CONTINUE_FROM_NEWTON=0          # the same 6 increments, both solvers
+    python benchmarks/qs_near_jamming.py paired --start RUN/checkpoint.npz -n 6 \
+        --set newton_step=shifted               # Levenberg-Marquardt against the shifted step (4.5.6)
 
 ``prepare`` runs ``examples/die_1000_explicit.toml`` for 27,000 steps (D = 0.776, about a minute)
 into ``--work``, loads that state into the quasi-static ``examples/die_1000.toml`` (the same
