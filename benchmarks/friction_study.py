@@ -1111,7 +1111,8 @@ def switch(args: argparse.Namespace) -> None:
 
     doc = die_case(40, 1.0, args.mu, args.mu_wall, until=args.until)
     doc["integrator"].update(max_iterations=args.max_iterations, max_cuts=args.max_cuts,
-                             grow_after=args.grow_after, background=args.background)
+                             grow_after=args.grow_after, background=args.background,
+                             newton_step=args.newton_step)
     source = Path(args.start or S.RUNS / case_name(40, 1.0, 0.0, 0.0) / "checkpoint.npz")
     sim = S.restore_state(source, build_simulation(parse_config(doc, source="friction_study switch")))
     names = list(sim.walls.names)
@@ -1139,7 +1140,8 @@ def switch(args: argparse.Namespace) -> None:
         print(" ".join(f"{k} {v:.4g}" if isinstance(v, float) else f"{k} {v}" for k, v in row.items()),
               flush=True)
     name = f"friction_switch_mu{args.mu:g}_mw{args.mu_wall:g}_g{args.grow_after}" + (
-        "" if args.start is None else f"_from_{Path(args.start).parent.name}_{args.background}")
+        "" if args.start is None else f"_from_{Path(args.start).parent.name}_{args.background}") + (
+        "" if args.newton_step == "shifted" else f"_{args.newton_step}")
     S.write_json(name, {"stamp": S.stamp(), "source": str(source), "integrator": doc["integrator"],
                         "rows": rows, "error": error, "command": " ".join(sys.argv)})
 
@@ -1197,6 +1199,8 @@ def main(argv: list[str] | None = None) -> None:
     sw.add_argument("--max-iterations", type=int, default=20_000)
     sw.add_argument("--max-cuts", type=int, default=4)
     sw.add_argument("--background", default="die", choices=["die", "none"], help="integrator.background")
+    sw.add_argument("--newton-step", default="shifted", choices=["shifted", "lm"],
+                    help="integrator.newton_step")
     sw.add_argument("--cpu-budget", type=float, default=3600.0, help="s of CPU before it stops")
     sw.add_argument("--start", help="a checkpoint to start from (default: the frictionless square die)")
     sw.add_argument("--work", type=Path, default=Path("/tmp/friction_switch"), help="per-increment state")
