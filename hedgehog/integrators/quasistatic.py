@@ -162,6 +162,10 @@ class _Linear:
     drop: np.ndarray   #: the lengths of the spikes that are not indented
     weight: np.ndarray  #: (len(keep),) the merit's scale of each kept row (1/N, 1/(N m), 1/m)
     _normal: Any = None
+    _damped: Any = None   #: ``A^T A + D`` (CSC), the pattern of every damped system
+    _where: Any = None    #: positions of the diagonal in ``_damped.data``
+    _diagonal: Any = None  #: ``diag(A^T A)``
+    _factor: Any = None   #: QDLDL's factorisation of the last damped system
 
     def normal(self) -> Any:
         """Sparse ``A^T A`` with ``A = diag(weight) j_kk``, formed on first use (Levenberg-Marquardt)."""
@@ -171,6 +175,30 @@ class _Linear:
             a = (sp.diags(self.weight) @ self.j_kk).tocsc()
             self._normal = (a.T @ a).tocsc()
         return self._normal
+
+    def solve_damped(self, mu: float, d: np.ndarray, rhs: np.ndarray) -> np.ndarray:
+        """``(A^T A + mu diag(d))^-1 rhs``, by LDL^T (QDLDL, AMD order, no pivoting: the system is
+        symmetric positive definite for ``mu d > 0``). Every damping of one linearisation has the
+        same pattern, so only the first is analysed; later ones refactorise the numbers only.
+        RuntimeError where the factorisation breaks down.
+        """
+        import qdldl
+        import scipy.sparse as sp
+
+        if self._damped is None:
+            m = (self.normal() + sp.diags(d)).tocsc()
+            m.sort_indices()
+            self._damped = m
+            cols = np.repeat(np.arange(m.shape[1]), np.diff(m.indptr))
+            self._where = np.flatnonzero(m.indices == cols)
+            self._diagonal = self.normal().diagonal()
+        m = self._damped
+        m.data[self._where] = self._diagonal + mu * d
+        if self._factor is None:
+            self._factor = qdldl.Solver(m)
+        else:
+            self._factor.update(m)
+        return self._factor.solve(rhs)
 
 
 class _Increment:
@@ -253,11 +281,7 @@ class _Increment:
                 dx[lin.drop] = tr.residual[lin.drop]
                 b = w * (tr.residual[lin.keep] + lin.j_kd @ dx[lin.drop])
                 d = np.maximum(normal.diagonal(), (w * lin.k[lin.keep]) ** 2)
-                # symmetric positive definite: a symmetric fill-reducing order without pivoting has
-                # half the fill of SuperLU's default and factorises 2.2 times faster on die_1000
-                lu = spla.splu((normal + sp.diags(mu * d)).tocsc(), permc_spec="MMD_AT_PLUS_A",
-                               diag_pivot_thresh=0.0, options={"SymmetricMode": True})
-                dx[lin.keep] = lu.solve(-(lin.j_kk.T @ (w * b)))
+                dx[lin.keep] = lin.solve_damped(mu, d, -(lin.j_kk.T @ (w * b)))
             else:
                 dx[lin.drop] = tr.residual[lin.drop] / (mu + 1.0)
                 dx[lin.keep] = spla.spsolve((sp.diags(mu * lin.k[lin.keep]) - lin.j_kk).tocsc(),
