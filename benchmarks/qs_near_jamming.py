@@ -34,7 +34,9 @@ run's own, e.g. a timed checkpoint of ``examples/die_1000.toml``) instead of ``q
 ``paired`` saves the states after each of ``-n`` increments along the shipped solver's path
 from ``--start``, then solves one increment from each of them with the shipped solver and with
 the ``--set``/``--const`` variant: the same problems for both, so that the comparison is not
-lost in the chaos of two diverging paths (docs/quasistatic.md 4.5.2).
+lost in the chaos of two diverging paths (docs/quasistatic.md 4.5.2). ``--reuse`` takes the
+states an earlier ``paired`` left in ``--work`` instead, so that two commits solve the same
+problems (docs/performance.md, Levenberg-Marquardt's linear algebra).
 """
 
 from __future__ import annotations
@@ -228,10 +230,11 @@ def paired(args: argparse.Namespace) -> None:
     """One increment from each of ``-n`` states on the shipped path, shipped against the variant."""
     start = args.start or args.work / "qs_start.npz"
     states = [args.work / f"paired_{i}.npz" for i in range(args.n)]
-    sim = load_quasi_static(start)
-    for path in states:
-        ckm.save(path, sim)
-        sim.step()
+    if not (args.reuse and all(path.exists() for path in states)):
+        sim = load_quasi_static(start)
+        for path in states:
+            ckm.save(path, sim)
+            sim.step()
     changes = {k: _value(v) for k, v in (s.split("=") for s in args.set)}
     consts = {k: _value(v) for k, v in (s.split("=") for s in args.const)}
     shipped = {k: getattr(qs.QuasiStatic, k) for k in consts}
@@ -328,6 +331,8 @@ def main() -> None:
     pair.add_argument("--start", type=Path, help=START_HELP)
     pair.add_argument("--set", action="append", default=[], help="the variant's integrator field")
     pair.add_argument("--const", action="append", default=[], help="the variant's QuasiStatic constant")
+    pair.add_argument("--reuse", action="store_true",
+                      help="solve from the states an earlier `paired` left in --work (another commit)")
     probe = sub.add_parser("newton-probe")
     probe.add_argument("--eps", type=float, default=1e-7)
     probe.add_argument("--steps", type=int, default=5)
