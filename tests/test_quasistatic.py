@@ -262,6 +262,26 @@ def test_levenberg_marquardt_step_descends_for_a_large_damping(seed: int, loaded
     assert big is not None and big.merit < tr.merit
 
 
+def test_levenberg_marquardt_solve_equals_a_dense_solve_for_every_damping(loaded_die: hh.Simulation) -> None:
+    """The damped normal equations by LDL^T, analysed at the first damping and refactorised on the same
+    pattern for the next ones (rising, then falling, as Newton's damping moves), equal a dense solve of
+    ``(A^T A + mu D) x = rhs`` to rounding at every damping."""
+    inc = qsmod._Increment(loaded_die.integrator, loaded_die.problem, 1.0, 0.5)
+    st = loaded_die.problem.configuration
+    rng = np.random.default_rng(4)
+    tr = inc.trial(st.center + 1e-3 * rng.standard_normal(st.center.shape), st.rotation.copy(),
+                   st.length.copy())
+    lin = inc.linearise(tr)
+    normal = lin.normal().toarray()
+    d = np.maximum(np.diag(normal), (lin.weight * lin.k[lin.keep]) ** 2)
+    rhs = rng.standard_normal(len(d))
+    assert len(d) > 30
+    for mu in (1e-4, 1e-3, 1e-2, 1e2, 1e-6, 1.0):
+        exact = np.linalg.solve(normal + np.diag(mu * d), rhs)
+        got = lin.solve_damped(mu, d, rhs)
+        assert np.max(np.abs(got - exact)) <= 1e-8 * np.max(np.abs(exact))
+
+
 def test_levenberg_marquardt_keeps_the_closed_form_force_of_a_squeezed_particle() -> None:
     """With ``newton_step = "lm"`` the squeezed particle of the first test carries the same closed-form
     force (a Prandtl spike's ``sigma_y A`` once yielding) and the same total plastic strain; with
