@@ -153,7 +153,7 @@ def _wall_count_body(center: np.ndarray, radius: np.ndarray, p0: np.ndarray, p1:
     count[0] = 0
     for p in range(n):
         count[p + 1] += count[p]
-    return count[n]  # type: ignore[return-value]
+    return int(count[n])
 
 
 def _wall_fill_body(center: np.ndarray, radius: np.ndarray, p0: np.ndarray, p1: np.ndarray,
