@@ -28,8 +28,9 @@ The solver (measured in docs/quasistatic.md, where the alternatives are compared
    relaxation can circle an equilibrium it cannot settle into; every ``newton_every``
    iterations Newton starts again from the running average of the relaxation's iterates,
    which sits near the centre of such a cycle. Where that Newton attempt does not converge
-   but ends closer to equilibrium than the relaxation's iterate (a smaller worst residual),
-   the relaxation continues from it, at rest, with the average restarted there.
+   but ends closer to equilibrium than the relaxation's iterate (a smaller worst residual;
+   with Levenberg-Marquardt, below a tenth of it), the relaxation continues from it, at rest,
+   with the average restarted there.
 3. An increment that does not converge within ``max_iterations`` evaluations is halved and
    retried from ``H_k``, up to ``max_cuts`` times, each retry with the relaxation's momentum
    raised to ``1 - (1 - momentum) / 2`` (0.5, 0.75, 0.875, ...): where the relaxation circles a
@@ -367,7 +368,8 @@ class _Increment:
                                        max(0, stop - self.evaluations))
                 if self.converged(polished):
                     return polished
-                if integ.CONTINUE_FROM_NEWTON and polished.worst < tr.worst:
+                below = integ.CONTINUE_BELOW_LM if integ.newton_step == "lm" else integ.CONTINUE_BELOW
+                if integ.CONTINUE_FROM_NEWTON and polished.worst < below * tr.worst:
                     tr = polished
                     c, phi, length = tr.center.copy(), tr.rotation.copy(), tr.length.copy()
                     mean_c, mean_phi, mean_l = c.copy(), phi.copy(), length.copy()
@@ -456,6 +458,12 @@ class QuasiStatic(Integrator):
     #: the relaxation continues from a Newton attempt's end where that is closer to equilibrium
     #: (smaller worst residual) than its own iterate (docs/quasistatic.md 4.5.2)
     CONTINUE_FROM_NEWTON: ClassVar[bool] = True
+    #: ... where its worst residual is below this fraction of the relaxation's: the shifted step's
+    #: attempts end below it in 4 of 5 cases; Levenberg-Marquardt's, which descend the merit, nearly
+    #: always, and restarting the relaxation at rest from each of them cost it a factor of 1.6-2.8
+    #: against 0.1 (docs/quasistatic.md 4.5.6)
+    CONTINUE_BELOW: ClassVar[float] = 1.0
+    CONTINUE_BELOW_LM: ClassVar[float] = 0.1
     #: weight of the newest iterate in the relaxation's running average
     AVERAGE: ClassVar[float] = 0.02
     #: Levenberg-Marquardt damping of Newton: in units of ``diag(A^T A)`` (``"lm"``) or of each
