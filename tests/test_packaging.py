@@ -39,7 +39,8 @@ def test_the_core_depends_only_on_what_it_imports() -> None:
     plain, extras = _requirements(CORE)
     # tbb is not imported: it is numba's threading layer, where its wheels exist (x86-64)
     tbb = {"tbb"} if platform.machine() in ("x86_64", "AMD64") else set()
-    assert plain == {"numpy", "attrs", "matplotlib", "tqdm", "numba", "filelock"} | tbb
+    # scipy and qdldl: the quasi-static integrator's sparse stiffness and its factorisations
+    assert plain == {"numpy", "attrs", "matplotlib", "tqdm", "numba", "filelock", "scipy", "qdldl"} | tbb
     assert extras["testing"] == {"pytest", "hypothesis"}
     assert {"mkdocs", "mkdocs-material", "mkdocstrings"} <= extras["docs"]
     assert CORE in extras["dev"]  # dev pulls in testing and docs
