@@ -308,6 +308,43 @@ def relax_cost(args: argparse.Namespace) -> None:
         print(f"preconditioner every {every:2d}: {', '.join(f'{m:.2f}' for m in ms)} ms per iteration")
 
 
+def newton_cost(args: argparse.Namespace) -> None:
+    """CPU ms of Newton's parts on the same iterates: ``--rounds`` iterates (the start state's centres
+    moved by a seeded random ``--eps`` m), each linearised and stepped at three dampings
+    (``newton_step`` of the config; Levenberg-Marquardt in die_1000), beside a trial evaluation alone:
+    a commit's cost per Newton iteration, on problems that do not depend on its rounding."""
+    sim = load_quasi_static(args.start or args.work / "qs_start.npz")
+    pb = sim.problem
+    lm = sim.integrator.newton_step == "lm"
+    st = pb.configuration
+    times: dict[str, list[float]] = {"evaluation": [], "linearise": [], "damped step": []}
+    sizes = []
+    for r in range(args.rounds):
+        att = qs._Increment(sim.integrator, pb, sim.integrator.dt, 0.5)
+        rng = np.random.default_rng(r)
+        moved = st.center + args.eps * rng.standard_normal(st.center.shape)
+        t0 = time.process_time()
+        tr = att.trial(moved, st.rotation.copy(), st.length.copy())
+        t1 = time.process_time()
+        lin = att.linearise(tr)
+        t2 = time.process_time()
+        for mu in (1e-4, 1e-3, 1e-2):
+            att.damped_step(tr, lin, mu, lm)
+        t3 = time.process_time()
+        times["evaluation"].append(t1 - t0)
+        times["linearise"].append(t2 - t1)
+        times["damped step"].append((t3 - t2) / 3)
+        sizes.append(len(lin.keep))
+    print(f"{args.rounds} iterates moved by {args.eps:g} m, {min(sizes)}-{max(sizes)} unknowns solved "
+          f"together, newton_step {sim.integrator.newton_step!r}")
+    for name, values in times.items():
+        ms = 1e3 * np.asarray(values[1:] if len(values) > 1 else values)
+        print(f"  {name}: median {np.median(ms):.2f} ms (min {ms.min():.2f}, max {ms.max():.2f})")
+    per = 1e3 * (np.median(times["linearise"]) + 1.5 * np.median(times["damped step"]))
+    print(f"  a Newton iteration (a linearisation and 1.5 damped steps, each with its evaluation): "
+          f"{per:.1f} ms")
+
+
 START_HELP = "a checkpoint of the die to start from (default: qs_start.npz)"
 
 
@@ -336,6 +373,10 @@ def main() -> None:
     probe = sub.add_parser("newton-probe")
     probe.add_argument("--eps", type=float, default=1e-7)
     probe.add_argument("--steps", type=int, default=5)
+    ncost = sub.add_parser("newton-cost")
+    ncost.add_argument("--start", type=Path, help=START_HELP)
+    ncost.add_argument("--rounds", type=int, default=21)
+    ncost.add_argument("--eps", type=float, default=1e-3)
     cost = sub.add_parser("relax-cost")
     cost.add_argument("--rounds", type=int, default=3)
     cost.add_argument("--iterations", type=int, default=400)
@@ -343,7 +384,7 @@ def main() -> None:
     CONFIG[0] = args.config
     args.work.mkdir(parents=True, exist_ok=True)
     commands = {"prepare": prepare, "increments": increments, "newton-probe": newton_probe,
-                "relax-cost": relax_cost, "paired": paired}
+                "relax-cost": relax_cost, "paired": paired, "newton-cost": newton_cost}
     commands[args.what](args)
 
 

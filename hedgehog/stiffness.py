@@ -73,6 +73,15 @@ def jacobian(topology: Topology, ev: Evaluation, tangent: np.ndarray) -> sp.csc_
     """
     import scipy.sparse as sp
 
+    rows, cols, vals = jacobian_entries(topology, ev, tangent)
+    size = 3 * topology.n_particles + topology.n_spikes
+    return sp.csc_matrix((vals, (rows, cols)), shape=(size, size))
+
+
+def jacobian_entries(topology: Topology, ev: Evaluation,
+                     tangent: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """The entries of :func:`jacobian` as COO triplets ``(rows, columns, values)``, repeated
+    positions to be summed: for a caller that assembles only some rows or columns of it."""
     t, g, cr = topology, ev.geometry, ev.crossings
     n, s = t.n_particles, t.n_spikes
     nq = 3 * n
@@ -148,5 +157,4 @@ def jacobian(topology: Topology, ev: Evaluation, tangent: np.ndarray) -> sp.csc_
                 add(3 * bb + comp, col, -tt[:, comp] * dft, m & on_b)
             add(3 * a + 2, col, arm_a * dft, m)
             add(3 * bb + 2, col, -arm_b * dft, m & on_b)
-    return sp.csc_matrix((np.concatenate(vals), (np.concatenate(rows), np.concatenate(cols))),
-                         shape=(nq + s, nq + s))
+    return np.concatenate(rows), np.concatenate(cols), np.concatenate(vals)

@@ -263,22 +263,30 @@ def test_levenberg_marquardt_step_descends_for_a_large_damping(seed: int, loaded
 
 
 def test_levenberg_marquardt_solve_equals_a_dense_solve_for_every_damping(loaded_die: hh.Simulation) -> None:
-    """The damped normal equations by LDL^T, analysed at the first damping and refactorised on the same
-    pattern for the next ones (rising, then falling, as Newton's damping moves), equal a dense solve of
-    ``(A^T A + mu D) x = rhs`` to rounding at every damping."""
+    """The damped least-squares step by LDL^T of the augmented system, analysed at the first damping and
+    refactorised on the same pattern for the next ones (rising, then falling, as Newton's damping
+    moves), equals a dense solve of the normal equations ``(A^T A + mu D) x = -A^T b`` to rounding at
+    every damping."""
     inc = qsmod._Increment(loaded_die.integrator, loaded_die.problem, 1.0, 0.5)
     st = loaded_die.problem.configuration
     rng = np.random.default_rng(4)
     tr = inc.trial(st.center + 1e-3 * rng.standard_normal(st.center.shape), st.rotation.copy(),
                    st.length.copy())
     lin = inc.linearise(tr)
-    normal = lin.normal().toarray()
+    full = jacobian(loaded_die.topology, tr.ev, loaded_die.tangent(tr.ev, 1.0))[lin.keep]
+    np.testing.assert_array_equal(lin.j_kk.toarray(), full[:, lin.keep].toarray())
+    np.testing.assert_array_equal(lin.j_kd.toarray(), full[:, lin.drop].toarray())
+    assert len(lin.drop) > 0 and lin.j_kd.nnz > 0
+    a = lin.scaled().toarray()
+    np.testing.assert_allclose(a, lin.weight[:, None] * lin.j_kk.toarray(), rtol=1e-15, atol=0)
+    normal = a.T @ a
+    np.testing.assert_allclose(lin.column_norms(), np.diag(normal), rtol=1e-12, atol=0)
     d = np.maximum(np.diag(normal), (lin.weight * lin.k[lin.keep]) ** 2)
-    rhs = rng.standard_normal(len(d))
+    b = rng.standard_normal(len(d))
     assert len(d) > 30
     for mu in (1e-4, 1e-3, 1e-2, 1e2, 1e-6, 1.0):
-        exact = np.linalg.solve(normal + np.diag(mu * d), rhs)
-        got = lin.solve_damped(mu, d, rhs)
+        exact = np.linalg.solve(normal + np.diag(mu * d), -a.T @ b)
+        got = lin.least_squares(mu, d, b)
         assert np.max(np.abs(got - exact)) <= 1e-8 * np.max(np.abs(exact))
 
 

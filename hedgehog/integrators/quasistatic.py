@@ -162,44 +162,62 @@ class _Linear:
     keep: np.ndarray   #: the positions, the rotations and the indented spikes' lengths
     drop: np.ndarray   #: the lengths of the spikes that are not indented
     weight: np.ndarray  #: (len(keep),) the merit's scale of each kept row (1/N, 1/(N m), 1/m)
-    _normal: Any = None
-    _damped: Any = None   #: ``A^T A + D`` (CSC), the pattern of every damped system
-    _where: Any = None    #: positions of the diagonal in ``_damped.data``
-    _diagonal: Any = None  #: ``diag(A^T A)``
-    _factor: Any = None   #: QDLDL's factorisation of the last damped system
+    _scaled: Any = None     #: ``A = diag(weight) j_kk`` (CSC, sorted)
+    _augmented: Any = None  #: the upper triangle of ``[[-I, A], [A^T, mu D]]`` (CSC)
+    _where: Any = None      #: positions of ``mu D``'s diagonal in ``_augmented.data``
+    _factor: Any = None     #: QDLDL's factorisation of the last damped system
 
-    def normal(self) -> Any:
-        """Sparse ``A^T A`` with ``A = diag(weight) j_kk``, formed on first use (Levenberg-Marquardt)."""
-        if self._normal is None:
+    def scaled(self) -> Any:
+        """Sparse ``A = diag(weight) j_kk``, the Jacobian of the merit's residual (Levenberg-Marquardt)."""
+        if self._scaled is None:
             import scipy.sparse as sp
 
             a = (sp.diags(self.weight) @ self.j_kk).tocsc()
-            self._normal = (a.T @ a).tocsc()
-        return self._normal
+            a.sort_indices()
+            self._scaled = a
+        return self._scaled
 
-    def solve_damped(self, mu: float, d: np.ndarray, rhs: np.ndarray) -> np.ndarray:
-        """``(A^T A + mu diag(d))^-1 rhs``, by LDL^T (QDLDL, AMD order, no pivoting: the system is
-        symmetric positive definite for ``mu d > 0``). Every damping of one linearisation has the
-        same pattern, so only the first is analysed; later ones refactorise the numbers only.
-        RuntimeError where the factorisation breaks down.
+    def column_norms(self) -> np.ndarray:
+        """``diag(A^T A)``: the squared norm of each column of :meth:`scaled`."""
+        a = self.scaled()
+        return np.bincount(np.repeat(np.arange(a.shape[1]), np.diff(a.indptr)), weights=a.data ** 2,
+                           minlength=a.shape[1])
+
+    def least_squares(self, mu: float, d: np.ndarray, b: np.ndarray) -> np.ndarray:
+        """``dx`` minimising ``|A dx + b|^2 + mu dx^T diag(d) dx`` (``mu d > 0``): the damped step.
+
+        Solved as the augmented system ``[[-I, A], [A^T, mu D]] [r; dx] = [-b; 0]`` (``r = A dx + b``),
+        which is symmetric quasi-definite: LDL^T exists for every symmetric ordering (QDLDL, AMD,
+        no pivoting), its pattern is that of ``A`` (the normal equations ``A^T A + mu D`` fill in
+        the neighbours of neighbours), and its conditioning is that of ``A``, not its square. Every
+        damping of one linearisation has the same pattern, so only the first is analysed; later
+        ones refactorise the numbers only. RuntimeError where the factorisation breaks down.
         """
         import qdldl
         import scipy.sparse as sp
 
-        if self._damped is None:
-            m = (self.normal() + sp.diags(d)).tocsc()
-            m.sort_indices()
-            self._damped = m
-            cols = np.repeat(np.arange(m.shape[1]), np.diff(m.indptr))
-            self._where = np.flatnonzero(m.indices == cols)
-            self._diagonal = self.normal().diagonal()
-        m = self._damped
-        m.data[self._where] = self._diagonal + mu * d
+        a = self.scaled()
+        m, n = a.shape
+        if self._augmented is None:
+            indptr = np.concatenate([np.arange(m + 1), m + a.indptr[1:] + np.arange(1, n + 1)])
+            indices = np.empty(indptr[-1], dtype=np.int64)
+            data = np.empty(indptr[-1])
+            indices[:m], data[:m] = np.arange(m), -1.0
+            self._where = indptr[m + 1:] - 1
+            body = np.ones(indptr[-1], dtype=bool)
+            body[:m] = False
+            body[self._where] = False
+            indices[body] = a.indices
+            data[body] = a.data
+            indices[self._where] = m + np.arange(n)
+            self._augmented = sp.csc_matrix((data, indices, indptr), shape=(m + n, m + n))
+        aug = self._augmented
+        aug.data[self._where] = mu * d
         if self._factor is None:
-            self._factor = qdldl.Solver(m)
+            self._factor = qdldl.Solver(aug, upper=True)
         else:
-            self._factor.update(m)
-        return self._factor.solve(rhs)
+            self._factor.update(aug, upper=True)
+        return self._factor.solve(np.concatenate([-b, np.zeros(n)]))[m:]
 
 
 class _Increment:
@@ -241,19 +259,29 @@ class _Increment:
 
     def linearise(self, tr: _Trial) -> _Linear:
         """The Jacobian at ``tr`` split for :meth:`damped_step`, and each unknown's contact stiffness."""
-        from hedgehog.stiffness import jacobian, local_stiffness
+        import scipy.sparse as sp
+
+        from hedgehog.stiffness import jacobian_entries, local_stiffness
 
         pb, nq = self.problem, self.nq
-        jac = jacobian(pb.topology, tr.ev, pb.tangent(tr.ev, self.dt))
+        rows, cols, vals = jacobian_entries(pb.topology, tr.ev, pb.tangent(tr.ev, self.dt))
         k = np.concatenate([local_stiffness(pb.topology, tr.ev, pb.spike_stiffness, self.floor),
                             np.ones(len(tr.length))])
         # A length of a spike that is not indented has dR/dl = -1 alone in its row (G = l_free):
         # solved at once, the rest is the system of the positions and the indented lengths.
         keep = np.concatenate([np.arange(nq), nq + np.flatnonzero(tr.ev.active)])
         drop = np.setdiff1d(np.arange(len(k)), keep, assume_unique=True)
-        jac_keep = jac[keep]
+        kept = np.full(len(k), -1)
+        kept[keep] = np.arange(len(keep))
+        dropped = np.full(len(k), -1)
+        dropped[drop] = np.arange(len(drop))
+        r, ck, cd = kept[rows], kept[cols], dropped[cols]
+        on_k = (r >= 0) & (ck >= 0)
+        on_d = (r >= 0) & (cd >= 0)
+        j_kk = sp.csc_matrix((vals[on_k], (r[on_k], ck[on_k])), shape=(len(keep), len(keep)))
+        j_kd = sp.csr_matrix((vals[on_d], (r[on_d], cd[on_d])), shape=(len(keep), len(drop)))
         weight = np.concatenate([1.0 / self.scale, 1.0 / pb.length_tolerance[keep[nq:] - nq]])
-        return _Linear(jac_keep[:, keep], jac_keep[:, drop], k, keep, drop, weight)
+        return _Linear(j_kk, j_kd, k, keep, drop, weight)
 
     def damped_step(self, tr: _Trial, lin: _Linear, mu: float, lm: bool = False) -> _Trial | None:
         """The trial after one damped Newton step from ``tr``, shortened to the step limit.
@@ -278,11 +306,11 @@ class _Increment:
         dx = np.empty(len(lin.k))
         try:
             if lm:
-                w, normal = lin.weight, lin.normal()
+                w = lin.weight
                 dx[lin.drop] = tr.residual[lin.drop]
                 b = w * (tr.residual[lin.keep] + lin.j_kd @ dx[lin.drop])
-                d = np.maximum(normal.diagonal(), (w * lin.k[lin.keep]) ** 2)
-                dx[lin.keep] = lin.solve_damped(mu, d, -(lin.j_kk.T @ (w * b)))
+                d = np.maximum(lin.column_norms(), (w * lin.k[lin.keep]) ** 2)
+                dx[lin.keep] = lin.least_squares(mu, d, b)
             else:
                 dx[lin.drop] = tr.residual[lin.drop] / (mu + 1.0)
                 dx[lin.keep] = spla.spsolve((sp.diags(mu * lin.k[lin.keep]) - lin.j_kk).tocsc(),
