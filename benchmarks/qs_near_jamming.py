@@ -313,7 +313,8 @@ def newton_cost(args: argparse.Namespace) -> None:
     moved by a seeded random ``--eps`` m), each linearised and stepped at three dampings
     (``newton_step`` of the config; Levenberg-Marquardt in die_1000), beside a trial evaluation alone:
     a commit's cost per Newton iteration, on problems that do not depend on its rounding."""
-    sim = load_quasi_static(args.start or args.work / "qs_start.npz")
+    sim = load_quasi_static(args.start or args.work / "qs_start.npz",
+                            **{k: _value(v) for k, v in (s.split("=") for s in args.set)})
     pb = sim.problem
     lm = sim.integrator.newton_step == "lm"
     st = pb.configuration
@@ -377,6 +378,7 @@ def main() -> None:
     ncost.add_argument("--start", type=Path, help=START_HELP)
     ncost.add_argument("--rounds", type=int, default=21)
     ncost.add_argument("--eps", type=float, default=1e-3)
+    ncost.add_argument("--set", action="append", default=[], help="an integrator field, e.g. newton_step=lm")
     cost = sub.add_parser("relax-cost")
     cost.add_argument("--rounds", type=int, default=3)
     cost.add_argument("--iterations", type=int, default=400)
