@@ -3,7 +3,9 @@ failures."""
 
 from __future__ import annotations
 
+import itertools
 import math
+from pathlib import Path
 
 import numpy as np
 import pytest
@@ -409,6 +411,56 @@ def test_progress_bar_shows_an_increments_evaluations_and_cuts() -> None:
                                                   rotational_resistance=1.0))
     explicit.step()
     assert "evals" not in Progress.postfix(explicit)
+
+
+def test_an_increment_reports_its_progress_while_it_iterates(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Every evaluation (``REPORT_EVERY = 1``) reaches the problem's observers: the step being solved,
+    the attempt's count (restarting at each cut), the worst residual, the last one converged; and
+    observing changes nothing (the same states bit for bit as without an observer)."""
+    monkeypatch.setattr(QuasiStatic, "REPORT_EVERY", 1)
+    sim, quiet = _die(speed=0.1), _die(speed=0.1)
+    for _ in range(12):
+        sim.step()
+        quiet.step()
+    seen: list[hh.integrators.IncrementProgress] = []
+    sim.problem.observers.append(seen.append)
+    iterated = 0
+    for _ in range(4):
+        before = len(seen)
+        sim.step()
+        quiet.step()
+        mine, inc = seen[before:], sim.last_increment
+        assert len(mine) == inc.iterations
+        assert {p.step for p in mine} == {sim.state.timestep}
+        assert mine[-1].worst <= mine[-1].tolerance == sim.integrator.tolerance
+        counts = [p.evaluations for p in mine]
+        assert counts[0] == 1 and all(b in (a + 1, 1) for a, b in itertools.pairwise(counts))
+        assert counts.count(1) == inc.cuts + 1
+        assert {p.dt for p in mine if p.evaluations == counts[-1]} >= {inc.dt}
+        iterated += inc.iterations > 1
+    assert iterated >= 2
+    np.testing.assert_array_equal(sim.state.center, quiet.state.center)
+    np.testing.assert_array_equal(sim.state.plastic_strain, quiet.state.plastic_strain)
+
+
+def test_the_progress_bar_shows_an_increment_while_it_iterates(
+        tmp_path: Path, monkeypatch: pytest.MonkeyPatch, capsys: pytest.CaptureFixture[str]) -> None:
+    """``hedgehog run``'s bar names the step being solved, its evaluations so far and its worst residual
+    while the increment iterates, and leaves no observer behind."""
+    import tomllib
+
+    from hedgehog.config import parse_config
+    from hedgehog.runner import run
+    from hedgehog.sweeps.overrides import apply
+
+    monkeypatch.setattr(QuasiStatic, "REPORT_EVERY", 1)
+    root = Path(__file__).resolve().parents[1]
+    doc = tomllib.loads((root / "examples" / "paper_poc_qs.toml").read_text())
+    doc = apply(doc, {"output.formats": ["history"]})
+    result = run(parse_config(doc, source="test"), tmp_path / "run", progress=True, max_steps=3)
+    err = capsys.readouterr().err
+    assert "now=step 1: 1 evals at dt" in err and "f_ref (tol 1e-06)" in err
+    assert not result.sim.problem.observers
 
 
 class _SizeLimited(qsmod._Increment):

@@ -12,7 +12,8 @@ the simulation commits the increment.
   frozen step), moves the particles by :meth:`ExplicitIntegrator.advance` and the walls by
   their prescribed motion: "evaluate, move, commit".
 - A quasi-static integrator (docs/model.md §6) moves the walls first, iterates evaluations
-  to equilibrium and returns the converged one.
+  to equilibrium and returns the converged one; while it iterates it may tell the problem's
+  ``observers`` how far it is (:class:`IncrementProgress`), for a progress display.
 """
 
 from __future__ import annotations
@@ -32,6 +33,21 @@ if TYPE_CHECKING:
     from hedgehog.topology import Topology
 
 
+@attrs.frozen
+class IncrementProgress:
+    """Where an iterative load increment stands while it iterates: for a progress display.
+
+    An increment near jamming can take 10^5 evaluations (minutes); an integrator that iterates
+    sends one of these to every observer of :attr:`Problem.observers` now and then.
+    """
+
+    step: int           #: the step being solved (the committed timestep + 1)
+    dt: float           #: this attempt's increment (s): halved by each cut
+    evaluations: int    #: evaluations of this attempt so far
+    worst: float        #: the latest iterate's largest relative residual (units of ``f_ref``)
+    tolerance: float    #: the residual at which the increment is converged (units of ``f_ref``)
+
+
 @attrs.frozen(eq=False)
 class Problem:
     """What an integrator may use of a simulation: read the committed state, evaluate trials.
@@ -48,6 +64,9 @@ class Problem:
     spike_stiffness: np.ndarray                      #: (S,) E A / L of every spike (N/m per m)
     length_tolerance: np.ndarray                     #: (S,) (sigma_y / E) L (m): sigma_y A of force in length
     tangent: Callable[[Evaluation, float], np.ndarray]  #: (S,) ds/deps (Pa) of every spike's trial law
+    #: called with an :class:`IncrementProgress` while an iterative increment runs (display only:
+    #: an observer must not touch the simulation)
+    observers: list[Callable[[IncrementProgress], None]] = attrs.field(factory=list)
 
     @property
     def configuration(self) -> Configuration:
@@ -91,4 +110,4 @@ class ExplicitIntegrator(Integrator):
 
 from hedgehog.integrators.euler import OverdampedEuler  # noqa: E402
 
-__all__ = ["ExplicitIntegrator", "Integrator", "OverdampedEuler", "Problem"]
+__all__ = ["ExplicitIntegrator", "IncrementProgress", "Integrator", "OverdampedEuler", "Problem"]

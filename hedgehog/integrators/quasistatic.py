@@ -63,7 +63,7 @@ import numpy as np
 
 from hedgehog._validate import number, positive_finite
 from hedgehog.errors import SimulationError, ValidationError
-from hedgehog.integrators import Integrator, Problem
+from hedgehog.integrators import IncrementProgress, Integrator, Problem
 from hedgehog.state import Configuration, State
 from hedgehog.step import Evaluation, Increment
 
@@ -252,6 +252,11 @@ class _Increment:
         per = residuals(ev, pb.reference_force)
         p = int(np.argmax(per)) if len(per) else -1
         worst = max(float(per[p]) if len(per) else 0.0, float(np.max(np.abs(lerr))) if len(lerr) else 0.0)
+        if pb.observers and self.evaluations % self.integ.REPORT_EVERY == 0:
+            progress = IncrementProgress(pb.state.timestep + 1, self.dt, self.evaluations, worst,
+                                         self.integ.tolerance)
+            for observer in pb.observers:
+                observer(progress)
         return _Trial(center, rotation, length, ev, res, merit, worst, p)
 
     def converged(self, tr: _Trial) -> bool:
@@ -492,6 +497,8 @@ class QuasiStatic(Integrator):
     #: against 0.1 (docs/quasistatic.md 4.5.6)
     CONTINUE_BELOW: ClassVar[float] = 1.0
     CONTINUE_BELOW_LM: ClassVar[float] = 0.1
+    #: evaluations between two reports to the problem's observers (a progress display)
+    REPORT_EVERY: ClassVar[int] = 250
     #: weight of the newest iterate in the relaxation's running average
     AVERAGE: ClassVar[float] = 0.02
     #: Levenberg-Marquardt damping of Newton: in units of ``diag(A^T A)`` (``"lm"``) or of each

@@ -17,6 +17,7 @@ from hedgehog import measures, regime
 
 if TYPE_CHECKING:
     from hedgehog.config import Config
+    from hedgehog.integrators import IncrementProgress
     from hedgehog.simulation import Simulation
     from hedgehog.stages import StageController
     from hedgehog.writers.checkpoint import Checkpoints
@@ -62,7 +63,9 @@ def estimate_steps(sim: Simulation, cfg: Config, controller: StageController) ->
 
 class Progress:
     """Updates a tqdm bar (steps, stage, relative density, punch force, ETA; a quasi-static
-    increment's evaluations and cuts) every ``period`` steps."""
+    increment's evaluations and cuts) every ``period`` steps, and while a quasi-static increment
+    iterates, its evaluations so far and its worst residual (an increment near jamming can take
+    many minutes: the bar shows that it is working, and how far from equilibrium it is)."""
 
     def __init__(self, sim: Simulation, cfg: Config, controller: StageController, enabled: bool) -> None:
         from tqdm.auto import tqdm
@@ -72,8 +75,19 @@ class Progress:
         self.controller = controller
         self.enabled = enabled
         self._stage = -1
+        self._shown: dict[str, str] = {}
         self.bar = tqdm(total=estimate_steps(sim, cfg, controller) if enabled else None, unit="step",
                         disable=not enabled, dynamic_ncols=True, leave=True, desc="hedgehog")
+        self._observers = sim.problem.observers
+        if enabled:
+            self._observers.append(self.during)
+
+    def during(self, progress: IncrementProgress) -> None:
+        """Show an increment that is still iterating: its evaluations and worst residual so far."""
+        shown = {k: v for k, v in self._shown.items() if k not in ("evals", "cuts")}
+        shown["now"] = (f"step {progress.step}: {progress.evaluations} evals at dt {progress.dt:.3g} s, "
+                        f"worst {progress.worst:.2g} f_ref (tol {progress.tolerance:g})")
+        self.bar.set_postfix(shown, refresh=True)
 
     def __call__(self, sim: Simulation) -> None:
         if self.controller.index != self._stage:
@@ -82,7 +96,8 @@ class Progress:
         if self.bar.total is not None and sim.timestep > self.bar.total:
             self.bar.total = sim.timestep
         self.bar.update(sim.timestep - self.bar.n)
-        self.bar.set_postfix(self.postfix(sim), refresh=False)
+        self._shown = self.postfix(sim)
+        self.bar.set_postfix(self._shown, refresh=False)
 
     @staticmethod
     def postfix(sim: Simulation) -> dict[str, str]:
@@ -98,6 +113,8 @@ class Progress:
         return shown
 
     def close(self) -> None:
+        if self.during in self._observers:
+            self._observers.remove(self.during)
         self.bar.close()
 
 
