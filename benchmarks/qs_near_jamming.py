@@ -11,6 +11,7 @@
     python benchmarks/qs_near_jamming.py --config examples/die_friction.toml increments --start CKPT
     python benchmarks/qs_near_jamming.py newton-probe --eps 1e-7  # Newton from a perturbed equilibrium
     python benchmarks/qs_near_jamming.py relax-cost               # ms per relaxation iteration
+    python benchmarks/qs_near_jamming.py newton-cost --start CKPT # ms per Newton iteration, same iterates
     python benchmarks/qs_near_jamming.py increments -n 4 --start RUN/checkpoint.npz
     python benchmarks/qs_near_jamming.py paired --start RUN/checkpoint.npz -n 6 \
         --const CONTINUE_FROM_NEWTON=0          # the same 6 increments, both solvers
