@@ -6,6 +6,7 @@ from __future__ import annotations
 import itertools
 import math
 from pathlib import Path
+from typing import ClassVar
 
 import numpy as np
 import pytest
@@ -501,6 +502,50 @@ def test_grow_after_keeps_the_cut_and_grows_back(monkeypatch: pytest.MonkeyPatch
     # the carried level leaves one cut: with max_cuts = 2 it starts at 0.5 s, not at the floor 0.25 s
     capped = _sizes(_die(integrator=_qs(1.0, grow_after=5, max_cuts=2)), 3)
     assert capped == [(0.25, 2, 3), (0.25, 1, 2), (0.25, 1, 2)]
+
+
+class _Stalling(qsmod._Increment):
+    """An attempt whose iterates never improve (the committed configuration again and again): it
+    converges, at once, only when its increment is at most ``LIMIT`` s."""
+
+    LIMIT = 0.3
+    attempts: ClassVar[list[tuple[float, int]]] = []
+
+    def solve(self):  # type: ignore[no-untyped-def]
+        start = self.problem.configuration
+        stop = self.integ.max_iterations
+        tr = self.trial(start.center.copy(), start.rotation.copy(), start.length.copy())
+        while not self.converged(tr) and not self.spent(stop):
+            tr = self.trial(start.center.copy(), start.rotation.copy(), start.length.copy())
+        self.attempts.append((self.dt, self.evaluations))
+        return tr
+
+    def converged(self, tr) -> bool:  # type: ignore[no-untyped-def]
+        return self.dt <= self.LIMIT
+
+
+def test_stall_window_cuts_an_attempt_that_does_not_improve(monkeypatch: pytest.MonkeyPatch) -> None:
+    """With ``stall_window = 50`` an attempt whose best residual does not fall tenfold gives up after 51
+    evaluations and the increment is halved; without it each failed attempt uses ``max_iterations``.
+    The last attempt, with no cut left, always gets ``max_iterations``."""
+    monkeypatch.setattr(qsmod, "_Increment", _Stalling)
+    monkeypatch.setattr(_Stalling, "attempts", [])
+    plain = _die(integrator=_qs(1.0, max_iterations=400))
+    plain.step()
+    assert _Stalling.attempts == [(1.0, 400), (0.5, 400), (0.25, 1)]
+    _Stalling.attempts.clear()
+    sim = _die(integrator=_qs(1.0, max_iterations=400, stall_window=50))
+    sim.step()
+    assert _Stalling.attempts == [(1.0, 52), (0.5, 52), (0.25, 1)]
+    assert (sim.last_increment.cuts, sim.last_increment.iterations, sim.last_increment.dt) == (2, 105, 0.25)
+    np.testing.assert_array_equal(sim.state.center, plain.state.center)
+    _Stalling.attempts.clear()
+    last = _die(integrator=_qs(1.0, max_iterations=400, stall_window=50, max_cuts=1))
+    with pytest.raises(ConvergenceError):
+        last.step()
+    assert _Stalling.attempts == [(1.0, 52), (0.5, 400)]
+    with pytest.raises(hh.ValidationError, match=r"integrator\.stall_window"):
+        _qs(1.0, stall_window=-1)
 
 
 def test_grow_after_state_restarts_exactly(monkeypatch: pytest.MonkeyPatch) -> None:

@@ -223,8 +223,12 @@ class _Linear:
 class _Increment:
     """The equilibrium problem of one load increment: the walls at ``k+1``, iterates from ``H_k``."""
 
-    def __init__(self, integ: QuasiStatic, problem: Problem, dt: float, momentum: float) -> None:
+    def __init__(self, integ: QuasiStatic, problem: Problem, dt: float, momentum: float,
+                 may_stall: bool = False) -> None:
         self.integ, self.problem, self.dt, self.momentum = integ, problem, dt, momentum
+        #: this attempt may give up early where it stalls (a cut is left after it)
+        self.may_stall = may_stall and integ.stall_window > 0
+        self.best, self.mark_best, self.mark_at = math.inf, math.inf, 0
         start = problem.configuration
         self.p0, self.p1 = problem.boundary.moved(start.wall_p0, start.wall_p1, dt)
         t = problem.topology
@@ -252,6 +256,10 @@ class _Increment:
         per = residuals(ev, pb.reference_force)
         p = int(np.argmax(per)) if len(per) else -1
         worst = max(float(per[p]) if len(per) else 0.0, float(np.max(np.abs(lerr))) if len(lerr) else 0.0)
+        if worst < self.best:
+            self.best = worst
+            if worst < self.mark_best / self.integ.STALL_FACTOR:
+                self.mark_best, self.mark_at = worst, self.evaluations
         if pb.observers and self.evaluations % self.integ.REPORT_EVERY == 0:
             progress = IncrementProgress(pb.state.timestep + 1, self.dt, self.evaluations, worst,
                                          self.integ.tolerance)
@@ -261,6 +269,13 @@ class _Increment:
 
     def converged(self, tr: _Trial) -> bool:
         return tr.worst <= self.integ.tolerance
+
+    def spent(self, stop: int) -> bool:
+        """Out of evaluations, or stalled: no tenfold fall (``STALL_FACTOR``) of the attempt's best
+        worst residual in its last ``stall_window`` evaluations, where a cut is left (the increment
+        is then halved, as after ``max_iterations``)."""
+        return self.evaluations >= stop or (self.may_stall and
+                                            self.evaluations - self.mark_at > self.integ.stall_window)
 
     def linearise(self, tr: _Trial) -> _Linear:
         """The Jacobian at ``tr`` split for :meth:`damped_step`, and each unknown's contact stiffness."""
@@ -343,7 +358,7 @@ class _Increment:
         stop = self.evaluations + budget
         lm = integ.newton_step == "lm"
         for _ in range(integ.newton_iterations):
-            if self.converged(tr) or self.evaluations >= stop:
+            if self.converged(tr) or self.spent(stop):
                 return tr
             lin = self.linearise(tr)
             while True:
@@ -353,7 +368,7 @@ class _Increment:
                     tr = new
                     break
                 self.mu *= 10.0
-                if self.evaluations >= stop:
+                if self.spent(stop):
                     self.mu = integ.MU_START
                     return tr
                 if self.mu > (integ.MU_MAX_LM if lm else integ.MU_MAX):
@@ -372,7 +387,7 @@ class _Increment:
         mean_c, mean_phi, mean_l = c.copy(), phi.copy(), length.copy()
         v_c, v_phi = np.zeros_like(c), np.zeros_like(phi)
         it = 0
-        while self.evaluations < stop:
+        while not self.spent(stop):
             if it % integ.STIFFNESS_EVERY == 0:
                 k = local_stiffness(pb.topology, tr.ev, pb.spike_stiffness, self.floor).reshape(n, 3)
             step_c = tr.ev.particle_force / k[:, :2]
@@ -457,6 +472,13 @@ class QuasiStatic(Integrator):
             scaled residual's norm (the normal equations of the Jacobian: a descent step for any
             damping large enough), 5-8 times fewer evaluations on die_1000 before jamming and 3
             times more on a small jammed die in plastic flow (docs/quasistatic.md 4.5.6).
+        stall_window: 0 (default): an attempt runs until it converges or has used ``max_iterations``
+            evaluations. n > 0: an attempt with a cut left also gives up, and the increment is
+            halved, after n evaluations in which its best worst residual has not fallen tenfold,
+            as implicit finite-element codes cut back on a stagnating residual (near jamming a
+            full increment can hover at 0.1-1 ``f_ref`` for 10^5 evaluations where its half or
+            quarter converges in a few hundred, docs/quasistatic.md 4.5.8). The last attempt (no
+            cut left) always has ``max_iterations``.
     """
 
     dt: float = attrs.field(converter=_to_dt, validator=_positive)
@@ -475,12 +497,13 @@ class QuasiStatic(Integrator):
                                     validator=_positive)
     grow_after: int = attrs.field(default=0, validator=_count(0))
     newton_step: Literal["shifted", "lm"] = attrs.field(default="shifted", validator=_check_newton_step)
+    stall_window: int = attrs.field(default=0, validator=_count(0))
 
     units: ClassVar[dict[str, str]] = {
         "dt": "s", "tolerance": "1", "max_iterations": "", "max_cuts": "", "background": "",
         "translational_resistance": "N s/m^2", "rotational_resistance": "N s", "momentum": "1",
         "newton_every": "", "newton_iterations": "", "step_limit": "m/m, rad", "grow_after": "",
-        "newton_step": ""}
+        "newton_step": "", "stall_window": "evaluations"}
 
     #: under-relaxation of the edge lengths between relaxation iterates: two spikes indenting each
     #: other's edges tip to tip make the plain update alternate (a ratio near -1)
@@ -497,6 +520,8 @@ class QuasiStatic(Integrator):
     #: against 0.1 (docs/quasistatic.md 4.5.6)
     CONTINUE_BELOW: ClassVar[float] = 1.0
     CONTINUE_BELOW_LM: ClassVar[float] = 0.1
+    #: the fall of an attempt's best worst residual that ``stall_window`` asks for
+    STALL_FACTOR: ClassVar[float] = 10.0
     #: evaluations between two reports to the problem's observers (a progress display)
     REPORT_EVERY: ClassVar[int] = 250
     #: weight of the newest iterate in the relaxation's running average
@@ -539,7 +564,7 @@ class QuasiStatic(Integrator):
         momentum = 1.0 - (1.0 - self.momentum) * 0.5 ** first
         used = 0
         for level in range(first, self.max_cuts + 1):
-            attempt = _Increment(self, problem, dt, momentum)
+            attempt = _Increment(self, problem, dt, momentum, may_stall=level < self.max_cuts)
             tr = attempt.solve()
             used += attempt.evaluations
             if attempt.converged(tr):
