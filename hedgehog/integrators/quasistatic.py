@@ -170,10 +170,10 @@ class _Linear:
     def scaled(self) -> Any:
         """Sparse ``A = diag(weight) j_kk``, the Jacobian of the merit's residual (Levenberg-Marquardt)."""
         if self._scaled is None:
-            import scipy.sparse as sp
-
-            a = (sp.diags(self.weight) @ self.j_kk).tocsc()
+            a = self.j_kk.copy()
             a.sort_indices()
+            a.data *= self.weight[a.indices]
+            a.eliminate_zeros()
             self._scaled = a
         return self._scaled
 
@@ -281,25 +281,17 @@ class _Increment:
         """The Jacobian at ``tr`` split for :meth:`damped_step`, and each unknown's contact stiffness."""
         import scipy.sparse as sp
 
-        from hedgehog.stiffness import jacobian_entries, local_stiffness
-
         pb, nq = self.problem, self.nq
-        rows, cols, vals = jacobian_entries(pb.topology, tr.ev, pb.tangent(tr.ev, self.dt))
-        k = np.concatenate([local_stiffness(pb.topology, tr.ev, pb.spike_stiffness, self.floor),
+        split, local = self.integ.tangent_operations()
+        kk, kd = split(pb.topology, tr.ev, pb.tangent(tr.ev, self.dt))
+        k = np.concatenate([local(pb.topology, tr.ev, pb.spike_stiffness, self.floor),
                             np.ones(len(tr.length))])
         # A length of a spike that is not indented has dR/dl = -1 alone in its row (G = l_free):
         # solved at once, the rest is the system of the positions and the indented lengths.
         keep = np.concatenate([np.arange(nq), nq + np.flatnonzero(tr.ev.active)])
-        drop = np.setdiff1d(np.arange(len(k)), keep, assume_unique=True)
-        kept = np.full(len(k), -1)
-        kept[keep] = np.arange(len(keep))
-        dropped = np.full(len(k), -1)
-        dropped[drop] = np.arange(len(drop))
-        r, ck, cd = kept[rows], kept[cols], dropped[cols]
-        on_k = (r >= 0) & (ck >= 0)
-        on_d = (r >= 0) & (cd >= 0)
-        j_kk = sp.csc_matrix((vals[on_k], (r[on_k], ck[on_k])), shape=(len(keep), len(keep)))
-        j_kd = sp.csr_matrix((vals[on_d], (r[on_d], cd[on_d])), shape=(len(keep), len(drop)))
+        drop = nq + np.flatnonzero(~tr.ev.active)
+        j_kk = sp.csc_matrix((kk[2], (kk[0], kk[1])), shape=(len(keep), len(keep)))
+        j_kd = sp.csr_matrix((kd[2], (kd[0], kd[1])), shape=(len(keep), len(drop)))
         weight = np.concatenate([1.0 / self.scale, 1.0 / pb.length_tolerance[keep[nq:] - nq]])
         return _Linear(j_kk, j_kd, k, keep, drop, weight)
 
@@ -378,9 +370,8 @@ class _Increment:
 
     def relax(self, tr: _Trial, budget: int) -> _Trial:
         """Preconditioned relaxation with momentum; Newton from the running average every ``newton_every``."""
-        from hedgehog.stiffness import local_stiffness
-
         integ, pb, n = self.integ, self.problem, self.n
+        local_stiffness = integ.tangent_operations()[1]
         stop = self.evaluations + budget
         ratio = integ.rotation_weight(self.r)
         c, phi, length = tr.center, tr.rotation, tr.length
@@ -533,6 +524,18 @@ class QuasiStatic(Integrator):
     MU_MAX: ClassVar[float] = 1e3
     #: the same for Levenberg-Marquardt, whose step still descends for a large ``mu``
     MU_MAX_LM: ClassVar[float] = 1e8
+    #: the tangent's implementation: ``"compiled"`` (:mod:`hedgehog.stiffness.compiled`, over the
+    #: indented spikes only) or ``"numpy"`` (the reference, :mod:`hedgehog.stiffness`): the same bits
+    TANGENT: ClassVar[str] = "compiled"
+
+    @classmethod
+    def tangent_operations(cls) -> tuple[Callable[..., Any], Callable[..., Any]]:
+        """``(jacobian_split, local_stiffness)`` of the implementation ``TANGENT`` names."""
+        from hedgehog import stiffness
+        from hedgehog.stiffness import compiled
+
+        chosen = stiffness if cls.TANGENT == "numpy" else compiled
+        return chosen.jacobian_split, chosen.local_stiffness
 
     def flow(self, walls: object) -> str:
         """The predictor's flow: the boundary's override where a stage set one, else ``background``."""

@@ -32,6 +32,10 @@ if TYPE_CHECKING:
     from hedgehog.topology import Topology
 
 
+#: sparse entries ``(rows, columns, values)``, repeated positions to be summed
+Triplets = tuple[np.ndarray, np.ndarray, np.ndarray]
+
+
 def _perp(v: np.ndarray) -> np.ndarray:
     """``v`` turned by +90 degrees (the derivative of a unit vector by its angle)."""
     return np.stack([-v[..., 1], v[..., 0]], axis=-1)
@@ -158,3 +162,27 @@ def jacobian_entries(topology: Topology, ev: Evaluation,
             add(3 * a + 2, col, arm_a * dft, m)
             add(3 * bb + 2, col, -arm_b * dft, m & on_b)
     return np.concatenate(rows), np.concatenate(cols), np.concatenate(vals)
+
+
+def jacobian_split(topology: Topology, ev: Evaluation, tangent: np.ndarray) -> tuple[Triplets, Triplets]:
+    """:func:`jacobian_entries` split into the kept and the dropped unknowns of the quasi-static Newton.
+
+    Kept: ``3 p + (0, 1, 2)`` for every particle, then ``3 N + m`` for the ``m``-th indented spike's
+    length; dropped: the ``m``-th length of a spike that is not indented, whose row ``dR/dl = -1``
+    stands alone and is solved at once. Returns the triplets ``(rows, columns, values)`` of the kept
+    rows over the kept columns and over the dropped columns, rows and columns as kept and dropped
+    indices, repeated positions to be summed. :func:`hedgehog.stiffness.compiled.jacobian_split` is
+    the compiled twin (the same triplets in the same order).
+    """
+    nq = 3 * topology.n_particles
+    rows, cols, vals = jacobian_entries(topology, ev, tangent)
+    active = ev.active
+    kept = np.full(nq + topology.n_spikes, -1)
+    kept[:nq] = np.arange(nq)
+    kept[nq + np.flatnonzero(active)] = nq + np.arange(int(np.count_nonzero(active)))
+    dropped = np.full(nq + topology.n_spikes, -1)
+    dropped[nq + np.flatnonzero(~active)] = np.arange(topology.n_spikes - int(np.count_nonzero(active)))
+    r, ck, cd = kept[rows], kept[cols], dropped[cols]
+    on_k = (r >= 0) & (ck >= 0)
+    on_d = (r >= 0) & (cd >= 0)
+    return (r[on_k], ck[on_k], vals[on_k]), (r[on_d], cd[on_d], vals[on_d])
