@@ -12,6 +12,7 @@
     python benchmarks/qs_near_jamming.py newton-probe --eps 1e-7  # Newton from a perturbed equilibrium
     python benchmarks/qs_near_jamming.py relax-cost               # ms per relaxation iteration
     python benchmarks/qs_near_jamming.py newton-cost --start CKPT # ms per Newton iteration, same iterates
+    python benchmarks/qs_near_jamming.py newton-cost --start CKPT --tangents numpy,compiled  # both tangents
     python benchmarks/qs_near_jamming.py increments -n 4 --start RUN/checkpoint.npz
     python benchmarks/qs_near_jamming.py paired --start RUN/checkpoint.npz -n 6 \
         --const CONTINUE_FROM_NEWTON=0          # the same 6 increments, both solvers
@@ -319,7 +320,10 @@ def newton_cost(args: argparse.Namespace) -> None:
     pb = sim.problem
     lm = sim.integrator.newton_step == "lm"
     st = pb.configuration
-    times: dict[str, list[float]] = {"evaluation": [], "linearise": [], "damped step": []}
+    tangents = args.tangents.split(",")
+    names = list(dict.fromkeys(tangents))
+    times: dict[str, list[float]] = {"evaluation": [], **{f"linearise ({t})": [] for t in names},
+                                     "damped step": []}
     sizes = []
     for r in range(args.rounds):
         att = qs._Increment(sim.integrator, pb, sim.integrator.dt, 0.5)
@@ -327,14 +331,16 @@ def newton_cost(args: argparse.Namespace) -> None:
         moved = st.center + args.eps * rng.standard_normal(st.center.shape)
         t0 = time.process_time()
         tr = att.trial(moved, st.rotation.copy(), st.length.copy())
-        t1 = time.process_time()
-        lin = att.linearise(tr)
+        times["evaluation"].append(time.process_time() - t0)
+        for name in tangents:
+            qs.QuasiStatic.TANGENT = name
+            t1 = time.process_time()
+            lin = att.linearise(tr)
+            times[f"linearise ({name})"].append(time.process_time() - t1)
         t2 = time.process_time()
         for mu in (1e-4, 1e-3, 1e-2):
             att.damped_step(tr, lin, mu, lm)
         t3 = time.process_time()
-        times["evaluation"].append(t1 - t0)
-        times["linearise"].append(t2 - t1)
         times["damped step"].append((t3 - t2) / 3)
         sizes.append(len(lin.keep))
     print(f"{args.rounds} iterates moved by {args.eps:g} m, {min(sizes)}-{max(sizes)} unknowns solved "
@@ -342,9 +348,10 @@ def newton_cost(args: argparse.Namespace) -> None:
     for name, values in times.items():
         ms = 1e3 * np.asarray(values[1:] if len(values) > 1 else values)
         print(f"  {name}: median {np.median(ms):.2f} ms (min {ms.min():.2f}, max {ms.max():.2f})")
-    per = 1e3 * (np.median(times["linearise"]) + 1.5 * np.median(times["damped step"]))
-    print(f"  a Newton iteration (a linearisation and 1.5 damped steps, each with its evaluation): "
-          f"{per:.1f} ms")
+    for name in names:
+        per = 1e3 * (np.median(times[f"linearise ({name})"][1:]) + 1.5 * np.median(times["damped step"][1:]))
+        print(f"  a Newton iteration (a linearisation ({name}) and 1.5 damped steps, each with its "
+              f"evaluation): {per:.1f} ms")
 
 
 START_HELP = "a checkpoint of the die to start from (default: qs_start.npz)"
@@ -380,6 +387,8 @@ def main() -> None:
     ncost.add_argument("--rounds", type=int, default=21)
     ncost.add_argument("--eps", type=float, default=1e-3)
     ncost.add_argument("--set", action="append", default=[], help="an integrator field, e.g. newton_step=lm")
+    ncost.add_argument("--tangents", default="compiled",
+                       help="QuasiStatic.TANGENT values to time, alternating on each iterate: numpy,compiled")
     cost = sub.add_parser("relax-cost")
     cost.add_argument("--rounds", type=int, default=3)
     cost.add_argument("--iterations", type=int, default=400)
