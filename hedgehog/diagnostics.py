@@ -115,6 +115,9 @@ class Monitor:
     max_iterations: int = 0
     max_residual: float = 0.0
     cuts: int = 0
+    #: increments committed above the tolerance (``integrator.fallback_tolerance``): how many, the first
+    unconverged: int = 0
+    first_unconverged: int = -1
     #: per compaction increment of an equilibrium run: the sum of all wall forces along the punch
     #: normal (N/m; 0 at equilibrium) and the side walls' part of it
     compact_sum: list[float] = attrs.field(factory=list)
@@ -134,6 +137,10 @@ class Monitor:
             self.max_iterations = max(self.max_iterations, inc.iterations)
             self.max_residual = max(self.max_residual, float(inc.residual))
             self.cuts += inc.cuts
+            if inc.residual > getattr(sim.integrator, "tolerance", math.inf):
+                self.unconverged += 1
+                if self.first_unconverged < 0:
+                    self.first_unconverged = sim.state.timestep
         data = sim.last
         on_punch = -1
         if data is not None and len(data.strain_increment):
@@ -282,12 +289,18 @@ def summarize(sim: Simulation, monitor: Monitor, stages: Sequence[StageRecord], 
             warn.append(f"{len(monitor.escaped)} particle(s) left the die at step {monitor.escaped_step} "
                         f"(first: {int(monitor.escaped[0])}): the run is invalid")
         n = max(monitor.increments, 1)
+        if monitor.unconverged:
+            warn.append(f"{monitor.unconverged} increment(s) committed at integrator.fallback_tolerance, "
+                        f"not in equilibrium to the tolerance (first at step {monitor.first_unconverged}; "
+                        f"largest residual {monitor.max_residual:.3g} f_ref): see the residual column of "
+                        "history.csv")
         from hedgehog.io.history import resolved_force
 
         imbalance, side = monitor.balance(floor=resolved_force(sim))
         equilibrium = {"increments": monitor.increments, "mean_iterations": monitor.iterations / n,
                        "max_iterations": monitor.max_iterations, "max_residual": monitor.max_residual,
                        "cuts": monitor.cuts, "tolerance": float(getattr(sim.integrator, "tolerance", np.nan)),
+                       "unconverged": monitor.unconverged,
                        "max_imbalance": imbalance, "max_side_share": side}
         return Summary(kappa=d["kappa"], Lambda=d["Lambda"], layers=layers,
                        punch_spikes=monitor.max_punch_spikes,

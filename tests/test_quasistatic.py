@@ -588,3 +588,52 @@ def test_a_checkpoint_older_than_a_parameter_restores_at_its_default() -> None:
     meta["integrator"]["params"]["newton_step"] = "lm"
     with pytest.raises(CheckpointError, match="integrator parameters"):
         checkpoint.restore_snapshot((arrays, meta), _die(speed=0.1))
+
+
+class _NeverConverged(qsmod._Increment):
+    """The real solver, whose attempts are never declared converged: every increment fails."""
+
+    def converged(self, tr) -> bool:  # type: ignore[no-untyped-def]
+        return False
+
+
+def _from_loaded(loaded: hh.Simulation, **params: object) -> hh.Simulation:
+    from hedgehog.io import checkpoint
+
+    sim = _die(speed=0.1, integrator=_qs(1.0, **params))
+    arrays, meta = checkpoint.capture(loaded)
+    meta["integrator"]["params"].update(params)
+    checkpoint.restore_snapshot((arrays, meta), sim)
+    return sim
+
+
+def test_fallback_tolerance_commits_the_best_trial_of_a_failed_increment(
+        monkeypatch: pytest.MonkeyPatch, loaded_die: hh.Simulation) -> None:
+    """With every attempt failing, ``fallback_tolerance`` above the best trial's residual commits that
+    trial (its residual recorded, its attempt's dt and walls); below it the increment fails as without
+    it, and the error names the best trial's residual. Off by default; validated against tolerance."""
+    monkeypatch.setattr(qsmod, "_Increment", _NeverConverged)
+    params = {"max_iterations": 60, "max_cuts": 1}
+    with pytest.raises(ConvergenceError) as plain:
+        _from_loaded(loaded_die, **params).step()
+    assert "best trial" not in str(plain.value)
+    sim = _from_loaded(loaded_die, fallback_tolerance=0.5, **params)
+    before = sim.state.timestep
+    sim.step()
+    inc = sim.last_increment
+    f_ref = sim.problem.reference_force
+    assert sim.state.timestep == before + 1 and inc.cuts in (0, 1) and inc.iterations > 60
+    assert 1e-6 < inc.residual <= 0.5 and inc.dt in (1.0, 0.5)
+    assert np.max(residuals(sim.last, f_ref)) <= inc.residual
+    np.testing.assert_allclose(np.max(np.abs(sim.walls.p0 - loaded_die.walls.p0)), 0.1 * inc.dt, rtol=1e-12)
+    from hedgehog.diagnostics import Monitor
+
+    monitor = Monitor()
+    monitor(sim)
+    assert (monitor.unconverged, monitor.first_unconverged) == (1, sim.state.timestep)
+    tight = _from_loaded(loaded_die, fallback_tolerance=inc.residual * 0.999, **params)
+    with pytest.raises(ConvergenceError, match=r"the best trial, .* is above integrator\.fallback_tolerance"):
+        tight.step()
+    assert _qs(1.0).fallback_tolerance is None
+    with pytest.raises(hh.ValidationError, match=r"integrator\.fallback_tolerance.*\(tolerance = 0\.001, 1\)"):
+        _qs(1.0, tolerance=1e-3, fallback_tolerance=1e-3)

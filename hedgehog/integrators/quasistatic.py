@@ -121,6 +121,14 @@ def _tolerance(instance: object, attribute: attrs.Attribute, value: float) -> No
         raise ValidationError(f"integrator.{attribute.name}", f"must be in (0, 1), got {value!r}")
 
 
+def _fallback(instance: QuasiStatic, attribute: attrs.Attribute, value: float | None) -> None:
+    if value is not None and not (isinstance(value, int | float) and math.isfinite(value)
+                                  and instance.tolerance < value < 1.0):
+        raise ValidationError("integrator.fallback_tolerance",
+                              f"must be None (off) or in (tolerance = {instance.tolerance:g}, 1), "
+                              f"got {value!r}")
+
+
 def _check_background(instance: object, attribute: attrs.Attribute, value: str) -> None:
     if value not in ("none", "die"):
         raise ValidationError("integrator.background", f"must be 'none' or 'die', got {value!r}")
@@ -229,6 +237,7 @@ class _Increment:
         #: this attempt may give up early where it stalls (a cut is left after it)
         self.may_stall = may_stall and integ.stall_window > 0
         self.best, self.mark_best, self.mark_at = math.inf, math.inf, 0
+        self.best_trial: _Trial | None = None  #: the attempt's trial with the smallest worst residual
         start = problem.configuration
         self.p0, self.p1 = problem.boundary.moved(start.wall_p0, start.wall_p1, dt)
         t = problem.topology
@@ -256,8 +265,9 @@ class _Increment:
         per = residuals(ev, pb.reference_force)
         p = int(np.argmax(per)) if len(per) else -1
         worst = max(float(per[p]) if len(per) else 0.0, float(np.max(np.abs(lerr))) if len(lerr) else 0.0)
+        tr = _Trial(center, rotation, length, ev, res, merit, worst, p)
         if worst < self.best:
-            self.best = worst
+            self.best, self.best_trial = worst, tr
             if worst < self.mark_best / self.integ.STALL_FACTOR:
                 self.mark_best, self.mark_at = worst, self.evaluations
         if pb.observers and self.evaluations % self.integ.REPORT_EVERY == 0:
@@ -265,7 +275,7 @@ class _Increment:
                                          self.integ.tolerance)
             for observer in pb.observers:
                 observer(progress)
-        return _Trial(center, rotation, length, ev, res, merit, worst, p)
+        return tr
 
     def converged(self, tr: _Trial) -> bool:
         return tr.worst <= self.integ.tolerance
@@ -470,6 +480,13 @@ class QuasiStatic(Integrator):
             full increment can hover at 0.1-1 ``f_ref`` for 10^5 evaluations where its half or
             quarter converges in a few hundred, docs/quasistatic.md 4.5.8). The last attempt (no
             cut left) always has ``max_iterations``.
+        fallback_tolerance: None (default): an increment whose every attempt failed raises
+            :class:`ConvergenceError`. A number in ``(tolerance, 1)`` (relative to ``f_ref``, like
+            ``tolerance``): the best trial of all its attempts is committed instead if its worst
+            residual is below it, as implicit finite-element codes accept an increment at an
+            alternative, looser tolerance after slow convergence (Abaqus/Standard's ``R_p``). The
+            increment is then not in equilibrium to ``tolerance``: its residual is in
+            ``history.csv`` and the run summary counts such increments (docs/quasistatic.md 4.5.9).
     """
 
     dt: float = attrs.field(converter=_to_dt, validator=_positive)
@@ -489,12 +506,13 @@ class QuasiStatic(Integrator):
     grow_after: int = attrs.field(default=0, validator=_count(0))
     newton_step: Literal["shifted", "lm"] = attrs.field(default="shifted", validator=_check_newton_step)
     stall_window: int = attrs.field(default=0, validator=_count(0))
+    fallback_tolerance: float | None = attrs.field(default=None, validator=_fallback)
 
     units: ClassVar[dict[str, str]] = {
         "dt": "s", "tolerance": "1", "max_iterations": "", "max_cuts": "", "background": "",
         "translational_resistance": "N s/m^2", "rotational_resistance": "N s", "momentum": "1",
         "newton_every": "", "newton_iterations": "", "step_limit": "m/m, rad", "grow_after": "",
-        "newton_step": "", "stall_window": "evaluations"}
+        "newton_step": "", "stall_window": "evaluations", "fallback_tolerance": "1"}
 
     #: under-relaxation of the edge lengths between relaxation iterates: two spikes indenting each
     #: other's edges tip to tip make the plain update alternate (a ratio near -1)
@@ -566,18 +584,20 @@ class QuasiStatic(Integrator):
         dt = self.dt * 0.5 ** first
         momentum = 1.0 - (1.0 - self.momentum) * 0.5 ** first
         used = 0
+        best: tuple[_Trial, _Increment, int] | None = None
         for level in range(first, self.max_cuts + 1):
             attempt = _Increment(self, problem, dt, momentum, may_stall=level < self.max_cuts)
             tr = attempt.solve()
             used += attempt.evaluations
             if attempt.converged(tr):
-                cuts = level - first
-                nxt, streak = self.next_level(level, cuts, problem.state.increment_streak)
-                return Increment(evaluation=tr.ev, center=tr.center, rotation=tr.rotation, wall_p0=attempt.p0,
-                                 wall_p1=attempt.p1, dt=dt, iterations=used, residual=tr.worst, cuts=cuts,
-                                 level=nxt, streak=streak)
+                return self._accept(problem, tr, attempt, level, first, used)
+            if attempt.best_trial is not None and (best is None or attempt.best < best[0].worst):
+                best = attempt.best_trial, attempt, level
             dt *= 0.5
             momentum = 1.0 - 0.5 * (1.0 - momentum)
+        fallback = self.fallback_tolerance
+        if fallback is not None and best is not None and best[0].worst <= fallback:
+            return self._accept(problem, best[0], best[1], best[2], first, used)
         k = problem.state.timestep + 1
         message = (f"load increment {k} (t = {problem.state.time:.6g} s) found no equilibrium: after "
                    f"{self.max_cuts - first} cuts to dt = {2 * dt:.3g} s and {self.max_iterations} "
@@ -585,4 +605,16 @@ class QuasiStatic(Integrator):
                    f"particle {tr.particle} keeps a residual {tr.worst:.3g} f_ref (tolerance "
                    f"{self.tolerance:g}); raise integrator.max_iterations or integrator.max_cuts, or lower "
                    "integrator.dt (in a new run: a resume continues the stored config)")
+        if self.fallback_tolerance is not None and best is not None:
+            message += (f"; the best trial, {best[0].worst:.3g} f_ref, is above "
+                        f"integrator.fallback_tolerance = {self.fallback_tolerance:g}")
         raise ConvergenceError(message, k, tr.particle, tr.worst)
+
+    def _accept(self, problem: Problem, tr: _Trial, attempt: _Increment, level: int, first: int,
+                used: int) -> Increment:
+        """The increment that commits ``tr``, a trial of ``attempt`` (at ``level`` halvings of ``dt``)."""
+        cuts = level - first
+        nxt, streak = self.next_level(level, cuts, problem.state.increment_streak)
+        return Increment(evaluation=tr.ev, center=tr.center, rotation=tr.rotation, wall_p0=attempt.p0,
+                         wall_p1=attempt.p1, dt=attempt.dt, iterations=used, residual=tr.worst, cuts=cuts,
+                         level=nxt, streak=streak)
