@@ -635,5 +635,6 @@ def test_fallback_tolerance_commits_the_best_trial_of_a_failed_increment(
     with pytest.raises(ConvergenceError, match=r"the best trial, .* is above integrator\.fallback_tolerance"):
         tight.step()
     assert _qs(1.0).fallback_tolerance is None
-    with pytest.raises(hh.ValidationError, match=r"integrator\.fallback_tolerance.*\(tolerance = 0\.001, 1\)"):
+    in_range = r"integrator\.fallback_tolerance.*\(tolerance = 0\.001, 1\)"
+    with pytest.raises(hh.ValidationError, match=in_range):
         _qs(1.0, tolerance=1e-3, fallback_tolerance=1e-3)
