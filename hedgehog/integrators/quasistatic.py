@@ -267,7 +267,9 @@ class _Increment:
         worst = max(float(per[p]) if len(per) else 0.0, float(np.max(np.abs(lerr))) if len(lerr) else 0.0)
         tr = _Trial(center, rotation, length, ev, res, merit, worst, p)
         if worst < self.best:
-            self.best, self.best_trial = worst, tr
+            self.best = worst
+            if self.integ.fallback_tolerance is not None:
+                self.best_trial = tr  # kept only when needed: holding a trial slows later evaluations
             if worst < self.mark_best / self.integ.STALL_FACTOR:
                 self.mark_best, self.mark_at = worst, self.evaluations
         if pb.observers and self.evaluations % self.integ.REPORT_EVERY == 0:
