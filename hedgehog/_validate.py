@@ -143,3 +143,13 @@ def int_arg(lo: int) -> Callable[[str], int]:
         return n
 
     return parse
+
+
+def one_of(field: str, *choices: str) -> Callable[[object, Any, Any], None]:
+    """An attrs validator: ``value`` must be one of ``choices``; the error names ``field`` and them."""
+    allowed = " or ".join(repr(c) for c in choices)
+
+    def check(instance: object, attribute: Any, value: Any) -> None:
+        if value not in choices:
+            raise ValidationError(field, f"must be {allowed}, got {value!r}")
+    return check

@@ -53,3 +53,34 @@ def test_head_on_contact_by_hand() -> None:
     # Area of particle 1 after the step: the square with one spike shortened to d.
     area1 = 0.5 * (d * 1 + 1 * 1 + 1 * 1 + 1 * d)
     assert sim.area[0] == pytest.approx(area1, rel=1e-14)
+
+
+def test_the_contact_force_does_work_on_a_closed_loop() -> None:
+    """The spike force of docs/model.md §2 is not the gradient of an energy (docs/quasistatic.md 4.5.10).
+
+    The head-on pair with particle 2 turned by ``theta`` about its fixed centre: spike 0 of
+    particle 1 (the x axis) crosses particle 2's boundary for every ``theta`` and is yielded
+    (strain 0.07-0.40 > sigma_y / E = 0.05), so it pushes with ``f = A sigma_y`` along the x axis,
+    at a lever 0.2 from particle 2's centre: ``m_2 = 0.2 f`` whatever ``theta``. A quarter turn of
+    the square brings every spike back to a spike's place (all are virgin), a closed loop in
+    configuration space, on which the contact does the work ``0.2 f pi / 2``; a conservative force
+    would do none. A particle whose indenting spikes' lines miss its centre is driven round.
+    """
+    law = hh.Prandtl(E=E, yield_stress=SY)
+    f = A * SY
+    thetas = np.linspace(0.0, math.pi / 2, 33)
+    moments = []
+    for theta in thetas:
+        p1 = hh.Particle.regular(4, 1.0, (0.0, 0.0), law)
+        p2 = hh.Particle.regular(4, 1.0, (1.6, 0.2), law, rotation=theta)
+        b = hh.SimulationBuilder().add_particles([p1, p2]).allow_overlaps()
+        sim = b.integrator("overdamped_euler", dt=DT, translational_resistance=RT,
+                           rotational_resistance=RR).build()
+        sim.step()
+        assert sim.spike_force[0] == pytest.approx(f, rel=1e-14)
+        assert sim.contact_partner[0] == 1
+        moments.append(sim.last_moment[1])
+    moments = np.array(moments)
+    np.testing.assert_allclose(moments, 0.2 * f, rtol=1e-13)
+    work = float(np.sum(0.5 * (moments[1:] + moments[:-1]) * np.diff(thetas)))
+    assert work == pytest.approx(0.2 * f * math.pi / 2, rel=1e-13)

@@ -638,3 +638,61 @@ def test_fallback_tolerance_commits_the_best_trial_of_a_failed_increment(
     in_range = r"integrator\.fallback_tolerance.*\(tolerance = 0\.001, 1\)"
     with pytest.raises(hh.ValidationError, match=in_range):
         _qs(1.0, tolerance=1e-3, fallback_tolerance=1e-3)
+
+
+def test_relax_from_cut_keeps_the_relaxation_out_of_the_larger_attempts(
+        monkeypatch: pytest.MonkeyPatch, loaded_die: hh.Simulation) -> None:
+    """With ``relax_from_cut = n`` an attempt at ``dt / 2^k`` relaxes only for ``k >= n``: the
+    attempts before are Newton alone, and cut as soon as Newton stalls. 0 (the default) relaxes in
+    every attempt; n > max_cuts never; a negative n is refused naming the field."""
+    monkeypatch.setattr(qsmod, "_Increment", _NeverConverged)
+    relaxed: list[float] = []
+    attempts: list[tuple[float, int]] = []
+    plain_relax, plain_solve = _NeverConverged.relax, _NeverConverged.solve
+
+    def relax(self, tr, budget):  # type: ignore[no-untyped-def]
+        relaxed.append(self.dt)
+        return plain_relax(self, tr, budget)
+
+    def solve(self):  # type: ignore[no-untyped-def]
+        tr = plain_solve(self)
+        attempts.append((self.dt, self.evaluations))
+        return tr
+
+    monkeypatch.setattr(_NeverConverged, "relax", relax)
+    monkeypatch.setattr(_NeverConverged, "solve", solve)
+    params = {"max_iterations": 200, "max_cuts": 2, "newton_iterations": 3}
+    for n, expect in ((0, [1.0, 0.5, 0.25]), (1, [0.5, 0.25]), (2, [0.25]), (3, [])):
+        relaxed.clear()
+        attempts.clear()
+        with pytest.raises(ConvergenceError):
+            _from_loaded(loaded_die, relax_from_cut=n, **params).step()
+        assert relaxed == expect
+        assert [dt for dt, _ in attempts] == [1.0, 0.5, 0.25]
+        for dt, used in attempts:
+            assert (used == 200) if dt in expect else (used <= 1 + 3 * 40)
+    with pytest.raises(hh.ValidationError, match=r"integrator\.relax_from_cut"):
+        _qs(1.0, relax_from_cut=-1)
+    assert _qs(1.0).relax_from_cut == 0
+
+
+def test_newton_from_the_iterate_kicks_without_momentum(loaded_die: hh.Simulation) -> None:
+    """``newton_from = "iterate"``: every ``newton_every`` relaxation iterations Newton starts from the
+    relaxation's own iterate and the relaxation goes on from Newton's end, in plain steps (its momentum
+    unused: two momenta give the same increment bit for bit, where from the average they do not); the
+    increment ends in equilibrium. Any other value is refused naming the field."""
+    params = {"newton_iterations": 2, "newton_every": 5, "max_iterations": 20000}
+    ends = {}
+    for source in ("iterate", "average"):
+        for m in (0.0, 0.9):
+            sim = _from_loaded(loaded_die, newton_from=source, momentum=m, **params)
+            sim.step()
+            inc = sim.last_increment
+            assert inc.residual <= sim.integrator.tolerance
+            assert np.max(residuals(sim.last, sim.problem.reference_force)) <= sim.integrator.tolerance
+            ends[source, m] = (sim.centers.copy(), inc.iterations)
+    np.testing.assert_array_equal(ends["iterate", 0.0][0], ends["iterate", 0.9][0])
+    assert ends["iterate", 0.0][1] == ends["iterate", 0.9][1]
+    assert not np.array_equal(ends["average", 0.0][0], ends["average", 0.9][0])
+    with pytest.raises(hh.ValidationError, match=r"integrator\.newton_from.*'average' or 'iterate'"):
+        _qs(1.0, newton_from="mean")

@@ -8,9 +8,8 @@ import attrs
 import numba as nb
 import numpy as np
 
-from hedgehog._validate import number, positive_finite
+from hedgehog._validate import number, one_of, positive_finite
 from hedgehog.compiled import pick, twins
-from hedgehog.errors import ValidationError
 from hedgehog.integrators import ExplicitIntegrator
 
 if TYPE_CHECKING:
@@ -33,11 +32,6 @@ def _check_positive(instance: object, attribute: attrs.Attribute, value: float) 
     positive_finite(f"integrator.{attribute.name}", value)
 
 
-def _check_background(instance: object, attribute: attrs.Attribute, value: str) -> None:
-    if value not in ("none", "die"):
-        raise ValidationError("integrator.background", f"must be 'none' or 'die', got {value!r}")
-
-
 @attrs.frozen
 class OverdampedEuler(ExplicitIntegrator):
     """``c += (v_bg(c) + F / r_t) dt`` and ``phi += m / r_r dt`` (eq. (7), docs/model.md §2.5).
@@ -57,7 +51,8 @@ class OverdampedEuler(ExplicitIntegrator):
         converter=_to_translational_resistance, validator=_check_positive)
     rotational_resistance: float = attrs.field(converter=_to_rotational_resistance,
                                                validator=_check_positive)
-    background: Literal["none", "die"] = attrs.field(default="none", validator=_check_background)
+    background: Literal["none", "die"] = attrs.field(
+        default="none", validator=one_of("integrator.background", "none", "die"))
 
     units: ClassVar[dict[str, str]] = {"dt": "s", "translational_resistance": "N s/m^2",
                                        "rotational_resistance": "N s", "background": ""}

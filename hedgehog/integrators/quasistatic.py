@@ -30,13 +30,18 @@ The solver (measured in docs/quasistatic.md, where the alternatives are compared
    which sits near the centre of such a cycle. Where that Newton attempt does not converge
    but ends closer to equilibrium than the relaxation's iterate (a smaller worst residual;
    with Levenberg-Marquardt, below a tenth of it), the relaxation continues from it, at rest,
-   with the average restarted there.
+   with the average restarted there. With ``newton_from = "iterate"`` Newton starts from the
+   relaxation's own iterate instead, and the relaxation, without momentum, always goes on from
+   Newton's end: the forces have no potential (docs/quasistatic.md 4.5.10), and near jamming a long
+   relaxation circulates rather than settles.
 3. An increment that does not converge within ``max_iterations`` evaluations is halved and
    retried from ``H_k``, up to ``max_cuts`` times, each retry with the relaxation's momentum
    raised to ``1 - (1 - momentum) / 2`` (0.5, 0.75, 0.875, ...): where the relaxation circles a
    contact that opens and closes, heavier momentum carries it through (measured on
    ``paper_poc_qs``, docs/quasistatic.md); then :class:`ConvergenceError` names the
    increment, the worst particle and its residual. The smallest increment is ``dt / 2^max_cuts``.
+   With ``relax_from_cut = n`` the attempts at fewer than ``n`` halvings are Newton alone, cut as
+   soon as Newton stalls.
 4. With ``grow_after = n > 0`` the cut is kept (adaptive increments, as implicit finite-element
    codes cut back and grow again): the next increment starts at the size, and the momentum,
    the last one converged at, and the size doubles back toward ``dt`` after ``n`` increments
@@ -61,7 +66,7 @@ from typing import Any, ClassVar, Literal
 import attrs
 import numpy as np
 
-from hedgehog._validate import number, positive_finite
+from hedgehog._validate import number, one_of, positive_finite
 from hedgehog.errors import SimulationError, ValidationError
 from hedgehog.integrators import IncrementProgress, Integrator, Problem
 from hedgehog.state import Configuration, State
@@ -127,16 +132,6 @@ def _fallback(instance: QuasiStatic, attribute: attrs.Attribute, value: float | 
         raise ValidationError("integrator.fallback_tolerance",
                               f"must be None (off) or in (tolerance = {instance.tolerance:g}, 1), "
                               f"got {value!r}")
-
-
-def _check_background(instance: object, attribute: attrs.Attribute, value: str) -> None:
-    if value not in ("none", "die"):
-        raise ValidationError("integrator.background", f"must be 'none' or 'die', got {value!r}")
-
-
-def _check_newton_step(instance: object, attribute: attrs.Attribute, value: str) -> None:
-    if value not in ("shifted", "lm"):
-        raise ValidationError("integrator.newton_step", f"must be 'shifted' or 'lm', got {value!r}")
 
 
 def residuals(ev: Evaluation, reference_force: np.ndarray) -> np.ndarray:
@@ -232,8 +227,9 @@ class _Increment:
     """The equilibrium problem of one load increment: the walls at ``k+1``, iterates from ``H_k``."""
 
     def __init__(self, integ: QuasiStatic, problem: Problem, dt: float, momentum: float,
-                 may_stall: bool = False) -> None:
+                 may_stall: bool = False, relax: bool = True) -> None:
         self.integ, self.problem, self.dt, self.momentum = integ, problem, dt, momentum
+        self.relax_allowed = relax  #: where Newton stalls, relax (else the attempt ends there)
         #: this attempt may give up early where it stalls (a cut is left after it)
         self.may_stall = may_stall and integ.stall_window > 0
         self.best, self.mark_best, self.mark_at = math.inf, math.inf, 0
@@ -389,6 +385,8 @@ class _Increment:
         c, phi, length = tr.center, tr.rotation, tr.length
         mean_c, mean_phi, mean_l = c.copy(), phi.copy(), length.copy()
         v_c, v_phi = np.zeros_like(c), np.zeros_like(phi)
+        kick = integ.newton_from == "iterate"
+        momentum = 0.0 if kick else self.momentum
         it = 0
         while not self.spent(stop):
             if it % integ.STIFFNESS_EVERY == 0:
@@ -399,8 +397,8 @@ class _Increment:
             if float(np.sum(step_c * v_c * k[:, :2]) + np.sum(step_phi * v_phi * k_phi)) < 0.0:
                 v_c[:] = 0.0
                 v_phi[:] = 0.0
-            v_c = self.momentum * v_c + step_c
-            v_phi = self.momentum * v_phi + step_phi
+            v_c = momentum * v_c + step_c
+            v_phi = momentum * v_phi + step_phi
             reach = integ.step_limit * self.r
             v_c *= np.minimum(1.0, reach / np.maximum(np.hypot(v_c[:, 0], v_c[:, 1]), 1e-300))[:, None]
             np.clip(v_phi, -integ.step_limit, integ.step_limit, out=v_phi)
@@ -414,7 +412,14 @@ class _Increment:
             mean_phi += w * (phi - mean_phi)
             mean_l += w * (length - mean_l)
             it += 1
-            if it % integ.newton_every == 0:
+            if it % integ.newton_every == 0 and kick:
+                tr = self.newton(tr, max(0, stop - self.evaluations))
+                if self.converged(tr):
+                    return tr
+                c, phi, length = tr.center.copy(), tr.rotation.copy(), tr.length.copy()
+                v_c[:] = 0.0
+                v_phi[:] = 0.0
+            elif it % integ.newton_every == 0:
                 polished = self.newton(self.trial(mean_c.copy(), mean_phi.copy(), mean_l.copy()),
                                        max(0, stop - self.evaluations))
                 if self.converged(polished):
@@ -439,7 +444,7 @@ class _Increment:
         if self.converged(tr):
             return tr
         tr = self.newton(tr, integ.max_iterations)
-        if self.converged(tr):
+        if self.converged(tr) or not self.relax_allowed:
             return tr
         return self.relax(tr, integ.max_iterations - self.evaluations)
 
@@ -489,6 +494,18 @@ class QuasiStatic(Integrator):
             alternative, looser tolerance after slow convergence (Abaqus/Standard's ``R_p``). The
             increment is then not in equilibrium to ``tolerance``: its residual is in
             ``history.csv`` and the run summary counts such increments (docs/quasistatic.md 4.5.9).
+        relax_from_cut: 0 (default): every attempt falls back on the relaxation where Newton stalls.
+            n > 0: an attempt at ``dt / 2^k`` with ``k < n`` is Newton alone, and cut as soon as Newton
+            stalls; the relaxation runs only from the n-th halving on (n > ``max_cuts``: never). Near
+            jamming the contact forces are not conservative and the relaxation circles instead of
+            settling, where Newton converges on a smaller increment in tens of evaluations
+            (docs/quasistatic.md 4.5.10).
+        newton_from: ``"average"`` (default): during the relaxation Newton restarts every
+            ``newton_every`` iterations from the running average of its iterates, and the relaxation
+            continues from Newton's end only where that is closer to equilibrium. ``"iterate"``: from
+            the relaxation's own iterate, always continued from Newton's end, the relaxation in plain
+            steps (``momentum`` unused): a few steps move Newton off the change of contacts where it
+            stalled, where a long relaxation would circulate (docs/quasistatic.md 4.5.10).
     """
 
     dt: float = attrs.field(converter=_to_dt, validator=_positive)
@@ -496,7 +513,8 @@ class QuasiStatic(Integrator):
                                    validator=_tolerance)
     max_iterations: int = attrs.field(default=20_000, validator=_count(1))
     max_cuts: int = attrs.field(default=4, validator=_count(0))
-    background: Literal["none", "die"] = attrs.field(default="die", validator=_check_background)
+    background: Literal["none", "die"] = attrs.field(
+        default="die", validator=one_of("integrator.background", "none", "die"))
     translational_resistance: float | None = attrs.field(default=None, validator=_optional_positive)
     rotational_resistance: float | None = attrs.field(default=None, validator=_optional_positive)
     momentum: float = attrs.field(default=0.5, converter=_to_momentum,
@@ -506,15 +524,20 @@ class QuasiStatic(Integrator):
     step_limit: float = attrs.field(default=0.1, converter=_to_step_limit,
                                     validator=_positive)
     grow_after: int = attrs.field(default=0, validator=_count(0))
-    newton_step: Literal["shifted", "lm"] = attrs.field(default="shifted", validator=_check_newton_step)
+    newton_step: Literal["shifted", "lm"] = attrs.field(
+        default="shifted", validator=one_of("integrator.newton_step", "shifted", "lm"))
     stall_window: int = attrs.field(default=0, validator=_count(0))
     fallback_tolerance: float | None = attrs.field(default=None, validator=_fallback)
+    relax_from_cut: int = attrs.field(default=0, validator=_count(0))
+    newton_from: Literal["average", "iterate"] = attrs.field(
+        default="average", validator=one_of("integrator.newton_from", "average", "iterate"))
 
     units: ClassVar[dict[str, str]] = {
         "dt": "s", "tolerance": "1", "max_iterations": "", "max_cuts": "", "background": "",
         "translational_resistance": "N s/m^2", "rotational_resistance": "N s", "momentum": "1",
         "newton_every": "", "newton_iterations": "", "step_limit": "m/m, rad", "grow_after": "",
-        "newton_step": "", "stall_window": "evaluations", "fallback_tolerance": "1"}
+        "newton_step": "", "stall_window": "evaluations", "fallback_tolerance": "1",
+        "relax_from_cut": "", "newton_from": ""}
 
     #: under-relaxation of the edge lengths between relaxation iterates: two spikes indenting each
     #: other's edges tip to tip make the plain update alternate (a ratio near -1)
@@ -588,7 +611,8 @@ class QuasiStatic(Integrator):
         used = 0
         best: tuple[_Trial, _Increment, int] | None = None
         for level in range(first, self.max_cuts + 1):
-            attempt = _Increment(self, problem, dt, momentum, may_stall=level < self.max_cuts)
+            attempt = _Increment(self, problem, dt, momentum, may_stall=level < self.max_cuts,
+                                 relax=level >= self.relax_from_cut)
             tr = attempt.solve()
             used += attempt.evaluations
             if attempt.converged(tr):
