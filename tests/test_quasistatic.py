@@ -676,23 +676,33 @@ def test_relax_from_cut_keeps_the_relaxation_out_of_the_larger_attempts(
     assert _qs(1.0).relax_from_cut == 0
 
 
-def test_newton_from_the_iterate_kicks_without_momentum(loaded_die: hh.Simulation) -> None:
+def test_newton_from_the_iterate_kicks_without_momentum(monkeypatch: pytest.MonkeyPatch,
+                                                       loaded_die: hh.Simulation) -> None:
     """``newton_from = "iterate"``: every ``newton_every`` relaxation iterations Newton starts from the
     relaxation's own iterate and the relaxation goes on from Newton's end, in plain steps (its momentum
     unused: two momenta give the same increment bit for bit, where from the average they do not); the
-    increment ends in equilibrium. Any other value is refused naming the field."""
+    increment ends in equilibrium. ``"auto"`` is ``"average"`` until ``AUTO_WINDOW`` evaluations pass
+    without a tenfold fall, then ``"iterate"``: with no window it is the latter bit for bit, with an
+    endless one the former. Any other value is refused naming the field."""
     params = {"newton_iterations": 2, "newton_every": 5, "max_iterations": 20000}
     ends = {}
-    for source in ("iterate", "average"):
-        for m in (0.0, 0.9):
-            sim = _from_loaded(loaded_die, newton_from=source, momentum=m, **params)
-            sim.step()
-            inc = sim.last_increment
-            assert inc.residual <= sim.integrator.tolerance
-            assert np.max(residuals(sim.last, sim.problem.reference_force)) <= sim.integrator.tolerance
-            ends[source, m] = (sim.centers.copy(), inc.iterations)
-    np.testing.assert_array_equal(ends["iterate", 0.0][0], ends["iterate", 0.9][0])
-    assert ends["iterate", 0.0][1] == ends["iterate", 0.9][1]
-    assert not np.array_equal(ends["average", 0.0][0], ends["average", 0.9][0])
-    with pytest.raises(hh.ValidationError, match=r"integrator\.newton_from.*'average' or 'iterate'"):
+    runs = [("iterate", 0.0, None), ("iterate", 0.9, None), ("average", 0.0, None), ("average", 0.9, None),
+            ("auto", 0.9, -1), ("auto", 0.9, 10**9)]
+    for source, m, window in runs:
+        if window is not None:
+            monkeypatch.setattr(QuasiStatic, "AUTO_WINDOW", window)
+        sim = _from_loaded(loaded_die, newton_from=source, momentum=m, **params)
+        sim.step()
+        inc = sim.last_increment
+        assert inc.residual <= sim.integrator.tolerance
+        assert np.max(residuals(sim.last, sim.problem.reference_force)) <= sim.integrator.tolerance
+        ends[source, m, window] = (sim.centers.copy(), inc.iterations)
+    same = [(("iterate", 0.0, None), ("iterate", 0.9, None)), (("iterate", 0.0, None), ("auto", 0.9, -1)),
+            (("average", 0.9, None), ("auto", 0.9, 10**9))]
+    for a, b in same:
+        np.testing.assert_array_equal(ends[a][0], ends[b][0])
+        assert ends[a][1] == ends[b][1]
+    assert not np.array_equal(ends["average", 0.0, None][0], ends["average", 0.9, None][0])
+    allowed = r"integrator\.newton_from.*'average' or 'iterate' or 'auto'"
+    with pytest.raises(hh.ValidationError, match=allowed):
         _qs(1.0, newton_from="mean")

@@ -347,7 +347,7 @@ class _Increment:
         a = 1.0 / limit
         return self.trial(tr.center + a * dq[:, :2], tr.rotation + a * dq[:, 2], tr.length + a * dl)
 
-    def newton(self, tr: _Trial, budget: int) -> _Trial:
+    def newton(self, tr: _Trial, budget: int, iterations: int | None = None) -> _Trial:
         """Damped Newton from ``tr`` until converged, stalled or out of ``budget``.
 
         Each step is a :meth:`damped_step`. ``mu`` falls after a step that lowers the merit (the
@@ -357,7 +357,7 @@ class _Increment:
         integ = self.integ
         stop = self.evaluations + budget
         lm = integ.newton_step == "lm"
-        for _ in range(integ.newton_iterations):
+        for _ in range(integ.newton_iterations if iterations is None else iterations):
             if self.converged(tr) or self.spent(stop):
                 return tr
             lin = self.linearise(tr)
@@ -389,6 +389,11 @@ class _Increment:
         momentum = 0.0 if kick else self.momentum
         it = 0
         while not self.spent(stop):
+            if (not kick and integ.newton_from == "auto"
+                    and self.evaluations - self.mark_at > integ.AUTO_WINDOW):
+                kick, momentum = True, 0.0
+                v_c[:] = 0.0
+                v_phi[:] = 0.0
             if it % integ.STIFFNESS_EVERY == 0:
                 k = local_stiffness(pb.topology, tr.ev, pb.spike_stiffness, self.floor).reshape(n, 3)
             step_c = tr.ev.particle_force / k[:, :2]
@@ -412,14 +417,14 @@ class _Increment:
             mean_phi += w * (phi - mean_phi)
             mean_l += w * (length - mean_l)
             it += 1
-            if it % integ.newton_every == 0 and kick:
-                tr = self.newton(tr, max(0, stop - self.evaluations))
+            if kick and it % integ.KICK_EVERY == 0:
+                tr = self.newton(tr, max(0, stop - self.evaluations), integ.KICK_ITERATIONS)
                 if self.converged(tr):
                     return tr
                 c, phi, length = tr.center.copy(), tr.rotation.copy(), tr.length.copy()
                 v_c[:] = 0.0
                 v_phi[:] = 0.0
-            elif it % integ.newton_every == 0:
+            elif not kick and it % integ.newton_every == 0:
                 polished = self.newton(self.trial(mean_c.copy(), mean_phi.copy(), mean_l.copy()),
                                        max(0, stop - self.evaluations))
                 if self.converged(polished):
@@ -502,10 +507,14 @@ class QuasiStatic(Integrator):
             (docs/quasistatic.md 4.5.10).
         newton_from: ``"average"`` (default): during the relaxation Newton restarts every
             ``newton_every`` iterations from the running average of its iterates, and the relaxation
-            continues from Newton's end only where that is closer to equilibrium. ``"iterate"``: from
-            the relaxation's own iterate, always continued from Newton's end, the relaxation in plain
+            continues from Newton's end only where that is closer to equilibrium. ``"iterate"``: every
+            ``KICK_EVERY`` (20) iterations ``KICK_ITERATIONS`` (25) Newton iterations from the
+            relaxation's own iterate, always continued from Newton's end, the relaxation in plain
             steps (``momentum`` unused): a few steps move Newton off the change of contacts where it
             stalled, where a long relaxation would circulate (docs/quasistatic.md 4.5.10).
+            ``"auto"``: ``"average"`` until the attempt's best worst residual has not fallen tenfold
+            in ``AUTO_WINDOW`` evaluations, then ``"iterate"`` for the rest of the attempt: loose
+            packings settle faster with the average and momentum, jamming ones with the kicks.
     """
 
     dt: float = attrs.field(converter=_to_dt, validator=_positive)
@@ -529,8 +538,8 @@ class QuasiStatic(Integrator):
     stall_window: int = attrs.field(default=0, validator=_count(0))
     fallback_tolerance: float | None = attrs.field(default=None, validator=_fallback)
     relax_from_cut: int = attrs.field(default=0, validator=_count(0))
-    newton_from: Literal["average", "iterate"] = attrs.field(
-        default="average", validator=one_of("integrator.newton_from", "average", "iterate"))
+    newton_from: Literal["average", "iterate", "auto"] = attrs.field(
+        default="average", validator=one_of("integrator.newton_from", "average", "iterate", "auto"))
 
     units: ClassVar[dict[str, str]] = {
         "dt": "s", "tolerance": "1", "max_iterations": "", "max_cuts": "", "background": "",
@@ -554,6 +563,13 @@ class QuasiStatic(Integrator):
     #: against 0.1 (docs/quasistatic.md 4.5.6)
     CONTINUE_BELOW: ClassVar[float] = 1.0
     CONTINUE_BELOW_LM: ClassVar[float] = 0.1
+    #: ``newton_from = "auto"``: evaluations without a tenfold fall of the attempt's best worst residual
+    #: after which the relaxation turns from ``"average"`` to ``"iterate"`` (docs/quasistatic.md 4.5.10)
+    AUTO_WINDOW: ClassVar[int] = 2000
+    #: ``"iterate"``: relaxation iterations between two Newton attempts, and their Newton iterations
+    #: (die_1000 at jamming: 2.3 times less CPU than 20 and 100, docs/quasistatic.md 4.5.10)
+    KICK_EVERY: ClassVar[int] = 20
+    KICK_ITERATIONS: ClassVar[int] = 25
     #: the fall of an attempt's best worst residual that ``stall_window`` asks for
     STALL_FACTOR: ClassVar[float] = 10.0
     #: evaluations between two reports to the problem's observers (a progress display)
