@@ -15,7 +15,7 @@ from hypothesis import strategies as st
 
 import hedgehog as hh
 import hedgehog.integrators.quasistatic as qsmod
-from hedgehog import measures
+from hedgehog import measures, stiffness
 from hedgehog.integrators.quasistatic import ConvergenceError, QuasiStatic, residuals
 from hedgehog.io.history import equilibrium_row, resolved_force
 from hedgehog.state import Configuration
@@ -163,6 +163,58 @@ def test_stiffness_is_the_derivative_of_the_residual(seed: int) -> None:
         np.testing.assert_allclose(jac[:, j], 0.5 * (fwd + bwd), rtol=0, atol=2e-5 * scale)
         checked += 1
     assert checked >= 0.8 * len(columns)
+
+
+@settings(max_examples=10, deadline=None)
+@given(st.integers(0, 10_000))
+def test_the_energy_drive_is_the_gradient_of_the_spikes_trial_energy(seed: int) -> None:
+    """:func:`hedgehog.stiffness.energy_drive` (``relaxation = "energy"``) is ``-dU/dq`` of the sum of the
+    spikes' trial energies ``A L psi(eps)`` (Prandtl from a virgin state: ``psi = E eps^2 / 2``, then
+    linear in ``eps`` past yield), lengths held, by central differences where ``U`` is smooth (a spike
+    meeting a vertex is a kink); the model's forces differ from it."""
+    sim, cfg = _random_trial(seed)
+    t = sim.topology
+    eps_y = SY / E
+
+    def energy(c: np.ndarray, phi: np.ndarray) -> float:
+        ev = sim.evaluate(Configuration(c, phi, cfg.length, cfg.wall_p0, cfg.wall_p1), 0.05)
+        eps = np.where(ev.active, ev.strain, 0.0)
+        psi = np.where(eps <= eps_y, 0.5 * E * eps ** 2, SY * (eps - 0.5 * eps_y))
+        return float(np.sum(t.cross_section * t.ref_length * psi))
+
+    ev = sim.evaluate(cfg, 0.05)
+    assert np.count_nonzero(ev.active) >= 2
+    force, moment = stiffness.energy_drive(t, ev)
+    drive = np.column_stack([force, moment])
+    model = np.column_stack([ev.particle_force, ev.moment])
+    h = 1e-7
+    scale = max(float(np.max(np.abs(drive))), 1e-3)
+    checked = columns = 0
+    for p in range(sim.n_particles):
+        for comp in range(3):
+            if not np.any(ev.active[t.owner == p]) and not np.any(ev.crossings.partner[ev.active] == p):
+                continue
+            columns += 1
+            c, phi = cfg.center.copy(), cfg.rotation.copy()
+            plus = minus = 0.0
+            for sign in (1.0, -1.0):
+                cc, pp = c.copy(), phi.copy()
+                if comp < 2:
+                    cc[p, comp] += sign * h
+                else:
+                    pp[p] += sign * h
+                if sign > 0:
+                    plus = energy(cc, pp)
+                else:
+                    minus = energy(cc, pp)
+            u0 = energy(c, phi)
+            fwd, bwd = (plus - u0) / h, (u0 - minus) / h
+            if abs(fwd - bwd) > 1e-4 * scale:
+                continue
+            np.testing.assert_allclose(drive[p, comp], -0.5 * (fwd + bwd), rtol=0, atol=2e-5 * scale)
+            checked += 1
+    assert columns > 0 and checked >= 0.8 * columns
+    assert np.max(np.abs(drive - model)) > 1e-3 * scale
 
 
 def test_a_hopeless_increment_names_increment_particle_and_residual() -> None:
@@ -674,6 +726,24 @@ def test_relax_from_cut_keeps_the_relaxation_out_of_the_larger_attempts(
     with pytest.raises(hh.ValidationError, match=r"integrator\.relax_from_cut"):
         _qs(1.0, relax_from_cut=-1)
     assert _qs(1.0).relax_from_cut == 0
+
+
+def test_relaxation_on_the_energy_reaches_the_models_equilibrium(loaded_die: hh.Simulation) -> None:
+    """``relaxation = "energy"`` moves the relaxation along the trial energy's gradient, and the increment
+    still ends in the model's equilibrium (its residual, not the drive's, is tested); any other value is
+    refused naming the field."""
+    params = {"newton_iterations": 2, "newton_every": 50, "max_iterations": 20000}
+    ends = []
+    for relaxation in ("forces", "energy"):
+        sim = _from_loaded(loaded_die, relaxation=relaxation, **params)
+        sim.step()
+        assert sim.last_increment.residual <= sim.integrator.tolerance
+        assert np.max(residuals(sim.last, sim.problem.reference_force)) <= sim.integrator.tolerance
+        ends.append(sim.centers.copy())
+    assert not np.array_equal(ends[0], ends[1])
+    assert _qs(1.0).relaxation == "forces"
+    with pytest.raises(hh.ValidationError, match=r"integrator\.relaxation.*'forces' or 'energy'"):
+        _qs(1.0, relaxation="gradient")
 
 
 def test_newton_from_the_iterate_kicks_without_momentum(monkeypatch: pytest.MonkeyPatch,

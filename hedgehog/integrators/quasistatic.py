@@ -141,6 +141,11 @@ def residuals(ev: Evaluation, reference_force: np.ndarray) -> np.ndarray:
     return np.maximum(force, moment) / reference_force
 
 
+def _model_forces(topology: Any, ev: Evaluation) -> tuple[np.ndarray, np.ndarray]:
+    """The relaxation's default drive: the evaluation's particle forces (N/m) and moments (N m/m)."""
+    return ev.particle_force, ev.moment
+
+
 @attrs.frozen(eq=False)
 class _Trial:
     """One evaluated iterate of an increment: where, what, and how far from equilibrium."""
@@ -380,6 +385,7 @@ class _Increment:
         """Preconditioned relaxation with momentum; Newton from the running average every ``newton_every``."""
         integ, pb, n = self.integ, self.problem, self.n
         local_stiffness = integ.tangent_operations()[1]
+        drive = integ.relaxation_drive()
         stop = self.evaluations + budget
         ratio = integ.rotation_weight(self.r)
         c, phi, length = tr.center, tr.rotation, tr.length
@@ -396,9 +402,10 @@ class _Increment:
                 v_phi[:] = 0.0
             if it % integ.STIFFNESS_EVERY == 0:
                 k = local_stiffness(pb.topology, tr.ev, pb.spike_stiffness, self.floor).reshape(n, 3)
-            step_c = tr.ev.particle_force / k[:, :2]
+            force, moment = drive(pb.topology, tr.ev)
+            step_c = force / k[:, :2]
             k_phi = k[:, 2] * ratio
-            step_phi = tr.ev.moment / k_phi
+            step_phi = moment / k_phi
             if float(np.sum(step_c * v_c * k[:, :2]) + np.sum(step_phi * v_phi * k_phi)) < 0.0:
                 v_c[:] = 0.0
                 v_phi[:] = 0.0
@@ -540,13 +547,15 @@ class QuasiStatic(Integrator):
     relax_from_cut: int = attrs.field(default=0, validator=_count(0))
     newton_from: Literal["average", "iterate", "auto"] = attrs.field(
         default="average", validator=one_of("integrator.newton_from", "average", "iterate", "auto"))
+    relaxation: Literal["forces", "energy"] = attrs.field(
+        default="forces", validator=one_of("integrator.relaxation", "forces", "energy"))
 
     units: ClassVar[dict[str, str]] = {
         "dt": "s", "tolerance": "1", "max_iterations": "", "max_cuts": "", "background": "",
         "translational_resistance": "N s/m^2", "rotational_resistance": "N s", "momentum": "1",
         "newton_every": "", "newton_iterations": "", "step_limit": "m/m, rad", "grow_after": "",
         "newton_step": "", "stall_window": "evaluations", "fallback_tolerance": "1",
-        "relax_from_cut": "", "newton_from": ""}
+        "relax_from_cut": "", "newton_from": "", "relaxation": ""}
 
     #: under-relaxation of the edge lengths between relaxation iterates: two spikes indenting each
     #: other's edges tip to tip make the plain update alternate (a ratio near -1)
@@ -595,6 +604,15 @@ class QuasiStatic(Integrator):
 
         chosen = stiffness if cls.TANGENT == "numpy" else compiled
         return chosen.jacobian_split, chosen.local_stiffness
+
+    def relaxation_drive(self) -> Callable[[Any, Evaluation], tuple[np.ndarray, np.ndarray]]:
+        """What moves the relaxation: the model's forces and moments, or (``"energy"``) the gradient of
+        the spikes' trial energy, :func:`hedgehog.stiffness.energy_drive`."""
+        if self.relaxation == "energy":
+            from hedgehog.stiffness import energy_drive
+
+            return energy_drive
+        return _model_forces
 
     def flow(self, walls: object) -> str:
         """The predictor's flow: the boundary's override where a stage set one, else ``background``."""

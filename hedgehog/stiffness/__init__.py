@@ -23,6 +23,7 @@ from __future__ import annotations
 
 from typing import TYPE_CHECKING
 
+import attrs
 import numpy as np
 
 if TYPE_CHECKING:
@@ -44,6 +45,90 @@ def _perp(v: np.ndarray) -> np.ndarray:
 def _cross(a: np.ndarray, b: np.ndarray) -> np.ndarray:
     """z-component of ``a x b``."""
     return a[..., 0] * b[..., 1] - a[..., 1] * b[..., 0]
+
+
+@attrs.frozen(eq=False)
+class _CrossingDerivatives:
+    """Each indented spike's crossing of eq. (3) and the derivatives of its distance ``d`` (m).
+
+    Over the indented spikes ``i`` (owner ``a``, direction ``u``, force ``f`` in N/m, partner ``bb``
+    where ``on_b``, else a wall): the crossed edge ``T1 T2`` (``e = T2 - T1``, ``den = u x e``) and
+    ``dd/dc_a`` (``= -dd/dc_b``, normal to the edge), ``dd/dphi_a`` and ``dd/dphi_b`` (m/rad).
+    """
+
+    i: np.ndarray
+    a: np.ndarray
+    u: np.ndarray
+    up: np.ndarray
+    d: np.ndarray
+    f: np.ndarray
+    on_b: np.ndarray
+    bb: np.ndarray
+    j1: np.ndarray
+    j2: np.ndarray
+    t1: np.ndarray
+    e: np.ndarray
+    den: np.ndarray
+    ca: np.ndarray
+    cb: np.ndarray
+    dd_ca: np.ndarray
+    dd_pa: np.ndarray
+    dd_pb: np.ndarray
+
+
+def _crossing_derivatives(topology: Topology, ev: Evaluation) -> _CrossingDerivatives:
+    t, g, cr = topology, ev.geometry, ev.crossings
+    i = np.flatnonzero(ev.active)
+    a = t.owner[i]
+    u = g.direction[i]
+    up = _perp(u)
+    d = cr.distance[i]
+    b = cr.partner[i]
+    on_b = b >= 0
+    bb = np.maximum(b, 0)
+    w = np.maximum(cr.wall[i], 0)
+    j1 = np.where(on_b, cr.edge[i], 0)
+    j2 = t.next_spike[j1]
+    p0, p1 = ev.configuration.wall_p0, ev.configuration.wall_p1
+    t1 = np.where(on_b[:, None], g.tip[j1], p0[w]) if len(p0) else g.tip[j1]
+    t2 = np.where(on_b[:, None], g.tip[j2], p1[w]) if len(p1) else g.tip[j2]
+    e = t2 - t1
+    den = _cross(u, e)
+    ca, cb = g.center[a], g.center[bb]
+    dd_ca = np.stack([-e[:, 1], e[:, 0]], axis=1) / den[:, None]
+    dd_pa = -d * _cross(up, e) / den
+    dd_pb = (_cross(_perp(t1 - cb), e) + _cross(t1 - ca, _perp(e)) - d * _cross(u, _perp(e))) / den
+    return _CrossingDerivatives(i, a, u, up, d, ev.spikes.force[i], on_b, bb, j1, j2, t1, e, den,
+                                ca, cb, dd_ca, dd_pa, dd_pb)
+
+
+def energy_drive(topology: Topology, ev: Evaluation) -> tuple[np.ndarray, np.ndarray]:
+    """Particle forces (N/m) and moments (N m/m) of ``ev`` with every spike's axial force replaced
+    by the gradient of its trial energy: a conservative stand-in for the relaxation.
+
+    A spike's trial energy ``A L psi(eps)`` (``psi' = s``, the law's trial stress from the committed
+    state) depends on the configuration through its crossing distance ``d`` alone, so its generalised
+    force is ``f dd/dq``: on the owner ``f dd/dc_a`` (normal to the crossed edge; its part along ``u``
+    is the model's ``-f u``), the opposite on the partner, and the moments ``f dd/dphi_a`` and
+    ``f dd/dphi_b``. The model's spike forces (docs/model.md §2.4) keep only the axial part and put no
+    moment on the owner, and have no potential (docs/quasistatic.md 4.5.10); this drive has one (the
+    sum of the spikes' trial energies, the lengths held), so a relaxation along it cannot circulate.
+    Where no spike is loaded both vanish together; where the packing carries load their zeros differ,
+    and Newton on the model's residual finishes. ``f`` is the force the model applies (the laws' and
+    the constraint's); friction and every other part of ``ev``'s forces are kept as they are.
+    """
+    n = topology.n_particles
+    x = _crossing_derivatives(topology, ev)
+    f, a, bb, on_b = ev.force[x.i], x.a, x.bb, x.on_b
+    tangential = f[:, None] * (x.dd_ca + x.u)  # the gradient's part across the spike, which the model drops
+    arm = _cross(x.ca - x.cb, x.u)
+    force = ev.particle_force.copy()
+    moment = ev.moment + np.bincount(a, weights=f * x.dd_pa, minlength=n)
+    moment += np.bincount(bb[on_b], weights=(f * (x.dd_pb - arm))[on_b], minlength=n)
+    for comp in range(2):
+        force[:, comp] += np.bincount(a, weights=tangential[:, comp], minlength=n)
+        force[:, comp] -= np.bincount(bb[on_b], weights=tangential[on_b, comp], minlength=n)
+    return force, moment
 
 
 def local_stiffness(topology: Topology, ev: Evaluation, spike_stiffness: np.ndarray,
@@ -86,32 +171,16 @@ def jacobian_entries(topology: Topology, ev: Evaluation,
                      tangent: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """The entries of :func:`jacobian` as COO triplets ``(rows, columns, values)``, repeated
     positions to be summed: for a caller that assembles only some rows or columns of it."""
-    t, g, cr = topology, ev.geometry, ev.crossings
+    t = topology
     n, s = t.n_particles, t.n_spikes
     nq = 3 * n
-    i = np.flatnonzero(ev.active)
-    a = t.owner[i]
-    u = g.direction[i]
-    up = _perp(u)
-    d = cr.distance[i]
-    f = ev.spikes.force[i]
+    x = _crossing_derivatives(t, ev)
+    i, a, u, up, d, f, on_b, bb = x.i, x.a, x.u, x.up, x.d, x.f, x.on_b, x.bb
+    j1, j2, t1, e, den, ca, cb = x.j1, x.j2, x.t1, x.e, x.den, x.ca, x.cb
+    dd_ca, dd_pa, dd_pb = x.dd_ca, x.dd_pa, x.dd_pb
     k = -(t.cross_section[i] / t.ref_length[i]) * tangent[i]
-    b = cr.partner[i]
-    on_b = b >= 0
-    bb = np.maximum(b, 0)
-    w = np.maximum(cr.wall[i], 0)
-    j1 = np.where(on_b, cr.edge[i], 0)
-    j2 = t.next_spike[j1]
-    p0, p1 = ev.configuration.wall_p0, ev.configuration.wall_p1
-    t1 = np.where(on_b[:, None], g.tip[j1], p0[w]) if len(p0) else g.tip[j1]
-    t2 = np.where(on_b[:, None], g.tip[j2], p1[w]) if len(p1) else g.tip[j2]
-    e = t2 - t1
-    den = _cross(u, e)
-    ca, cb = g.center[a], g.center[bb]
+    g, cr = ev.geometry, ev.crossings
     w1, w2 = g.direction[j1], g.direction[j2]
-    dd_ca = np.stack([-e[:, 1], e[:, 0]], axis=1) / den[:, None]
-    dd_pa = -d * _cross(up, e) / den
-    dd_pb = (_cross(_perp(t1 - cb), e) + _cross(t1 - ca, _perp(e)) - d * _cross(u, _perp(e))) / den
     dd_l1 = (_cross(w1, e) - _cross(t1 - ca, w1) + d * _cross(u, w1)) / den
     dd_l2 = (_cross(t1 - ca, w2) - d * _cross(u, w2)) / den
     arm = _cross(ca - cb, u)
