@@ -13,7 +13,7 @@
     python benchmarks/qs_near_jamming.py relax-cost               # ms per relaxation iteration
     python benchmarks/qs_near_jamming.py newton-cost --start CKPT # ms per Newton iteration, same iterates
     python benchmarks/qs_near_jamming.py newton-cost --start CKPT --tangents numpy,compiled  # both tangents
-    python benchmarks/qs_near_jamming.py increments -n 4 --start RUN/checkpoint.npz
+    python benchmarks/qs_near_jamming.py increments -n 4 --start RUN/checkpoint.npz [--keep]
     python benchmarks/qs_near_jamming.py paired --start RUN/checkpoint.npz -n 6 \
         --const CONTINUE_FROM_NEWTON=0          # the same 6 increments, both solvers
     python benchmarks/qs_near_jamming.py paired --start RUN/checkpoint.npz -n 6 \
@@ -214,6 +214,8 @@ def increments(args: argparse.Namespace) -> None:
               f"residual {inc.residual:.2e} f_ref (total {total:.1f} s, {evaluations} evaluations); "
               f"step {sim.state.timestep}, D = {measures.relative_density(sim):.4f}, "
               f"punch force {measures.punch_force(sim):.3g} N/m{_balance(sim)}", flush=True)
+        if args.keep:
+            ckm.save(args.work / f"after_{sim.state.timestep}.npz", sim)
 
 
 def _balance(sim: Simulation) -> str:
@@ -372,6 +374,8 @@ def main() -> None:
     inc.add_argument("--variant", choices=("shipped", "anderson", "secant", "ptc"), default="shipped")
     inc.add_argument("--ptc", default="1,0.1,1e8", help="the ptc variant's delta0,delta_min,delta_max")
     inc.add_argument("--start", type=Path, help=START_HELP)
+    inc.add_argument("--keep", action="store_true",
+                     help="save the state after each increment as --work/after_STEP.npz")
     pair = sub.add_parser("paired")
     pair.add_argument("-n", type=int, default=6)
     pair.add_argument("--start", type=Path, help=START_HELP)

@@ -184,7 +184,7 @@ def test_the_energy_drive_is_the_gradient_of_the_spikes_trial_energy(seed: int) 
 
     ev = sim.evaluate(cfg, 0.05)
     assert np.count_nonzero(ev.active) >= 2
-    force, moment = stiffness.energy_drive(t, ev)
+    force, moment, _ = stiffness.energy_drive(t, ev, sim.problem.spike_stiffness)
     drive = np.column_stack([force, moment])
     model = np.column_stack([ev.particle_force, ev.moment])
     h = 1e-7
@@ -728,19 +728,48 @@ def test_relax_from_cut_keeps_the_relaxation_out_of_the_larger_attempts(
     assert _qs(1.0).relax_from_cut == 0
 
 
-def test_relaxation_on_the_energy_reaches_the_models_equilibrium(loaded_die: hh.Simulation) -> None:
-    """``relaxation = "energy"`` moves the relaxation along the trial energy's gradient, and the increment
-    still ends in the model's equilibrium (its residual, not the drive's, is tested); any other value is
-    refused naming the field."""
+def test_relaxation_on_the_energy_reaches_the_models_equilibrium(monkeypatch: pytest.MonkeyPatch,
+                                                                loaded_die: hh.Simulation) -> None:
+    """``relaxation = "energy"`` moves the relaxation along the trial energy's gradient while the committed
+    state's walls carry no load the equilibrium resolves, and the increment still ends in the model's
+    equilibrium (its residual, not the drive's, is tested). With no window (``ENERGY_WINDOW = -1``) it
+    turns to the model's forces at once and is ``"forces"`` bit for bit; from a state that carries load
+    the energy is not used. Any other value is refused naming the field."""
+    calls = [0]
+    plain = stiffness.energy_drive
+
+    def counted(*args):  # type: ignore[no-untyped-def]
+        calls[0] += 1
+        return plain(*args)
+
+    monkeypatch.setattr(stiffness, "energy_drive", counted)
     params = {"newton_iterations": 2, "newton_every": 50, "max_iterations": 20000}
-    ends = []
-    for relaxation in ("forces", "energy"):
+    ends = {}
+    for relaxation, window in (("forces", None), ("energy", None), ("energy", -1)):
+        if window is not None:
+            monkeypatch.setattr(QuasiStatic, "ENERGY_WINDOW", window)
+        calls[0] = 0
         sim = _from_loaded(loaded_die, relaxation=relaxation, **params)
+        assert not qsmod._Increment(sim.integrator, sim.problem, 1.0, 0.5).carries_load()
         sim.step()
         assert sim.last_increment.residual <= sim.integrator.tolerance
         assert np.max(residuals(sim.last, sim.problem.reference_force)) <= sim.integrator.tolerance
-        ends.append(sim.centers.copy())
-    assert not np.array_equal(ends[0], ends[1])
+        ends[relaxation, window] = sim.centers.copy(), sim.last_increment.iterations, calls[0]
+    assert ends["forces", None][2] == 0 and ends["energy", None][2] > 10
+    assert not np.array_equal(ends["forces", None][0], ends["energy", None][0])
+    np.testing.assert_array_equal(ends["forces", None][0], ends["energy", -1][0])
+    assert ends["forces", None][1] == ends["energy", -1][1]
+    monkeypatch.setattr(QuasiStatic, "ENERGY_WINDOW", 2000)
+    jammed = _die(speed=0.1, integrator=_qs(1.0, relaxation="energy", **params))
+    for _ in range(40):
+        jammed.step()
+        if qsmod._Increment(jammed.integrator, jammed.problem, 1.0, 0.5).carries_load():
+            break
+    assert qsmod._Increment(jammed.integrator, jammed.problem, 1.0, 0.5).carries_load()
+    calls[0] = 0
+    jammed.step()
+    assert calls[0] == 0
+    assert jammed.last_increment.residual <= jammed.integrator.tolerance
     assert _qs(1.0).relaxation == "forces"
     with pytest.raises(hh.ValidationError, match=r"integrator\.relaxation.*'forces' or 'energy'"):
         _qs(1.0, relaxation="gradient")

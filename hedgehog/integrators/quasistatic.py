@@ -141,11 +141,6 @@ def residuals(ev: Evaluation, reference_force: np.ndarray) -> np.ndarray:
     return np.maximum(force, moment) / reference_force
 
 
-def _model_forces(topology: Any, ev: Evaluation) -> tuple[np.ndarray, np.ndarray]:
-    """The relaxation's default drive: the evaluation's particle forces (N/m) and moments (N m/m)."""
-    return ev.particle_force, ev.moment
-
-
 @attrs.frozen(eq=False)
 class _Trial:
     """One evaluated iterate of an increment: where, what, and how far from equilibrium."""
@@ -280,6 +275,13 @@ class _Increment:
                 observer(progress)
         return tr
 
+    def carries_load(self) -> bool:
+        """Whether the committed state's walls carry a load its equilibrium resolves: the spike forces on
+        the walls sum to more than ``N tol mean(f_ref)``, what the particles' residuals could account for."""
+        st, pb = self.problem.state, self.problem
+        on_wall = float(np.sum(st.force[st.wall >= 0]))
+        return on_wall > self.integ.tolerance * float(np.sum(pb.reference_force))
+
     def converged(self, tr: _Trial) -> bool:
         return tr.worst <= self.integ.tolerance
 
@@ -385,7 +387,10 @@ class _Increment:
         """Preconditioned relaxation with momentum; Newton from the running average every ``newton_every``."""
         integ, pb, n = self.integ, self.problem, self.n
         local_stiffness = integ.tangent_operations()[1]
-        drive = integ.relaxation_drive()
+        from hedgehog.stiffness import energy_drive
+
+        on_energy = integ.relaxation == "energy" and not self.carries_load()
+        since = 0  #: where the window of ``newton_from = "auto"`` starts: after the energy's
         stop = self.evaluations + budget
         ratio = integ.rotation_weight(self.r)
         c, phi, length = tr.center, tr.rotation, tr.length
@@ -395,22 +400,35 @@ class _Increment:
         momentum = 0.0 if kick else self.momentum
         it = 0
         while not self.spent(stop):
-            if (not kick and integ.newton_from == "auto"
-                    and self.evaluations - self.mark_at > integ.AUTO_WINDOW):
+            if on_energy and self.evaluations - self.mark_at > integ.ENERGY_WINDOW:
+                on_energy, since = False, self.evaluations
+                v_c[:] = 0.0
+                v_phi[:] = 0.0
+            if (not kick and not on_energy and integ.newton_from == "auto"
+                    and self.evaluations - max(self.mark_at, since) > integ.AUTO_WINDOW):
                 kick, momentum = True, 0.0
                 v_c[:] = 0.0
                 v_phi[:] = 0.0
             if it % integ.STIFFNESS_EVERY == 0:
                 k = local_stiffness(pb.topology, tr.ev, pb.spike_stiffness, self.floor).reshape(n, 3)
-            force, moment = drive(pb.topology, tr.ev)
-            step_c = force / k[:, :2]
-            k_phi = k[:, 2] * ratio
+            if on_energy:
+                force, moment, k_energy = energy_drive(pb.topology, tr.ev, pb.spike_stiffness)
+                kk = np.maximum(k, k_energy)
+            else:
+                force, moment, kk = tr.ev.particle_force, tr.ev.moment, k
+            step_c = force / kk[:, :2]
+            k_phi = kk[:, 2] * ratio
             step_phi = moment / k_phi
-            if float(np.sum(step_c * v_c * k[:, :2]) + np.sum(step_phi * v_phi * k_phi)) < 0.0:
+            if on_energy:  # a potential's descent: FIRE's restart, particle by particle
+                back = np.sum(force * v_c, axis=1) + moment * v_phi < 0.0
+                v_c[back] = 0.0
+                v_phi[back] = 0.0
+            elif float(np.sum(step_c * v_c * k[:, :2]) + np.sum(step_phi * v_phi * k_phi)) < 0.0:
                 v_c[:] = 0.0
                 v_phi[:] = 0.0
-            v_c = momentum * v_c + step_c
-            v_phi = momentum * v_phi + step_phi
+            m = integ.ENERGY_MOMENTUM if on_energy else momentum
+            v_c = m * v_c + step_c
+            v_phi = m * v_phi + step_phi
             reach = integ.step_limit * self.r
             v_c *= np.minimum(1.0, reach / np.maximum(np.hypot(v_c[:, 0], v_c[:, 1]), 1e-300))[:, None]
             np.clip(v_phi, -integ.step_limit, integ.step_limit, out=v_phi)
@@ -522,6 +540,15 @@ class QuasiStatic(Integrator):
             ``"auto"``: ``"average"`` until the attempt's best worst residual has not fallen tenfold
             in ``AUTO_WINDOW`` evaluations, then ``"iterate"`` for the rest of the attempt: loose
             packings settle faster with the average and momentum, jamming ones with the kicks.
+        relaxation: what moves the relaxation. ``"forces"`` (default): the model's forces and moments.
+            ``"energy"``: the gradient of the spikes' trial energy (:func:`hedgehog.stiffness.energy_drive`,
+            a potential: the relaxation descends it and cannot circulate) until the attempt's best worst
+            residual has not fallen tenfold in ``ENERGY_WINDOW`` evaluations, then the model's forces
+            (and ``newton_from = "auto"`` counts its window from there); in an increment whose committed
+            state already carries a load (the walls' spike forces above ``N tol mean(f_ref)``), the
+            model's forces from the start. Below jamming the two have the same zeros (no spike loaded)
+            and the energy finds them where the forces circulate; where the packing carries load they
+            differ and the model's forces finish (docs/quasistatic.md 4.5.11).
     """
 
     dt: float = attrs.field(converter=_to_dt, validator=_positive)
@@ -579,6 +606,14 @@ class QuasiStatic(Integrator):
     #: (die_1000 at jamming: 2.3 times less CPU than 20 and 100, docs/quasistatic.md 4.5.10)
     KICK_EVERY: ClassVar[int] = 20
     KICK_ITERATIONS: ClassVar[int] = 25
+    #: ``relaxation = "energy"``: the heavy-ball factor while the relaxation descends the energy, each
+    #: particle's velocity zeroed where its power turns negative (die_1000's increment 582: 181
+    #: evaluations against 473 with the attempt's 0.5 and a global restart, docs/quasistatic.md 4.5.11)
+    ENERGY_MOMENTUM: ClassVar[float] = 0.9
+    #: ``relaxation = "energy"``: evaluations without a tenfold fall of the attempt's best worst residual
+    #: after which the relaxation turns to the model's forces (die_1000 below jamming: a tenfold fall
+    #: can take 2,000-5,000; docs/quasistatic.md 4.5.11)
+    ENERGY_WINDOW: ClassVar[int] = 10000
     #: the fall of an attempt's best worst residual that ``stall_window`` asks for
     STALL_FACTOR: ClassVar[float] = 10.0
     #: evaluations between two reports to the problem's observers (a progress display)
@@ -604,15 +639,6 @@ class QuasiStatic(Integrator):
 
         chosen = stiffness if cls.TANGENT == "numpy" else compiled
         return chosen.jacobian_split, chosen.local_stiffness
-
-    def relaxation_drive(self) -> Callable[[Any, Evaluation], tuple[np.ndarray, np.ndarray]]:
-        """What moves the relaxation: the model's forces and moments, or (``"energy"``) the gradient of
-        the spikes' trial energy, :func:`hedgehog.stiffness.energy_drive`."""
-        if self.relaxation == "energy":
-            from hedgehog.stiffness import energy_drive
-
-            return energy_drive
-        return _model_forces
 
     def flow(self, walls: object) -> str:
         """The predictor's flow: the boundary's override where a stage set one, else ``background``."""

@@ -102,7 +102,8 @@ def _crossing_derivatives(topology: Topology, ev: Evaluation) -> _CrossingDeriva
                                 ca, cb, dd_ca, dd_pa, dd_pb)
 
 
-def energy_drive(topology: Topology, ev: Evaluation) -> tuple[np.ndarray, np.ndarray]:
+def energy_drive(topology: Topology, ev: Evaluation,
+                 spike_stiffness: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
     """Particle forces (N/m) and moments (N m/m) of ``ev`` with every spike's axial force replaced
     by the gradient of its trial energy: a conservative stand-in for the relaxation.
 
@@ -116,6 +117,11 @@ def energy_drive(topology: Topology, ev: Evaluation) -> tuple[np.ndarray, np.nda
     Where no spike is loaded both vanish together; where the packing carries load their zeros differ,
     and Newton on the model's residual finishes. ``f`` is the force the model applies (the laws' and
     the constraint's); friction and every other part of ``ev``'s forces are kept as they are.
+
+    Returns the forces (N, 2), the moments (N,) and (N, 3) each particle's diagonal stiffness of the
+    energy (``sum k |dd/dc|^2`` for both translations, ``sum k (dd/dphi)^2`` for the rotation, ``k`` the
+    spike's ``spike_stiffness`` ``E A / L``): the relaxation's step scale, since an oblique spike's
+    ``|dd/dc| = 1 / sin`` of its angle to the edge makes the energy stiffer than ``E A / L``.
     """
     n = topology.n_particles
     x = _crossing_derivatives(topology, ev)
@@ -128,7 +134,15 @@ def energy_drive(topology: Topology, ev: Evaluation) -> tuple[np.ndarray, np.nda
     for comp in range(2):
         force[:, comp] += np.bincount(a, weights=tangential[:, comp], minlength=n)
         force[:, comp] -= np.bincount(bb[on_b], weights=tangential[on_b, comp], minlength=n)
-    return force, moment
+    k = spike_stiffness[x.i]
+    k_c = k * np.sum(x.dd_ca ** 2, axis=1)
+    stiff = np.empty((n, 3))
+    stiff[:, 0] = (np.bincount(a, weights=k_c, minlength=n)
+                   + np.bincount(bb[on_b], weights=k_c[on_b], minlength=n))
+    stiff[:, 1] = stiff[:, 0]
+    stiff[:, 2] = (np.bincount(a, weights=k * x.dd_pa ** 2, minlength=n)
+                   + np.bincount(bb[on_b], weights=(k * x.dd_pb ** 2)[on_b], minlength=n))
+    return force, moment, stiff
 
 
 def local_stiffness(topology: Topology, ev: Evaluation, spike_stiffness: np.ndarray,
