@@ -412,13 +412,20 @@ class _Increment:
             if it % integ.STIFFNESS_EVERY == 0:
                 k = local_stiffness(pb.topology, tr.ev, pb.spike_stiffness, self.floor).reshape(n, 3)
             if on_energy:
-                force, moment, k_energy = energy_drive(pb.topology, tr.ev, pb.spike_stiffness)
-                kk = np.maximum(k, k_energy)
+                force, moment, block = energy_drive(pb.topology, tr.ev, pb.spike_stiffness)
+                if self.evaluations - self.mark_at > integ.ENERGY_BLOCK_AFTER:
+                    block[:, [0, 1, 2], [0, 1, 2]] += k
+                    block[:, 2, 2] *= ratio
+                    step = np.linalg.solve(block, np.column_stack([force, moment])[:, :, None])[:, :, 0]
+                    step_c, step_phi = step[:, :2], step[:, 2]
+                else:
+                    step_c = force / k[:, :2]
+                    step_phi = moment / (k[:, 2] * ratio)
             else:
-                force, moment, kk = tr.ev.particle_force, tr.ev.moment, k
-            step_c = force / kk[:, :2]
-            k_phi = kk[:, 2] * ratio
-            step_phi = moment / k_phi
+                force, moment = tr.ev.particle_force, tr.ev.moment
+                step_c = force / k[:, :2]
+                step_phi = moment / (k[:, 2] * ratio)
+            k_phi = k[:, 2] * ratio
             if on_energy:  # a potential's descent: FIRE's restart, particle by particle
                 back = np.sum(force * v_c, axis=1) + moment * v_phi < 0.0
                 v_c[back] = 0.0
@@ -607,9 +614,14 @@ class QuasiStatic(Integrator):
     KICK_EVERY: ClassVar[int] = 20
     KICK_ITERATIONS: ClassVar[int] = 25
     #: ``relaxation = "energy"``: the heavy-ball factor while the relaxation descends the energy, each
-    #: particle's velocity zeroed where its power turns negative (die_1000's increment 582: 181
-    #: evaluations against 473 with the attempt's 0.5 and a global restart, docs/quasistatic.md 4.5.11)
+    #: particle's velocity zeroed where its power turns negative (FIRE's restart, particle by particle;
+    #: docs/quasistatic.md 4.5.11)
     ENERGY_MOMENTUM: ClassVar[float] = 0.9
+    #: ... and the evaluations without a tenfold fall of the attempt's best worst residual after which
+    #: each particle's step is its 3 x 3 block of the energy's stiffness solved, not its force over its
+    #: axial contact stiffness: the larger steps settle loose packings (die_1000 from D = 0.716: 30
+    #: increments in 1,635 evaluations, against 22,888 with the blocks), the blocks dense ones
+    ENERGY_BLOCK_AFTER: ClassVar[int] = 500
     #: ``relaxation = "energy"``: evaluations without a tenfold fall of the attempt's best worst residual
     #: after which the relaxation turns to the model's forces (die_1000 below jamming: a tenfold fall
     #: can take 2,000-5,000; docs/quasistatic.md 4.5.11)

@@ -118,10 +118,11 @@ def energy_drive(topology: Topology, ev: Evaluation,
     and Newton on the model's residual finishes. ``f`` is the force the model applies (the laws' and
     the constraint's); friction and every other part of ``ev``'s forces are kept as they are.
 
-    Returns the forces (N, 2), the moments (N,) and (N, 3) each particle's diagonal stiffness of the
-    energy (``sum k |dd/dc|^2`` for both translations, ``sum k (dd/dphi)^2`` for the rotation, ``k`` the
-    spike's ``spike_stiffness`` ``E A / L``): the relaxation's step scale, since an oblique spike's
-    ``|dd/dc| = 1 / sin`` of its angle to the edge makes the energy stiffer than ``E A / L``.
+    Returns the forces (N, 2), the moments (N,) and (N, 3, 3) each particle's block of the energy's
+    Gauss-Newton stiffness, ``sum k g g^T`` over its spikes and the spikes indenting it (``g`` the
+    gradient of ``d`` by its ``x, y, phi``, ``k`` the spike's ``spike_stiffness`` ``E A / L``; N/m per m,
+    N per rad, N m per rad): the relaxation's step scale, since an oblique spike's ``|dd/dc| = 1 / sin``
+    of its angle to the edge makes the energy stiffer than ``E A / L`` across the edge, not along it.
     """
     n = topology.n_particles
     x = _crossing_derivatives(topology, ev)
@@ -135,13 +136,14 @@ def energy_drive(topology: Topology, ev: Evaluation,
         force[:, comp] += np.bincount(a, weights=tangential[:, comp], minlength=n)
         force[:, comp] -= np.bincount(bb[on_b], weights=tangential[on_b, comp], minlength=n)
     k = spike_stiffness[x.i]
-    k_c = k * np.sum(x.dd_ca ** 2, axis=1)
-    stiff = np.empty((n, 3))
-    stiff[:, 0] = (np.bincount(a, weights=k_c, minlength=n)
-                   + np.bincount(bb[on_b], weights=k_c[on_b], minlength=n))
-    stiff[:, 1] = stiff[:, 0]
-    stiff[:, 2] = (np.bincount(a, weights=k * x.dd_pa ** 2, minlength=n)
-                   + np.bincount(bb[on_b], weights=(k * x.dd_pb ** 2)[on_b], minlength=n))
+    g_a = np.column_stack([x.dd_ca, x.dd_pa])
+    g_b = np.column_stack([-x.dd_ca, x.dd_pb])
+    stiff = np.empty((n, 3, 3))
+    for r in range(3):
+        for c in range(r, 3):
+            entry = (np.bincount(a, weights=k * g_a[:, r] * g_a[:, c], minlength=n)
+                     + np.bincount(bb[on_b], weights=(k * g_b[:, r] * g_b[:, c])[on_b], minlength=n))
+            stiff[:, r, c] = stiff[:, c, r] = entry
     return force, moment, stiff
 
 
