@@ -736,13 +736,13 @@ def test_relaxation_on_the_energy_reaches_the_models_equilibrium(monkeypatch: py
     turns to the model's forces at once and is ``"forces"`` bit for bit; from a state that carries load
     the energy is not used. Any other value is refused naming the field."""
     calls = [0]
-    plain = stiffness.energy_drive
+    plain = QuasiStatic.energy_operation()
 
     def counted(*args):  # type: ignore[no-untyped-def]
         calls[0] += 1
         return plain(*args)
 
-    monkeypatch.setattr(stiffness, "energy_drive", counted)
+    monkeypatch.setattr(QuasiStatic, "energy_operation", classmethod(lambda cls: counted))
     params = {"newton_iterations": 2, "newton_every": 50, "max_iterations": 20000}
     ends = {}
     for relaxation, window in (("forces", None), ("energy", None), ("energy", -1)):

@@ -65,8 +65,9 @@ def _matrices(split: tuple, n_keep: int, n_drop: int) -> tuple[sp.csc_matrix, sp
 @settings(max_examples=12, deadline=None)
 @given(seed=st.integers(0, 2**31 - 1), eps=st.sampled_from([0.0, 1e-4, 1e-3, 5e-3]))
 def test_compiled_tangent_equals_the_reference_bit_for_bit(mu: float, seed: int, eps: float) -> None:
-    """The same triplets in the same order (kept and dropped blocks), the same assembled matrices and
-    the same contact stiffness, to the last bit; and the blocks are the full Jacobian's slices."""
+    """The same triplets in the same order (kept and dropped blocks), the same assembled matrices, the
+    same contact stiffness and the same energy drive (forces, moments, stiffness blocks), to the last
+    bit; and the blocks are the full Jacobian's slices."""
     sim = _loaded(mu)
     inc, tr = _trial(sim, seed, eps)
     ev, t = tr.ev, sim.topology
@@ -85,6 +86,9 @@ def test_compiled_tangent_equals_the_reference_bit_for_bit(mu: float, seed: int,
     np.testing.assert_array_equal(j_kd.toarray(), full[:, drop].toarray())
     np.testing.assert_array_equal(compiled.local_stiffness(t, ev, sim.problem.spike_stiffness, inc.floor),
                                   stiffness.local_stiffness(t, ev, sim.problem.spike_stiffness, inc.floor))
+    for a, b in zip(compiled.energy_drive(t, ev, sim.problem.spike_stiffness),
+                    stiffness.energy_drive(t, ev, sim.problem.spike_stiffness), strict=True):
+        np.testing.assert_array_equal(a, b)
 
 
 @pytest.mark.parametrize("mu", [0.0, 0.3])

@@ -387,8 +387,7 @@ class _Increment:
         """Preconditioned relaxation with momentum; Newton from the running average every ``newton_every``."""
         integ, pb, n = self.integ, self.problem, self.n
         local_stiffness = integ.tangent_operations()[1]
-        from hedgehog.stiffness import energy_drive
-
+        energy_drive = integ.energy_operation()
         on_energy = integ.relaxation == "energy" and not self.carries_load()
         since = 0  #: where the window of ``newton_from = "auto"`` starts: after the energy's
         stop = self.evaluations + budget
@@ -651,6 +650,14 @@ class QuasiStatic(Integrator):
 
         chosen = stiffness if cls.TANGENT == "numpy" else compiled
         return chosen.jacobian_split, chosen.local_stiffness
+
+    @classmethod
+    def energy_operation(cls) -> Callable[..., Any]:
+        """``energy_drive`` of the implementation ``TANGENT`` names (``relaxation = "energy"``)."""
+        from hedgehog import stiffness
+        from hedgehog.stiffness import compiled
+
+        return (stiffness if cls.TANGENT == "numpy" else compiled).energy_drive
 
     def flow(self, walls: object) -> str:
         """The predictor's flow: the boundary's override where a stage set one, else ``background``."""

@@ -8,7 +8,9 @@ are solved at once). The triplets are those of the numpy reference, in its order
 kept and dropped indices already applied, so that SciPy assembles the same matrices bit for bit
 (``tests/test_stiffness.py``). The work is over the indented spikes only: near jamming they are a
 few per cent of all spikes, where the reference spends most of its time on whole-spike arrays.
-:func:`local_stiffness` is the twin of :func:`hedgehog.stiffness.local_stiffness`, bit for bit.
+:func:`local_stiffness` is the twin of :func:`hedgehog.stiffness.local_stiffness`, and
+:func:`energy_drive` of :func:`hedgehog.stiffness.energy_drive` (the relaxation's drive of
+``relaxation = "energy"``), bit for bit.
 
 Both run serially: their loops write the triplets in the reference's order (a sum of duplicates
 then rounds the same way), and a linearisation is small beside the factorisation that follows it.
@@ -253,3 +255,95 @@ def local_stiffness(topology: Topology, ev: Evaluation, spike_stiffness: np.ndar
     _local(topology.owner, ev.active, ev.crossings.partner, spike_stiffness, ev.crossings.distance,
            g.direction, g.center, float(floor), float(np.mean(topology.ref_length)) ** 2, out)
     return out
+
+
+@nb.njit(cache=True)
+def _energy(i: np.ndarray, owner: np.ndarray, direction: np.ndarray, distance: np.ndarray, force: np.ndarray,
+            k: np.ndarray, partner: np.ndarray, wall: np.ndarray, edge: np.ndarray, next_spike: np.ndarray,
+            tip: np.ndarray, p0: np.ndarray, p1: np.ndarray, center: np.ndarray, particle_force: np.ndarray,
+            particle_moment: np.ndarray, out_force: np.ndarray, out_moment: np.ndarray,
+            out_block: np.ndarray) -> None:
+    """The sums of :func:`hedgehog.stiffness.energy_drive` in the reference's order (per particle, the
+    owners' terms first, then the partners', each in spike order); the reference's arithmetic."""
+    n = center.shape[0]
+    walls = p0.shape[0] > 0
+    fa = np.zeros((n, 2))
+    fb = np.zeros((n, 2))
+    ma = np.zeros(n)
+    mb = np.zeros(n)
+    ka = np.zeros((n, 3, 3))
+    kb = np.zeros((n, 3, 3))
+    ga = np.empty(3)
+    gb = np.empty(3)
+    for m in range(i.shape[0]):
+        s = i[m]
+        a = owner[s]
+        ux = direction[s, 0]
+        uy = direction[s, 1]
+        upx = -uy
+        upy = ux
+        d = distance[s]
+        b = partner[s]
+        ob = b >= 0
+        bb = b if ob else 0
+        w = wall[s] if wall[s] > 0 else 0
+        j1 = edge[s] if ob else 0
+        j2 = next_spike[j1]
+        if ob or not walls:
+            t1x, t1y, t2x, t2y = tip[j1, 0], tip[j1, 1], tip[j2, 0], tip[j2, 1]
+        else:
+            t1x, t1y, t2x, t2y = p0[w, 0], p0[w, 1], p1[w, 0], p1[w, 1]
+        ex = t2x - t1x
+        ey = t2y - t1y
+        den = ux * ey - uy * ex
+        cax = center[a, 0]
+        cay = center[a, 1]
+        cbx = center[bb, 0]
+        cby = center[bb, 1]
+        dca0 = -ey / den
+        dca1 = ex / den
+        qx = t1x - cax
+        qy = t1y - cay
+        px = t1x - cbx
+        py = t1y - cby
+        dd_pa = -d * (upx * ey - upy * ex) / den
+        dd_pb = (((-py) * ey - px * ex) + (qx * ex - qy * (-ey)) - d * (ux * ex - uy * (-ey))) / den
+        f = force[s]
+        fa[a, 0] += f * (dca0 + ux)
+        fa[a, 1] += f * (dca1 + uy)
+        ma[a] += f * dd_pa
+        ga[0], ga[1], ga[2] = dca0, dca1, dd_pa
+        for r in range(3):
+            for c in range(r, 3):
+                ka[a, r, c] += k[m] * ga[r] * ga[c]
+        if ob:
+            fb[bb, 0] += f * (dca0 + ux)
+            fb[bb, 1] += f * (dca1 + uy)
+            mb[bb] += f * (dd_pb - ((cax - cbx) * uy - (cay - cby) * ux))
+            gb[0], gb[1], gb[2] = -dca0, -dca1, dd_pb
+            for r in range(3):
+                for c in range(r, 3):
+                    kb[bb, r, c] += k[m] * gb[r] * gb[c]
+    for p in range(n):
+        out_force[p, 0] = (particle_force[p, 0] + fa[p, 0]) - fb[p, 0]
+        out_force[p, 1] = (particle_force[p, 1] + fa[p, 1]) - fb[p, 1]
+        out_moment[p] = (particle_moment[p] + ma[p]) + mb[p]
+        for r in range(3):
+            for c in range(r, 3):
+                out_block[p, r, c] = out_block[p, c, r] = ka[p, r, c] + kb[p, r, c]
+
+
+def energy_drive(topology: Topology, ev: Evaluation,
+                 spike_stiffness: np.ndarray) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """:func:`hedgehog.stiffness.energy_drive`, compiled over the indented spikes: forces (N, 2) in N/m,
+    moments (N,) and the energy's stiffness blocks (N, 3, 3)."""
+    t, g, cr = topology, ev.geometry, ev.crossings
+    i = np.flatnonzero(ev.active)
+    n = t.n_particles
+    p0, p1 = ev.configuration.wall_p0, ev.configuration.wall_p1
+    force, moment, block = np.empty((n, 2)), np.empty(n), np.empty((n, 3, 3))
+    walls = np.asarray(p0, dtype=np.float64).reshape(-1, 2), np.asarray(p1, dtype=np.float64).reshape(-1, 2)
+    _energy(i, t.owner, g.direction, cr.distance, ev.force, np.ascontiguousarray(spike_stiffness[i]),
+            cr.partner, cr.wall, cr.edge, t.next_spike, g.tip, *walls, g.center, ev.particle_force, ev.moment,
+            force, moment, block)
+    return force, moment, block
