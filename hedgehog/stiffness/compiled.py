@@ -264,7 +264,12 @@ def _energy(i: np.ndarray, owner: np.ndarray, direction: np.ndarray, distance: n
             particle_moment: np.ndarray, out_force: np.ndarray, out_moment: np.ndarray,
             out_block: np.ndarray) -> None:
     """The sums of :func:`hedgehog.stiffness.energy_drive` in the reference's order (per particle, the
-    owners' terms first, then the partners', each in spike order); the reference's arithmetic."""
+    owners' terms first, then the partners', each in spike order); the reference's arithmetic.
+
+    The crossing's geometry is written out as in :func:`_split`: an inlined helper returning it as a
+    tuple made :func:`jacobian_split` 1.5 times and this kernel 1.3 times slower (2.4 against 3.5 ms and
+    0.17 against 0.22 ms on die_1000 near jamming; docs/performance.md, what numba needed).
+    """
     n = center.shape[0]
     walls = p0.shape[0] > 0
     fa = np.zeros((n, 2))
