@@ -5,8 +5,10 @@ partners, walls, edges bit for bit; see the tests). Each particle ``a`` owns its
 results, so particles run in parallel with no shared writes. For every partner ``b`` of
 ``a`` (its compressed list, :mod:`hedgehog.geometry.neighbours`):
 
-1. the spikes of ``a`` that enter ``b``'s enveloping circle (the reference's test, computed
-   for all of ``a``'s spikes in one vectorisable loop);
+1. the spikes of ``a`` that enter ``b``'s enveloping circle (the reference's test without its
+   square root: the segment's near root ``-wu - sqrt(disc)`` lies before the probe tip and its
+   far root after the centre, compared squared; the same spikes enter but where a spike's
+   end lies on the padded circle to rounding), in one vectorisable loop;
 2. with sector pruning, the edges of ``b`` that can hold a crossing at all: every crossing
    point lies in the lens where the two enveloping discs overlap (a spike of ``a`` is no
    longer than ``R_a``, ``b``'s polygon lies in its disc), and edge ``j`` lies in the cone
@@ -252,6 +254,7 @@ def _crossings_body(center: np.ndarray, cos_rotation: np.ndarray, sin_rotation: 
                 bw[k] = 0
                 bo[k] = -1
                 be[k] = -1
+                bs[k] = -1
             for kk in range(nfirst[a], nfirst[a + 1]):
                 b = nbr[np.uint64(kk)]
                 ub = np.uint64(b)
@@ -260,7 +263,7 @@ def _crossings_body(center: np.ndarray, cos_rotation: np.ndarray, sin_rotation: 
                 ww = wx * wx + wy * wy
                 rb = radius[ub] * (1.0 + _RADIUS_PAD)
                 c0 = ww - rb * rb
-                # the spikes of a pointing into b's disc (a cyclic range), then the circle test
+                # the spikes of a pointing into b's disc (a cyclic range), then the circle test, squared
                 k0 = 0
                 n_k = na
                 lo = lens[2, np.uint64(kk)]
@@ -274,11 +277,10 @@ def _crossings_body(center: np.ndarray, cos_rotation: np.ndarray, sin_rotation: 
                     k = k - na if k >= na else k
                     wu = wx * ux_[k] + wy * uy_[k]
                     disc = wu * wu - c0
-                    root = np.sqrt(max(disc, 0.0))
-                    t_in = max(-wu - root, 0.0)
-                    t_out = min(-wu + root, pl_[k])
+                    reach = wu + pl_[k]
+                    ahead = (wu <= 0.0) | (c0 <= 0.0)
                     idx[n_in] = k
-                    n_in += (disc >= 0.0) & (t_in <= t_out)
+                    n_in += (disc >= 0.0) & ((reach >= 0.0) | (reach * reach <= disc)) & ahead
                 if n_in == 0:
                     continue
                 fb = first[ub]
@@ -381,18 +383,12 @@ def _crossings_body(center: np.ndarray, cos_rotation: np.ndarray, sin_rotation: 
                         be[k] = -1
             for k in range(na):
                 i = np.uint64(fa + k)
-                d = bd[k]
-                dist[i] = d
-                if d < np.inf:
-                    partner[i] = bo[k] if bw[k] == 0 else -1
-                    wall[i] = bo[k] if bw[k] == 1 else -1
-                    edge[i] = be[k]
-                    slot[i] = bs[k] if bw[k] == 0 else -1
-                else:
-                    partner[i] = -1
-                    wall[i] = -1
-                    edge[i] = -1
-                    slot[i] = -1
+                to_wall = bw[k] == 1
+                dist[i] = bd[k]
+                partner[i] = -1 if to_wall else bo[k]
+                wall[i] = bo[k] if to_wall else -1
+                edge[i] = be[k]
+                slot[i] = -1 if to_wall else bs[k]
             tests[np.uint64(a)] = n_tests
 
 
