@@ -111,7 +111,8 @@ class Simulation:
                                external_force=external_force,
                                reference_force=reference_forces(self.groups, topology),
                                spike_stiffness=spike_stiffness(self.groups, topology),
-                               length_tolerance=length_scale(self.groups, topology), tangent=self.tangent)
+                               length_tolerance=length_scale(self.groups, topology), tangent=self.tangent,
+                               trial_energy=self.trial_energy)
         #: the last committed evaluation (None before the first step)
         self.last: Evaluation | None = None
         #: the last committed increment (None before the first step)
@@ -277,6 +278,15 @@ class Simulation:
         s = self.state
         return self.laws.tangent(ev.strain, ev.active, s.plastic_strain, s.law_state,
                                  self.dt if dt is None else dt)
+
+    def trial_energy(self, ev: Evaluation, dt: float | None = None) -> float | None:
+        """``U = sum A L psi`` (J/m) of ``ev``'s trial strains from the committed state, or None where a
+        law gives no ``psi`` (the potential whose gradient, lengths held, is
+        :func:`hedgehog.stiffness.energy_drive`)."""
+        s, t = self.state, self.topology
+        psi = self.laws.trial_energy(ev.strain, ev.active, s.plastic_strain, s.law_state,
+                                     self.dt if dt is None else dt)
+        return None if psi is None else float(np.sum(t.cross_section * t.ref_length * psi))
 
     def commit(self, inc: Increment) -> None:
         """Write an increment: the one place where the state, the boundary's positions and forces change."""

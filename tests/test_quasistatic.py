@@ -80,7 +80,7 @@ def test_one_wall_moving_particle_finds_the_middle_and_the_closed_form_force() -
 
 
 def _die(n_side: int = 3, integrator: hh.Integrator | None = None, seed: int = 3, speed: float = 0.05,
-         law: hh.SpikeLaw | None = None) -> hh.Simulation:
+         law: hh.SpikeLaw | None = None, friction: dict[str, float] | None = None) -> hh.Simulation:
     rng = np.random.default_rng(seed)
     a = 2.5
     law = law or hh.Prandtl(E=E, yield_stress=SY)
@@ -90,6 +90,8 @@ def _die(n_side: int = 3, integrator: hh.Integrator | None = None, seed: int = 3
           for j in range(n_side) for i in range(n_side)]
     b = hh.SimulationBuilder().add_particles(ps).add_die(hh.Die(n_side * a, n_side * a,
                                                                 punch_velocity=speed, overhang=0.5))
+    if friction:
+        b.friction(**friction)
     return b.integrator(integrator or _qs(1.0)).build()
 
 
@@ -184,6 +186,7 @@ def test_the_energy_drive_is_the_gradient_of_the_spikes_trial_energy(seed: int) 
 
     ev = sim.evaluate(cfg, 0.05)
     assert np.count_nonzero(ev.active) >= 2
+    assert sim.trial_energy(ev, 0.05) == pytest.approx(energy(cfg.center, cfg.rotation), rel=1e-12)
     force, moment, _ = stiffness.energy_drive(t, ev, sim.problem.spike_stiffness)
     drive = np.column_stack([force, moment])
     model = np.column_stack([ev.particle_force, ev.moment])
@@ -773,6 +776,54 @@ def test_relaxation_on_the_energy_reaches_the_models_equilibrium(monkeypatch: py
     assert _qs(1.0).relaxation == "forces"
     with pytest.raises(hh.ValidationError, match=r"integrator\.relaxation.*'forces' or 'energy'"):
         _qs(1.0, relaxation="gradient")
+
+
+def test_relaxation_on_the_energy_starts_by_minimising_it(monkeypatch: pytest.MonkeyPatch,
+                                                          loaded_die: hh.Simulation) -> None:
+    """Where every law gives its trial energy, nothing without a potential acts and the committed walls
+    carry no load, an increment with ``relaxation = "energy"`` starts with L-BFGS-B on ``U = sum A L
+    psi`` (lengths held, then updated): it ends in the model's equilibrium (the model's residual is
+    tested) in fewer evaluations than the relaxation alone (``ENERGY_ROUNDS = 0``). A law without
+    ``psi`` (linear hardening) and friction keep the relaxation."""
+    from hedgehog_plugins.laws.hardening import LinearHardening
+
+    used = [0]
+    plain = qsmod._Increment.minimise_energy
+
+    def counted(self: qsmod._Increment, tr: qsmod._Trial) -> qsmod._Trial:
+        used[0] += 1
+        return plain(self, tr)
+
+    monkeypatch.setattr(qsmod._Increment, "minimise_energy", counted)
+    params = {"newton_iterations": 2, "newton_every": 50, "max_iterations": 20000}
+    runs = {}
+    for rounds in (QuasiStatic.ENERGY_ROUNDS, 0):
+        monkeypatch.setattr(QuasiStatic, "ENERGY_ROUNDS", rounds)
+        used[0] = 0
+        sim = _from_loaded(loaded_die, relaxation="energy", **params)
+        sim.step()
+        assert np.max(residuals(sim.last, sim.problem.reference_force)) <= sim.integrator.tolerance
+        runs[rounds] = sim.last_increment.iterations, used[0]
+    monkeypatch.undo()
+    assert runs[QuasiStatic.ENERGY_ROUNDS][1] == 1 and runs[0][1] == 0
+    assert runs[QuasiStatic.ENERGY_ROUNDS][0] < runs[0][0]
+
+    used[0] = 0
+    monkeypatch.setattr(qsmod._Increment, "minimise_energy", counted)
+    hard = _die(speed=0.1, law=LinearHardening(E=E, yield_stress=SY, isotropic_modulus=50.0),
+                integrator=_qs(1.0, relaxation="energy", **params))
+    assert hard.problem.trial_energy is not None
+    assert hard.problem.trial_energy(hard.evaluate(hard.configuration, 1.0), 1.0) is None
+    rough = _die(speed=0.1, integrator=_qs(1.0, relaxation="energy", **params),
+                 friction={"particle": 0.3, "wall": 0.2})
+    smooth = _die(speed=0.1, integrator=_qs(1.0, relaxation="energy", **params))
+    for sim in (hard, rough, smooth):  # the same die and steps (it loads at step 6); only smooth minimises
+        for _ in range(8):
+            sim.step()
+            assert sim.last_increment.residual <= sim.integrator.tolerance
+            if used[0]:
+                break
+        assert (used[0] > 0) == (sim is smooth)
 
 
 def test_newton_from_the_iterate_kicks_without_momentum(monkeypatch: pytest.MonkeyPatch,

@@ -64,6 +64,8 @@ class Problem:
     spike_stiffness: np.ndarray                      #: (S,) E A / L of every spike (N/m per m)
     length_tolerance: np.ndarray                     #: (S,) (sigma_y / E) L (m): sigma_y A of force in length
     tangent: Callable[[Evaluation, float], np.ndarray]  #: (S,) ds/deps (Pa) of every spike's trial law
+    #: the spikes' trial energy ``sum A L psi`` (J/m) at an evaluation over dt (s); None if a law has none
+    trial_energy: Callable[[Evaluation, float], float | None] | None = None
     #: called with an :class:`IncrementProgress` while an iterative increment runs (display only:
     #: an observer must not touch the simulation)
     observers: list[Callable[[IncrementProgress], None]] = attrs.field(factory=list)

@@ -383,6 +383,64 @@ class _Increment:
                     return tr
         return tr
 
+    def minimisable(self, tr: _Trial) -> bool:
+        """Whether this increment starts by minimising the spikes' trial energy (``relaxation = "energy"``):
+        its committed walls carry no resolved load, every law gives its trial energy, and nothing
+        without a potential (friction, a body force) acts."""
+        integ, pb = self.integ, self.problem
+        return (integ.relaxation == "energy" and integ.ENERGY_ROUNDS > 0 and integ.ENERGY_WINDOW >= 0
+                and tr.ev.friction is None and (pb.external_force is None or not np.any(pb.external_force))
+                and pb.trial_energy is not None and pb.trial_energy(tr.ev, self.dt) is not None
+                and not self.carries_load())
+
+    def minimise_energy(self, tr: _Trial) -> _Trial:
+        """Minimise ``U = sum A L psi`` over the centres and rotations by L-BFGS-B (SciPy), the lengths held,
+        then take the lengths the minimum gives; repeated while the worst residual falls.
+
+        The gradient is :func:`hedgehog.stiffness.energy_drive`'s ``-Q`` (rotations scaled by the mean
+        spike length, so that every unknown is in metres); L-BFGS-B stops where every component is
+        below ``ENERGY_GRADIENT tol min(f_ref)``. Below jamming the minimum is a packing without
+        overlaps, where the model's residual vanishes too; where the minimum carries load (or lies on
+        a kink of the contact geometry, docs/quasistatic.md 4.5.12) the rounds stop falling and the
+        increment goes on with Newton and the relaxation.
+        """
+        from scipy.optimize import minimize
+
+        integ, pb, n = self.integ, self.problem, self.n
+        drive = integ.energy_operation()
+        trial_energy = pb.trial_energy
+        assert trial_energy is not None
+        scale = np.ones(self.nq)
+        scale[2::3] = 1.0 / self.r
+        gtol = integ.ENERGY_GRADIENT * integ.tolerance * float(np.min(pb.reference_force))
+        x = np.column_stack([tr.center, tr.rotation]).ravel() * scale
+        best = tr
+
+        for _ in range(integ.ENERGY_ROUNDS):
+            length = best.length if best is tr else best.ev.length
+
+            def energy(x: np.ndarray, length: np.ndarray = length) -> tuple[float, np.ndarray]:
+                q = (x / scale).reshape(n, 3)
+                ev = self.trial(q[:, :2].copy(), q[:, 2].copy(), length).ev
+                force, moment, _ = drive(pb.topology, ev, pb.spike_stiffness)
+                u = trial_energy(ev, self.dt)
+                return float(u if u is not None else 0.0), -np.column_stack([force, moment]).ravel() / scale
+
+            left = integ.max_iterations - self.evaluations
+            if left <= 1:
+                break
+            res = minimize(energy, x, jac=True, method="L-BFGS-B",
+                           options={"maxcor": 20, "gtol": gtol, "ftol": 0.0, "maxfun": left, "maxiter": left})
+            x = res.x
+            q = (x / scale).reshape(n, 3)
+            new = self.trial(q[:, :2].copy(), q[:, 2].copy(), length)
+            if self.converged(new):
+                return new
+            if new.worst >= integ.ENERGY_ROUND_FALL * best.worst:
+                return new if new.worst < best.worst else best
+            best = new
+        return best
+
     def relax(self, tr: _Trial, budget: int) -> _Trial:
         """Preconditioned relaxation with momentum; Newton from the running average every ``newton_every``."""
         integ, pb, n = self.integ, self.problem, self.n
@@ -479,7 +537,11 @@ class _Increment:
         tr = self.trial(center.copy(), start.rotation.copy(), start.length.copy())
         if self.converged(tr):
             return tr
-        tr = self.newton(tr, integ.max_iterations)
+        if self.minimisable(tr):
+            tr = self.minimise_energy(tr)
+            if self.converged(tr) or self.spent(integ.max_iterations):
+                return tr
+        tr = self.newton(tr, integ.max_iterations - self.evaluations)
         if self.converged(tr) or not self.relax_allowed:
             return tr
         return self.relax(tr, integ.max_iterations - self.evaluations)
@@ -625,6 +687,15 @@ class QuasiStatic(Integrator):
     #: after which the relaxation turns to the model's forces (die_1000 below jamming: a tenfold fall
     #: can take 2,000-5,000; docs/quasistatic.md 4.5.11)
     ENERGY_WINDOW: ClassVar[int] = 10000
+    #: ``relaxation = "energy"``: rounds of L-BFGS-B on the spikes' trial energy (lengths held, then
+    #: updated) an increment starts with where the energy is available (0: none); a round must bring
+    #: the worst residual below ``ENERGY_ROUND_FALL`` times the last one's for the next to run, and
+    #: L-BFGS-B stops where every component of the gradient is below ``ENERGY_GRADIENT tol min(f_ref)``
+    #: (die_1000 at D = 0.816: 91 evaluations for an increment the relaxation took 10,130 for,
+    #: docs/quasistatic.md 4.5.13)
+    ENERGY_ROUNDS: ClassVar[int] = 20
+    ENERGY_ROUND_FALL: ClassVar[float] = 0.5
+    ENERGY_GRADIENT: ClassVar[float] = 0.1
     #: the fall of an attempt's best worst residual that ``stall_window`` asks for
     STALL_FACTOR: ClassVar[float] = 10.0
     #: evaluations between two reports to the problem's observers (a progress display)

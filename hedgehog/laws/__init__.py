@@ -84,6 +84,17 @@ class SpikeLaw(abc.ABC):
         elastic = strain - state["plastic_strain"]
         return 0.5 * np.asarray(self.E) * elastic * elastic
 
+    def trial_energy_density(self, strain: NDArray[np.float64], state: State,
+                             dt: float) -> NDArray[np.float64] | None:
+        """The potential of a trial from ``state`` (J/m^3): ``psi(eps) = int_{eps_p}^{eps} s(e) de``, or None.
+
+        ``d psi / d eps`` must be the stress :meth:`stress` returns for ``strain`` from the same
+        ``state`` over ``dt`` (Pa). The quasi-static integrator minimises the spikes' trial energy
+        ``sum A L psi`` where every law gives it (docs/quasistatic.md, ``relaxation = "energy"``);
+        None (the default) keeps it to the relaxation that needs only the stress.
+        """
+        return None
+
     def compiled_update(self, n: int) -> Callable[..., Any] | None:
         """The compiled twin of the whole spike update of a group of ``n`` spikes that all use this law.
 

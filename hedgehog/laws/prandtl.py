@@ -46,6 +46,13 @@ class Prandtl(SpikeLaw):
         s = np.where(plastic, self.yield_stress * sign, trial)
         return s, {**state, "plastic_strain": new_eps_p}
 
+    def trial_energy_density(self, strain: np.ndarray, state: State, dt: float) -> np.ndarray:
+        """``psi`` (J/m^3) of the trial from ``state``: ``E x^2 / 2`` up to ``x = sigma_y / E``, then
+        ``sigma_y (x - sigma_y / (2 E))``, with ``x = eps - eps_p`` (compression; 0 for ``x <= 0``)."""
+        x = np.maximum(strain - state["plastic_strain"], 0.0)
+        e, sy = np.asarray(self.E), np.asarray(self.yield_stress)
+        return np.where(e * x <= sy, 0.5 * e * x * x, sy * (x - 0.5 * sy / e))
+
     def admissible(self, stress: np.ndarray, state: State) -> np.ndarray:
         """``|s| <= sigma_y`` with a relative slack of 1e-12 for rounding."""
         return np.abs(stress) <= self.yield_stress * (1.0 + 1e-12)

@@ -111,6 +111,20 @@ class LawUpdate:
             out[idx] = np.where(active[idx], (np.asarray(hi) - np.asarray(lo)) / step, 0.0)
         return out
 
+    def trial_energy(self, strain: np.ndarray, active: np.ndarray, plastic_strain: np.ndarray,
+                     law_state: Sequence[dict[str, np.ndarray]], dt: float) -> np.ndarray | None:
+        """(S,) each indented spike's trial energy density ``psi`` (J/m^3) from the committed state, 0
+        elsewhere; None where a law gives none (:meth:`~hedgehog.laws.SpikeLaw.trial_energy_density`)."""
+        out = np.zeros(self.topology.n_spikes)
+        for grp, extra in zip(self.groups, law_state, strict=True):
+            idx = grp.select
+            state = {**extra, "plastic_strain": plastic_strain[idx]}
+            psi = grp.law.trial_energy_density(strain[idx], state, dt)
+            if psi is None:
+                return None
+            out[idx] = np.where(active[idx], psi, 0.0)
+        return out
+
     def _group(self, grp: LawGroup, extra: dict[str, np.ndarray], law_strain: np.ndarray, active: np.ndarray,
                free: np.ndarray, old_eps_p: np.ndarray, stress: np.ndarray, new_eps_p: np.ndarray, dt: float
                ) -> tuple[dict[str, np.ndarray], float]:

@@ -63,7 +63,8 @@ AdmissibleFn = Callable[[np.ndarray, State], np.ndarray]
 
 #: Names of the checks :func:`check_spike_law` runs (pass some as ``skip=``).
 CHECKS: tuple[str, ...] = ("initial_state", "shapes_and_dtypes", "finite", "pure", "vectorised",
-                           "zero_increment", "admissible", "elastic_unloading", "dissipation", "relax")
+                           "zero_increment", "admissible", "elastic_unloading", "dissipation", "relax",
+                           "trial_energy")
 
 
 # -- strategies and standard paths --------------------------------------------------------
@@ -510,6 +511,42 @@ def check_relax(law: SpikeLaw | LawFactory, paths: Paths | None = None, dt: floa
     return count
 
 
+def check_trial_energy(law: SpikeLaw | LawFactory, paths: Paths | None = None, dt: float = 1e-3,
+                       rtol: float = 1e-6) -> int:
+    """Where the law gives :meth:`~hedgehog.laws.SpikeLaw.trial_energy_density`: it is 0 at ``eps_p``, never
+    negative, and its derivative is the stress of the same trial (central differences of step
+    ``1e-7 sigma_y / E``, to ``rtol sigma_y``) at every compressive trial (strain above ``eps_p``) along
+    the paths, from every state the paths reach. A law without it passes (0 checks)."""
+    law = _as_law(law)
+    count = 0
+    for ip, path in enumerate(_paths(law, paths)):
+        p = law.broadcast(path.shape[1])
+        sy = np.asarray(p["yield_stress"], dtype=float)
+        h = 1e-7 * sy / np.asarray(p["E"], dtype=float)
+        for k, step in enumerate(run_path(law, path, dt)):
+            st = step.before
+            psi = law.trial_energy_density(step.strain, st, dt)
+            if psi is None:
+                return count
+            ep = np.asarray(st["plastic_strain"], dtype=float)
+            where = _where("trial_energy", ip, k)
+            at_rest = np.asarray(law.trial_energy_density(ep.copy(), st, dt))
+            if np.any(np.abs(at_rest) > rtol * sy * h) or np.any(np.asarray(psi) < 0.0):
+                raise AssertionError(f"{where}: the trial energy is not 0 at eps_p or is negative")
+            up = np.asarray(law.trial_energy_density(step.strain + h, st, dt))
+            down = np.asarray(law.trial_energy_density(step.strain - h, st, dt))
+            stress = np.asarray(law.stress(step.strain, st, dt)[0])
+            on = step.strain - ep > 2.0 * h
+            bad = on & ~(np.abs((up - down) / (2.0 * h) - stress) <= rtol * sy)
+            if np.any(bad):
+                i = int(np.flatnonzero(bad)[0])
+                slope = float((up[i] - down[i]) / (2.0 * h[i]))
+                raise AssertionError(f"{_where('trial_energy', ip, k, bad)}: d psi / d eps {slope!r} Pa "
+                                     f"against the stress {float(stress[i])!r} Pa")
+            count += 1
+    return count
+
+
 def check_spike_law(law: SpikeLaw | LawFactory, *, paths: Paths | None = None, n_spikes: int = 4,
                     dt: float = 1e-3, hold_dt: float | None = None, seed: int = 0,
                     admissible: AdmissibleFn | None = None, unload_fraction: float = 0.5,
@@ -539,6 +576,7 @@ def check_spike_law(law: SpikeLaw | LawFactory, *, paths: Paths | None = None, n
         "elastic_unloading": lambda: check_elastic_unloading(law, ps, dt, hold_dt, unload_fraction),
         "dissipation": lambda: check_dissipation(law, ps, dt),
         "relax": lambda: check_relax(law, ps, dt, hold_dt, admissible),
+        "trial_energy": lambda: check_trial_energy(law, ps, dt),
     }
     for name in CHECKS:
         if name in skip:

@@ -186,6 +186,22 @@ class Healing(hh.Prandtl):
         return {**state, "plastic_strain": 0.5 * state["plastic_strain"]}
 
 
+@attrs.frozen
+class WrongEnergy(hh.Prandtl):
+    """Its trial energy is 1 % too stiff: d psi / d eps is not the stress."""
+
+    def trial_energy_density(self, strain: np.ndarray, state: State, dt: float) -> np.ndarray:
+        return 1.01 * super().trial_energy_density(strain, state, dt)
+
+
+@attrs.frozen
+class OffsetEnergy(hh.Prandtl):
+    """Its trial energy has the right slope but is not 0 at the plastic strain."""
+
+    def trial_energy_density(self, strain: np.ndarray, state: State, dt: float) -> np.ndarray:
+        return super().trial_energy_density(strain, state, dt) + 1e-3
+
+
 BROKEN = [
     (Mutating, "pure", "mutated its state"),
     (MutatingStrain, "pure", "mutated its strain"),
@@ -198,6 +214,8 @@ BROKEN = [
     (Single, "shapes_and_dtypes", "float64"),
     (NoPlasticStrain, "initial_state", "plastic_strain"),
     (Healing, "relax", "zero stress was admissible"),
+    (WrongEnergy, "trial_energy", "d psi / d eps"),
+    (OffsetEnergy, "trial_energy", "not 0 at eps_p"),
 ]
 
 
@@ -217,4 +235,5 @@ def test_the_sound_prandtl_passes_where_the_broken_ones_fail() -> None:
     law = hh.Prandtl(E=100.0, yield_stress=1.0)
     paths = kit.standard_paths(law, 4)
     assert kit.check_elastic_unloading(law, paths) > 0
+    assert kit.check_trial_energy(law, paths) > 0
     assert kit.check_admissible(law, paths, admissible=prandtl_bound(law)) == sum(len(p) for p in paths)
