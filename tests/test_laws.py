@@ -127,6 +127,27 @@ def test_isotropic_hand_numbers() -> None:
     np.testing.assert_allclose(states[0]["alpha"], [0.008], atol=1e-15)
 
 
+def test_trial_energy_hand_numbers() -> None:
+    """The area under the trial's stress-strain curve from eps_p (J/m^3). E = 200, sigma_y = 1: Prandtl
+    at 3 eps_y: 1/400 + 2/200 = 0.0125; K = 50 (E_t = 40): 0.0125 + 40 (0.01)^2 / 2 = 0.0145; after
+    the kinematic peak 1.4 (H = 50, q = 0.4, eps_p = 0.008): at eps = 0.012 (elastic, 0.8 Pa) 0.8^2 / 400
+    = 0.0016, at eps = 0.020 (yield at 1.4 Pa, then slope E_t = 40 to 1.6 Pa) 0.0049 + 0.0075 = 0.0124,
+    and below eps_p (a free spike) 0."""
+    virgin = {"plastic_strain": np.zeros(1), "alpha": np.zeros(1), "back_stress": np.zeros(1)}
+    eps = np.array([3 * EY])
+    assert hh.Prandtl(E=E, yield_stress=SY).trial_energy_density(eps, virgin, 1.0)[0] == pytest.approx(0.0125)
+    iso = LinearHardening(E=E, yield_stress=SY, isotropic_modulus=50.0)
+    assert iso.trial_energy_density(eps, virgin, 1.0)[0] == pytest.approx(0.0145, rel=1e-12)
+    kin = LinearHardening(E=E, yield_stress=SY, kinematic_modulus=50.0)
+    _, states = drive(kin, np.array([3 * EY]))
+    after = states[0]
+    assert after["back_stress"][0] == pytest.approx(0.4)
+    assert after["plastic_strain"][0] == pytest.approx(0.008)
+    three = {k: np.repeat(v, 3) for k, v in after.items()}
+    psi = kin.trial_energy_density(np.array([0.012, 0.020, 0.005]), three, 1.0)
+    np.testing.assert_allclose(psi, [0.0016, 0.0124, 0.0], rtol=1e-12, atol=1e-18)
+
+
 @pytest.mark.parametrize("H", [10.0, 50.0, 600.0])
 def test_kinematic_hardening_cycle_matches_closed_form(H: float) -> None:
     path, legs = cycle(48)

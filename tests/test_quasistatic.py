@@ -778,14 +778,16 @@ def test_relaxation_on_the_energy_reaches_the_models_equilibrium(monkeypatch: py
         _qs(1.0, relaxation="gradient")
 
 
-def test_relaxation_on_the_energy_starts_by_minimising_it(monkeypatch: pytest.MonkeyPatch,
-                                                          loaded_die: hh.Simulation) -> None:
-    """Where every law gives its trial energy, nothing without a potential acts and the committed walls
-    carry no load, an increment with ``relaxation = "energy"`` starts with L-BFGS-B on ``U = sum A L
-    psi`` (lengths held, then updated): it ends in the model's equilibrium (the model's residual is
-    tested) in fewer evaluations than the relaxation alone (``ENERGY_ROUNDS = 0``). A law without
-    ``psi`` (linear hardening) and friction keep the relaxation."""
+def test_the_lbfgs_minimiser_starts_by_minimising_the_trial_energy(monkeypatch: pytest.MonkeyPatch,
+                                                                  loaded_die: hh.Simulation) -> None:
+    """``minimiser = "lbfgs"``: where every law gives its trial energy, nothing without a potential acts
+    and the committed walls carry no load, an increment starts with L-BFGS-B on ``U = sum A L psi``
+    (lengths held, then updated): it ends in the model's equilibrium (the model's residual is tested)
+    in fewer evaluations than without it (the default ``"none"``, which never minimises). Linear
+    hardening gives its ``psi`` too; a law without it (the viscoplastic one) and friction do not
+    minimise."""
     from hedgehog_plugins.laws.hardening import LinearHardening
+    from hedgehog_plugins.laws.viscoplastic import Viscoplastic
 
     used = [0]
     plain = qsmod._Increment.minimise_energy
@@ -795,35 +797,63 @@ def test_relaxation_on_the_energy_starts_by_minimising_it(monkeypatch: pytest.Mo
         return plain(self, tr)
 
     monkeypatch.setattr(qsmod._Increment, "minimise_energy", counted)
-    params = {"newton_iterations": 2, "newton_every": 50, "max_iterations": 20000}
+    params = {"newton_iterations": 2, "newton_every": 50, "max_iterations": 20000, "relaxation": "energy"}
     runs = {}
-    for rounds in (QuasiStatic.ENERGY_ROUNDS, 0):
-        monkeypatch.setattr(QuasiStatic, "ENERGY_ROUNDS", rounds)
+    for minimiser in ("lbfgs", "none"):
         used[0] = 0
-        sim = _from_loaded(loaded_die, relaxation="energy", **params)
+        sim = _from_loaded(loaded_die, minimiser=minimiser, **params)
         sim.step()
         assert np.max(residuals(sim.last, sim.problem.reference_force)) <= sim.integrator.tolerance
-        runs[rounds] = sim.last_increment.iterations, used[0]
-    monkeypatch.undo()
-    assert runs[QuasiStatic.ENERGY_ROUNDS][1] == 1 and runs[0][1] == 0
-    assert runs[QuasiStatic.ENERGY_ROUNDS][0] < runs[0][0]
+        runs[minimiser] = sim.last_increment.iterations, used[0]
+    assert runs["lbfgs"][1] == 1 and runs["none"][1] == 0
+    assert runs["lbfgs"][0] < runs["none"][0]
 
-    used[0] = 0
-    monkeypatch.setattr(qsmod._Increment, "minimise_energy", counted)
+    on = {**params, "minimiser": "lbfgs"}
+    viscous = _die(speed=0.1, law=Viscoplastic(E=E, yield_stress=SY, viscosity=10.0),
+                   integrator=_qs(1.0, **on))
+    assert viscous.problem.trial_energy is not None
+    assert viscous.problem.trial_energy(viscous.evaluate(viscous.configuration, 1.0), 1.0) is None
+    rough = _die(speed=0.1, integrator=_qs(1.0, **on), friction={"particle": 0.3, "wall": 0.2})
+    smooth = _die(speed=0.1, integrator=_qs(1.0, **on))
     hard = _die(speed=0.1, law=LinearHardening(E=E, yield_stress=SY, isotropic_modulus=50.0),
-                integrator=_qs(1.0, relaxation="energy", **params))
-    assert hard.problem.trial_energy is not None
-    assert hard.problem.trial_energy(hard.evaluate(hard.configuration, 1.0), 1.0) is None
-    rough = _die(speed=0.1, integrator=_qs(1.0, relaxation="energy", **params),
-                 friction={"particle": 0.3, "wall": 0.2})
-    smooth = _die(speed=0.1, integrator=_qs(1.0, relaxation="energy", **params))
-    for sim in (hard, rough, smooth):  # the same die and steps (it loads at step 6); only smooth minimises
+                integrator=_qs(1.0, **on))
+    for sim in (viscous, rough, smooth, hard):  # the same die and steps (it loads at step 6)
+        used[0] = 0
         for _ in range(8):
             sim.step()
             assert sim.last_increment.residual <= sim.integrator.tolerance
             if used[0]:
                 break
-        assert (used[0] > 0) == (sim is smooth)
+        assert (used[0] > 0) == (sim is smooth or sim is hard)
+    with pytest.raises(hh.ValidationError, match=r"integrator\.minimiser"):
+        _qs(1.0, minimiser="bfgs")
+
+
+def test_an_attempt_the_minimiser_leaves_out_of_equilibrium_is_cut(monkeypatch: pytest.MonkeyPatch,
+                                                                   loaded_die: hh.Simulation) -> None:
+    """``minimiser = "lbfgs"``: where L-BFGS-B and Newton end out of equilibrium an attempt with a cut
+    left ends there (the increment is halved) without relaxing; only the last attempt may relax."""
+    calls: dict[str, list[float]] = {"minimise": [], "relax": []}
+    plain_min, plain_relax = qsmod._Increment.minimise_energy, qsmod._Increment.relax
+
+    def stuck(self: qsmod._Increment, tr: qsmod._Trial) -> qsmod._Trial:
+        calls["minimise"].append(self.dt)
+        return tr if self.cut_left else plain_min(self, tr)
+
+    def relax(self: qsmod._Increment, tr: qsmod._Trial, budget: int) -> qsmod._Trial:
+        calls["relax"].append(self.dt)
+        return plain_relax(self, tr, budget)
+
+    monkeypatch.setattr(qsmod._Increment, "minimise_energy", stuck)
+    monkeypatch.setattr(qsmod._Increment, "relax", relax)
+    monkeypatch.setattr(qsmod._Increment, "newton", lambda self, tr, budget: tr)
+    sim = _from_loaded(loaded_die, minimiser="lbfgs", relaxation="energy", max_cuts=2)
+    sim.step()
+    assert sim.last_increment.cuts == 2
+    assert np.max(residuals(sim.last, sim.problem.reference_force)) <= sim.integrator.tolerance
+    dt = sim.integrator.dt
+    assert calls["minimise"] == [dt, dt / 2, dt / 4]
+    assert calls["relax"] == []  # the attempts at dt and dt / 2 did not relax; the last converged
 
 
 def test_newton_from_the_iterate_kicks_without_momentum(monkeypatch: pytest.MonkeyPatch,

@@ -230,6 +230,7 @@ class _Increment:
                  may_stall: bool = False, relax: bool = True) -> None:
         self.integ, self.problem, self.dt, self.momentum = integ, problem, dt, momentum
         self.relax_allowed = relax  #: where Newton stalls, relax (else the attempt ends there)
+        self.cut_left = may_stall  #: a cut is left after this attempt
         #: this attempt may give up early where it stalls (a cut is left after it)
         self.may_stall = may_stall and integ.stall_window > 0
         self.best, self.mark_best, self.mark_at = math.inf, math.inf, 0
@@ -384,11 +385,11 @@ class _Increment:
         return tr
 
     def minimisable(self, tr: _Trial) -> bool:
-        """Whether this increment starts by minimising the spikes' trial energy (``relaxation = "energy"``):
+        """Whether this increment starts by minimising the spikes' trial energy (``minimiser = "lbfgs"``):
         its committed walls carry no resolved load, every law gives its trial energy, and nothing
         without a potential (friction, a body force) acts."""
         integ, pb = self.integ, self.problem
-        return (integ.relaxation == "energy" and integ.ENERGY_ROUNDS > 0 and integ.ENERGY_WINDOW >= 0
+        return (integ.minimiser == "lbfgs" and integ.ENERGY_ROUNDS > 0
                 and tr.ev.friction is None and (pb.external_force is None or not np.any(pb.external_force))
                 and pb.trial_energy is not None and pb.trial_energy(tr.ev, self.dt) is not None
                 and not self.carries_load())
@@ -537,12 +538,13 @@ class _Increment:
         tr = self.trial(center.copy(), start.rotation.copy(), start.length.copy())
         if self.converged(tr):
             return tr
-        if self.minimisable(tr):
+        minimised = self.minimisable(tr)
+        if minimised:
             tr = self.minimise_energy(tr)
             if self.converged(tr) or self.spent(integ.max_iterations):
                 return tr
         tr = self.newton(tr, integ.max_iterations - self.evaluations)
-        if self.converged(tr) or not self.relax_allowed:
+        if self.converged(tr) or not self.relax_allowed or (minimised and self.cut_left):
             return tr
         return self.relax(tr, integ.max_iterations - self.evaluations)
 
@@ -617,6 +619,15 @@ class QuasiStatic(Integrator):
             model's forces from the start. Below jamming the two have the same zeros (no spike loaded)
             and the energy finds them where the forces circulate; where the packing carries load they
             differ and the model's forces finish (docs/quasistatic.md 4.5.11).
+        minimiser: ``"none"`` (default): an increment starts with Newton from the first iterate.
+            ``"lbfgs"``: where every law gives its trial energy (:meth:`SpikeLaw.trial_energy_density`),
+            no friction or body force acts and the committed walls carry no load, it starts by
+            minimising the spikes' trial energy ``sum A L psi`` with L-BFGS-B (SciPy), then Newton; an
+            attempt that ends out of equilibrium there is cut where a cut is left, the relaxation
+            running only in the last. Each increment is then reached in tens to thousands of
+            evaluations below jamming, but each minimum is a packing whose spikes just touch, and
+            die_1000 from scratch jams earlier along it (D = 0.796 against 0.818; docs/quasistatic.md
+            4.5.13).
     """
 
     dt: float = attrs.field(converter=_to_dt, validator=_positive)
@@ -644,13 +655,15 @@ class QuasiStatic(Integrator):
         default="average", validator=one_of("integrator.newton_from", "average", "iterate", "auto"))
     relaxation: Literal["forces", "energy"] = attrs.field(
         default="forces", validator=one_of("integrator.relaxation", "forces", "energy"))
+    minimiser: Literal["none", "lbfgs"] = attrs.field(
+        default="none", validator=one_of("integrator.minimiser", "none", "lbfgs"))
 
     units: ClassVar[dict[str, str]] = {
         "dt": "s", "tolerance": "1", "max_iterations": "", "max_cuts": "", "background": "",
         "translational_resistance": "N s/m^2", "rotational_resistance": "N s", "momentum": "1",
         "newton_every": "", "newton_iterations": "", "step_limit": "m/m, rad", "grow_after": "",
         "newton_step": "", "stall_window": "evaluations", "fallback_tolerance": "1",
-        "relax_from_cut": "", "newton_from": "", "relaxation": ""}
+        "relax_from_cut": "", "newton_from": "", "relaxation": "", "minimiser": ""}
 
     #: under-relaxation of the edge lengths between relaxation iterates: two spikes indenting each
     #: other's edges tip to tip make the plain update alternate (a ratio near -1)
@@ -687,7 +700,7 @@ class QuasiStatic(Integrator):
     #: after which the relaxation turns to the model's forces (die_1000 below jamming: a tenfold fall
     #: can take 2,000-5,000; docs/quasistatic.md 4.5.11)
     ENERGY_WINDOW: ClassVar[int] = 10000
-    #: ``relaxation = "energy"``: rounds of L-BFGS-B on the spikes' trial energy (lengths held, then
+    #: ``minimiser = "lbfgs"``: rounds of L-BFGS-B on the spikes' trial energy (lengths held, then
     #: updated) an increment starts with where the energy is available (0: none); a round must bring
     #: the worst residual below ``ENERGY_ROUND_FALL`` times the last one's for the next to run, and
     #: L-BFGS-B stops where every component of the gradient is below ``ENERGY_GRADIENT tol min(f_ref)``

@@ -89,9 +89,11 @@ class SpikeLaw(abc.ABC):
         """The potential of a trial from ``state`` (J/m^3): ``psi(eps) = int_{eps_p}^{eps} s(e) de``, or None.
 
         ``d psi / d eps`` must be the stress :meth:`stress` returns for ``strain`` from the same
-        ``state`` over ``dt`` (Pa). The quasi-static integrator minimises the spikes' trial energy
-        ``sum A L psi`` where every law gives it (docs/quasistatic.md, ``relaxation = "energy"``);
-        None (the default) keeps it to the relaxation that needs only the stress.
+        ``state`` over ``dt`` (Pa) at every compressive trial (``strain > eps_p``: only those load a
+        spike); 0 below. The quasi-static integrator with ``minimiser = "lbfgs"`` minimises the spikes'
+        trial energy ``sum A L psi`` where every law gives it (docs/quasistatic.md 4.5.13); None (the
+        default) leaves it to Newton and the relaxation, which need only the stress.
+        :func:`hedgehog.testing.laws.check_trial_energy` checks it.
         """
         return None
 

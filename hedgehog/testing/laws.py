@@ -513,10 +513,12 @@ def check_relax(law: SpikeLaw | LawFactory, paths: Paths | None = None, dt: floa
 
 def check_trial_energy(law: SpikeLaw | LawFactory, paths: Paths | None = None, dt: float = 1e-3,
                        rtol: float = 1e-6) -> int:
-    """Where the law gives :meth:`~hedgehog.laws.SpikeLaw.trial_energy_density`: it is 0 at ``eps_p``, never
-    negative, and its derivative is the stress of the same trial (central differences of step
-    ``1e-7 sigma_y / E``, to ``rtol sigma_y``) at every compressive trial (strain above ``eps_p``) along
-    the paths, from every state the paths reach. A law without it passes (0 checks)."""
+    """Where the law gives :meth:`~hedgehog.laws.SpikeLaw.trial_energy_density`: it is 0 at ``eps_p``, not
+    negative where zero stress is admissible (``law.admissible``), and its derivative is the stress of the
+    same trial at every compressive trial (strain above ``eps_p``) along the paths, from every state the
+    paths reach: central differences of step ``h = 1e-7 sigma_y / E``, to ``rtol`` times the larger of
+    ``sigma_y`` and the stress, plus their rounding (``1e-14 |psi| / h``). A law without it passes (0
+    checks)."""
     law = _as_law(law)
     count = 0
     for ip, path in enumerate(_paths(law, paths)):
@@ -529,15 +531,17 @@ def check_trial_energy(law: SpikeLaw | LawFactory, paths: Paths | None = None, d
             if psi is None:
                 return count
             ep = np.asarray(st["plastic_strain"], dtype=float)
-            where = _where("trial_energy", ip, k)
             at_rest = np.asarray(law.trial_energy_density(ep.copy(), st, dt))
-            if np.any(np.abs(at_rest) > rtol * sy * h) or np.any(np.asarray(psi) < 0.0):
-                raise AssertionError(f"{where}: the trial energy is not 0 at eps_p or is negative")
+            unloaded = np.asarray(law.admissible(np.zeros_like(ep), st), dtype=bool)
+            if np.any(np.abs(at_rest) > rtol * sy * h) or np.any(unloaded & (np.asarray(psi) < 0.0)):
+                raise AssertionError(f"{_where('trial_energy', ip, k)}: the trial energy is not 0 at eps_p "
+                                     "or is negative where zero stress is admissible")
             up = np.asarray(law.trial_energy_density(step.strain + h, st, dt))
             down = np.asarray(law.trial_energy_density(step.strain - h, st, dt))
             stress = np.asarray(law.stress(step.strain, st, dt)[0])
             on = step.strain - ep > 2.0 * h
-            bad = on & ~(np.abs((up - down) / (2.0 * h) - stress) <= rtol * sy)
+            allowed = rtol * np.maximum(sy, np.abs(stress)) + 1e-14 * np.maximum(np.abs(up), np.abs(down)) / h
+            bad = on & ~(np.abs((up - down) / (2.0 * h) - stress) <= allowed)
             if np.any(bad):
                 i = int(np.flatnonzero(bad)[0])
                 slope = float((up[i] - down[i]) / (2.0 * h[i]))

@@ -64,6 +64,29 @@ class LinearHardening(SpikeLaw):
         }
         return np.where(plastic, trial - self.E * step, trial), new
 
+    def trial_energy_density(self, strain: np.ndarray, state: State, dt: float) -> np.ndarray:
+        """``psi = int_{eps_p}^{eps} s de`` (J/m^3) of the trial from ``state``, compression only (0 for
+        ``eps <= eps_p``, where a spike is free).
+
+        In the trial stress ``y = E (eps - eps_p)`` the return mapping's stress is piecewise linear:
+        ``y`` on the elastic interval ``[q - R, q + R]`` (``R = sigma_y + K alpha``), slope ``m / E``
+        outside it with ``m = E (K + H) / (E + K + H)`` the plastic tangent; ``psi = (G(y) - G(0)) / E``
+        with ``G`` its antiderivative in ``y``.
+        """
+        E, K, H = self.E, self.isotropic_modulus, self.kinematic_modulus
+        q = state["back_stress"]
+        radius = self.yield_stress + K * state["alpha"]
+        lo, hi, ratio = q - radius, q + radius, (K + H) / (E + K + H)
+
+        def antiderivative(y: np.ndarray) -> np.ndarray:
+            c = np.clip(y, lo, hi)
+            over, under = np.maximum(y - hi, 0.0), np.minimum(y - lo, 0.0)
+            return (0.5 * c * c + hi * over + 0.5 * ratio * over * over
+                    + lo * under + 0.5 * ratio * under * under)
+
+        y = E * np.maximum(strain - state["plastic_strain"], 0.0)
+        return (antiderivative(y) - antiderivative(np.zeros_like(y))) / E
+
     def relax(self, state: State, dt: float) -> State:
         """A free spike carries zero stress: return its state onto the yield surface at ``s = 0``.
 
