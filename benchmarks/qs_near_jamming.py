@@ -11,6 +11,7 @@
     python benchmarks/qs_near_jamming.py --config examples/die_friction.toml increments --start CKPT
     python benchmarks/qs_near_jamming.py newton-probe --eps 1e-7  # Newton from a perturbed equilibrium
     python benchmarks/qs_near_jamming.py relax-cost               # ms per relaxation iteration
+    python benchmarks/qs_near_jamming.py lbfgs-cost --start CKPT  # ms per L-BFGS-B evaluation, explicit step
     python benchmarks/qs_near_jamming.py newton-cost --start CKPT # ms per Newton iteration, same iterates
     python benchmarks/qs_near_jamming.py newton-cost --start CKPT --tangents numpy,compiled  # both tangents
     python benchmarks/qs_near_jamming.py increments -n 4 --start RUN/checkpoint.npz [--keep]
@@ -356,6 +357,36 @@ def newton_cost(args: argparse.Namespace) -> None:
               f"evaluation): {per:.1f} ms")
 
 
+def lbfgs_cost(args: argparse.Namespace) -> None:
+    """CPU ms per evaluation of L-BFGS-B on the trial energy (``minimiser = "lbfgs"``: a trial, the energy's
+    drive and ``U``, SciPy's update) against an explicit step of ``examples/die_1000_explicit.toml`` on
+    the same state, alternating ``--rounds`` times (docs/performance.md)."""
+    start = args.start or args.work / "qs_start.npz"
+    sim = load_quasi_static(start, minimiser="lbfgs")
+    explicit = build_simulation(load_config(EXAMPLES / "die_1000_explicit.toml"))
+    explicit = studies.restore_state(start, explicit)
+    pb, integ = sim.problem, sim.integrator
+    lb, ex = [], []
+    for _ in range(args.rounds):
+        att = qs._Increment(integ, pb, integ.dt, integ.momentum)
+        st = pb.configuration
+        tr = att.trial(st.center + pb.boundary.flow_velocity(st.center, st.wall_p0) * integ.dt,
+                       st.rotation.copy(), st.length.copy())
+        t0 = time.process_time()
+        end = att.minimise_energy(tr)
+        lb.append(1e3 * (time.process_time() - t0) / max(att.evaluations - 1, 1))
+        arrays, meta = ckm.capture(explicit)
+        t0 = time.process_time()
+        for _ in range(args.steps):
+            explicit.step()
+        ex.append(1e3 * (time.process_time() - t0) / args.steps)
+        ckm.restore_snapshot((arrays, meta), explicit)
+    print(f"L-BFGS-B: {att.evaluations - 1} evaluations to a worst residual of {end.worst:.2g} f_ref; "
+          f"ms per evaluation {', '.join(f'{m:.2f}' for m in lb)}")
+    print(f"explicit step: ms {', '.join(f'{m:.2f}' for m in ex)}; "
+          f"ratio (medians) {float(np.median(lb)) / float(np.median(ex)):.2f}")
+
+
 START_HELP = "a checkpoint of the die to start from (default: qs_start.npz)"
 
 
@@ -393,6 +424,10 @@ def main() -> None:
     ncost.add_argument("--set", action="append", default=[], help="an integrator field, e.g. newton_step=lm")
     ncost.add_argument("--tangents", default="compiled",
                        help="QuasiStatic.TANGENT values to time, alternating on each iterate: numpy,compiled")
+    lcost = sub.add_parser("lbfgs-cost")
+    lcost.add_argument("--start", type=Path, help=START_HELP)
+    lcost.add_argument("--rounds", type=int, default=5)
+    lcost.add_argument("--steps", type=int, default=200, help="explicit steps per round")
     cost = sub.add_parser("relax-cost")
     cost.add_argument("--rounds", type=int, default=3)
     cost.add_argument("--iterations", type=int, default=400)
@@ -400,7 +435,8 @@ def main() -> None:
     CONFIG[0] = args.config
     args.work.mkdir(parents=True, exist_ok=True)
     commands = {"prepare": prepare, "increments": increments, "newton-probe": newton_probe,
-                "relax-cost": relax_cost, "paired": paired, "newton-cost": newton_cost}
+                "relax-cost": relax_cost, "paired": paired, "newton-cost": newton_cost,
+                "lbfgs-cost": lbfgs_cost}
     commands[args.what](args)
 
 

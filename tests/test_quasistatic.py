@@ -829,6 +829,27 @@ def test_the_lbfgs_minimiser_starts_by_minimising_the_trial_energy(monkeypatch: 
         _qs(1.0, minimiser="bfgs")
 
 
+def test_the_stalled_minimiser_runs_once_inside_the_energys_relaxation(monkeypatch: pytest.MonkeyPatch,
+                                                                      loaded_die: hh.Simulation) -> None:
+    """``minimiser = "stalled"``: L-BFGS-B runs once per attempt, from the relaxation's iterate, after
+    ``ENERGY_BLOCK_AFTER`` evaluations of the energy's relaxation without a tenfold fall, and not before
+    Newton; the increment ends in the model's equilibrium."""
+    where: list[int] = []
+    plain = qsmod._Increment.minimise_energy
+
+    def counted(self: qsmod._Increment, tr: qsmod._Trial) -> qsmod._Trial:
+        where.append(self.evaluations)
+        return plain(self, tr)
+
+    monkeypatch.setattr(qsmod._Increment, "minimise_energy", counted)
+    monkeypatch.setattr(QuasiStatic, "ENERGY_BLOCK_AFTER", 20)
+    params = {"newton_iterations": 2, "newton_every": 50, "max_iterations": 20000, "relaxation": "energy"}
+    sim = _from_loaded(loaded_die, minimiser="stalled", **params)
+    sim.step()
+    assert np.max(residuals(sim.last, sim.problem.reference_force)) <= sim.integrator.tolerance
+    assert len(where) == 1 and where[0] > 20 + params["newton_iterations"]
+
+
 def test_an_attempt_the_minimiser_leaves_out_of_equilibrium_is_cut(monkeypatch: pytest.MonkeyPatch,
                                                                    loaded_die: hh.Simulation) -> None:
     """``minimiser = "lbfgs"``: where L-BFGS-B and Newton end out of equilibrium an attempt with a cut

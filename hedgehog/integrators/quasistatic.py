@@ -33,7 +33,10 @@ The solver (measured in docs/quasistatic.md, where the alternatives are compared
    with the average restarted there. With ``newton_from = "iterate"`` Newton starts from the
    relaxation's own iterate instead, and the relaxation, without momentum, always goes on from
    Newton's end: the forces have no potential (docs/quasistatic.md 4.5.10), and near jamming a long
-   relaxation circulates rather than settles.
+   relaxation circulates rather than settles. With ``relaxation = "energy"`` it descends the
+   spikes' trial energy instead, which has a potential (4.5.11); ``minimiser = "lbfgs"`` minimises
+   that energy with SciPy's L-BFGS-B before Newton, ``"stalled"`` once inside the relaxation
+   after it has stalled (4.5.13).
 3. An increment that does not converge within ``max_iterations`` evaluations is halved and
    retried from ``H_k``, up to ``max_cuts`` times, each retry with the relaxation's momentum
    raised to ``1 - (1 - momentum) / 2`` (0.5, 0.75, 0.875, ...): where the relaxation circles a
@@ -389,7 +392,7 @@ class _Increment:
         its committed walls carry no resolved load, every law gives its trial energy, and nothing
         without a potential (friction, a body force) acts."""
         integ, pb = self.integ, self.problem
-        return (integ.minimiser == "lbfgs" and integ.ENERGY_ROUNDS > 0
+        return (integ.minimiser != "none" and integ.ENERGY_ROUNDS > 0
                 and tr.ev.friction is None and (pb.external_force is None or not np.any(pb.external_force))
                 and pb.trial_energy is not None and pb.trial_energy(tr.ev, self.dt) is not None
                 and not self.carries_load())
@@ -456,8 +459,21 @@ class _Increment:
         v_c, v_phi = np.zeros_like(c), np.zeros_like(phi)
         kick = integ.newton_from == "iterate"
         momentum = 0.0 if kick else self.momentum
+        minimise = on_energy and integ.minimiser == "stalled"
         it = 0
         while not self.spent(stop):
+            if minimise and self.evaluations - self.mark_at > integ.ENERGY_BLOCK_AFTER:
+                minimise = False
+                if self.minimisable(tr):
+                    tr = self.minimise_energy(tr)
+                    if self.converged(tr):
+                        return tr
+                    c, phi, length = tr.center.copy(), tr.rotation.copy(), tr.length.copy()
+                    mean_c, mean_phi, mean_l = c.copy(), phi.copy(), length.copy()
+                    v_c[:] = 0.0
+                    v_phi[:] = 0.0
+                    it = 0
+                    continue
             if on_energy and self.evaluations - self.mark_at > integ.ENERGY_WINDOW:
                 on_energy, since = False, self.evaluations
                 v_c[:] = 0.0
@@ -538,7 +554,7 @@ class _Increment:
         tr = self.trial(center.copy(), start.rotation.copy(), start.length.copy())
         if self.converged(tr):
             return tr
-        minimised = self.minimisable(tr)
+        minimised = integ.minimiser == "lbfgs" and self.minimisable(tr)
         if minimised:
             tr = self.minimise_energy(tr)
             if self.converged(tr) or self.spent(integ.max_iterations):
@@ -627,7 +643,9 @@ class QuasiStatic(Integrator):
             running only in the last. Each increment is then reached in tens to thousands of
             evaluations below jamming, but each minimum is a packing whose spikes just touch, and
             die_1000 from scratch jams earlier along it (D = 0.796 against 0.818; docs/quasistatic.md
-            4.5.13).
+            4.5.13). ``"stalled"``: L-BFGS-B once per attempt, from the relaxation's iterate, where
+            the energy's relaxation has gone ``ENERGY_BLOCK_AFTER`` evaluations without a tenfold fall
+            (the same conditions), then the relaxation goes on from its end.
     """
 
     dt: float = attrs.field(converter=_to_dt, validator=_positive)
@@ -655,8 +673,8 @@ class QuasiStatic(Integrator):
         default="average", validator=one_of("integrator.newton_from", "average", "iterate", "auto"))
     relaxation: Literal["forces", "energy"] = attrs.field(
         default="forces", validator=one_of("integrator.relaxation", "forces", "energy"))
-    minimiser: Literal["none", "lbfgs"] = attrs.field(
-        default="none", validator=one_of("integrator.minimiser", "none", "lbfgs"))
+    minimiser: Literal["none", "lbfgs", "stalled"] = attrs.field(
+        default="none", validator=one_of("integrator.minimiser", "none", "lbfgs", "stalled"))
 
     units: ClassVar[dict[str, str]] = {
         "dt": "s", "tolerance": "1", "max_iterations": "", "max_cuts": "", "background": "",
