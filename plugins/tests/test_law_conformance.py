@@ -54,7 +54,8 @@ def test_viscoplastic_passes_the_kit_at_other_steps(dt: float) -> None:
     kit.check_spike_law(Viscoplastic(E=100.0, yield_stress=1.0, viscosity=0.3), dt=dt)
 
 
-LAWS_FOR_PROPERTIES = [GOOD["combined"](), GOOD["kinematic_stiff"](), GOOD["viscoplastic"]()]
+LAWS_FOR_PROPERTIES = [GOOD["combined"](), GOOD["kinematic_stiff"](), GOOD["viscoplastic"](),
+                       hh.Prandtl(E=100.0, yield_stress=1.0)]
 
 
 @settings(max_examples=25, deadline=None)
@@ -70,6 +71,7 @@ def test_checks_on_random_paths(path: np.ndarray) -> None:
         kit.check_elastic_unloading(law, scaled)
         kit.check_dissipation(law, scaled)
         kit.check_relax(law, scaled)
+        kit.check_trial_energy(law, scaled)
 
 
 @settings(max_examples=15, deadline=None)
