@@ -388,9 +388,9 @@ class _Increment:
         return tr
 
     def minimisable(self, tr: _Trial) -> bool:
-        """Whether this increment starts by minimising the spikes' trial energy (``minimiser = "lbfgs"``):
-        its committed walls carry no resolved load, every law gives its trial energy, and nothing
-        without a potential (friction, a body force) acts."""
+        """Whether this attempt may minimise the spikes' trial energy (``minimiser`` not ``"none"``): its
+        committed walls carry no resolved load, every law gives its trial energy, and nothing without a
+        potential (friction, a body force) acts."""
         integ, pb = self.integ, self.problem
         return (integ.minimiser != "none" and integ.ENERGY_ROUNDS > 0
                 and tr.ev.friction is None and (pb.external_force is None or not np.any(pb.external_force))
@@ -401,9 +401,10 @@ class _Increment:
         """Minimise ``U = sum A L psi`` over the centres and rotations by L-BFGS-B (SciPy), the lengths held,
         then take the lengths the minimum gives; repeated while the worst residual falls.
 
-        The gradient is :func:`hedgehog.stiffness.energy_drive`'s ``-Q`` (rotations scaled by the mean
-        spike length, so that every unknown is in metres); L-BFGS-B stops where every component is
-        below ``ENERGY_GRADIENT tol min(f_ref)``. Below jamming the minimum is a packing without
+        The gradient is :func:`hedgehog.stiffness.energy_drive`'s ``-Q``; the unknowns are the centres
+        and the rotations times the mean spike length, all in metres, so that every component of the
+        gradient is a force (N/m) and L-BFGS-B stops where each is below ``ENERGY_GRADIENT tol
+        min(f_ref)``. Below jamming the minimum is a packing without
         overlaps, where the model's residual vanishes too; where the minimum carries load (or lies on
         a kink of the contact geometry, docs/quasistatic.md 4.5.12) the rounds stop falling and the
         increment goes on with Newton and the relaxation.
@@ -415,7 +416,7 @@ class _Increment:
         trial_energy = pb.trial_energy
         assert trial_energy is not None
         scale = np.ones(self.nq)
-        scale[2::3] = 1.0 / self.r
+        scale[2::3] = self.r
         gtol = integ.ENERGY_GRADIENT * integ.tolerance * float(np.min(pb.reference_force))
         x = np.column_stack([tr.center, tr.rotation]).ravel() * scale
         best = tr
