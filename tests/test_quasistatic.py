@@ -850,6 +850,47 @@ def test_the_stalled_minimiser_runs_once_inside_the_energys_relaxation(monkeypat
     assert len(where) == 1 and where[0] > 20 + params["newton_iterations"]
 
 
+def test_a_run_with_the_minimiser_restarts_exactly(monkeypatch: pytest.MonkeyPatch) -> None:
+    """``minimiser = "lbfgs"`` keeps no state between increments: 4 increments, a checkpoint, 4 more (which
+    minimise) give the positions, lengths and plastic strains of 8 in a row bit for bit; a checkpoint
+    without the parameter restores only at its default ``"none"``."""
+    from hedgehog.errors import CheckpointError
+    from hedgehog.io import checkpoint
+
+    used = [0]
+    plain = qsmod._Increment.minimise_energy
+
+    def counted(self: qsmod._Increment, tr: qsmod._Trial) -> qsmod._Trial:
+        used[0] += 1
+        return plain(self, tr)
+
+    monkeypatch.setattr(qsmod._Increment, "minimise_energy", counted)
+
+    def lbfgs() -> hh.Simulation:
+        return _die(speed=0.1, integrator=_qs(1.0, minimiser="lbfgs", relaxation="energy"))
+
+    whole = lbfgs()
+    for _ in range(4):
+        whole.step()
+    snap = checkpoint.capture(whole)
+    for _ in range(4):
+        whole.step()
+    again = lbfgs()
+    checkpoint.restore_snapshot(snap, again)
+    used[0] = 0
+    for _ in range(4):
+        again.step()
+    assert used[0] > 0
+    for a, b in ((whole.state.center, again.state.center), (whole.state.rotation, again.state.rotation),
+                 (whole.state.length, again.state.length),
+                 (whole.state.plastic_strain, again.state.plastic_strain)):
+        assert np.array_equal(a, b)
+    arrays, meta = snap
+    del meta["integrator"]["params"]["minimiser"]
+    with pytest.raises(CheckpointError, match="integrator parameters"):
+        checkpoint.restore_snapshot((arrays, meta), lbfgs())
+
+
 def test_an_attempt_the_minimiser_leaves_out_of_equilibrium_is_cut(monkeypatch: pytest.MonkeyPatch,
                                                                    loaded_die: hh.Simulation) -> None:
     """``minimiser = "lbfgs"``: where L-BFGS-B and Newton end out of equilibrium an attempt with a cut
