@@ -778,6 +778,19 @@ def test_relaxation_on_the_energy_reaches_the_models_equilibrium(monkeypatch: py
         _qs(1.0, relaxation="gradient")
 
 
+def _record_minimisations(monkeypatch: pytest.MonkeyPatch) -> list[int]:
+    """Patch the minimiser to record, at each call, the attempt's evaluations so far (the list returned)."""
+    calls: list[int] = []
+    plain = qsmod._Increment.minimise_energy
+
+    def recorded(self: qsmod._Increment, tr: qsmod._Trial) -> qsmod._Trial:
+        calls.append(self.evaluations)
+        return plain(self, tr)
+
+    monkeypatch.setattr(qsmod._Increment, "minimise_energy", recorded)
+    return calls
+
+
 def test_the_lbfgs_minimiser_starts_by_minimising_the_trial_energy(monkeypatch: pytest.MonkeyPatch,
                                                                   loaded_die: hh.Simulation) -> None:
     """``minimiser = "lbfgs"``: where every law gives its trial energy, nothing without a potential acts
@@ -789,22 +802,15 @@ def test_the_lbfgs_minimiser_starts_by_minimising_the_trial_energy(monkeypatch: 
     from hedgehog_plugins.laws.hardening import LinearHardening
     from hedgehog_plugins.laws.viscoplastic import Viscoplastic
 
-    used = [0]
-    plain = qsmod._Increment.minimise_energy
-
-    def counted(self: qsmod._Increment, tr: qsmod._Trial) -> qsmod._Trial:
-        used[0] += 1
-        return plain(self, tr)
-
-    monkeypatch.setattr(qsmod._Increment, "minimise_energy", counted)
+    used = _record_minimisations(monkeypatch)
     params = {"newton_iterations": 2, "newton_every": 50, "max_iterations": 20000, "relaxation": "energy"}
     runs = {}
     for minimiser in ("lbfgs", "none"):
-        used[0] = 0
+        used.clear()
         sim = _from_loaded(loaded_die, minimiser=minimiser, **params)
         sim.step()
         assert np.max(residuals(sim.last, sim.problem.reference_force)) <= sim.integrator.tolerance
-        runs[minimiser] = sim.last_increment.iterations, used[0]
+        runs[minimiser] = sim.last_increment.iterations, len(used)
     assert runs["lbfgs"][1] == 1 and runs["none"][1] == 0
     assert runs["lbfgs"][0] < runs["none"][0]
 
@@ -818,13 +824,13 @@ def test_the_lbfgs_minimiser_starts_by_minimising_the_trial_energy(monkeypatch: 
     hard = _die(speed=0.1, law=LinearHardening(E=E, yield_stress=SY, isotropic_modulus=50.0),
                 integrator=_qs(1.0, **on))
     for sim in (viscous, rough, smooth, hard):  # the same die and steps (it loads at step 6)
-        used[0] = 0
+        used.clear()
         for _ in range(8):
             sim.step()
             assert sim.last_increment.residual <= sim.integrator.tolerance
-            if used[0]:
+            if used:
                 break
-        assert (used[0] > 0) == (sim is smooth or sim is hard)
+        assert bool(used) == (sim is smooth or sim is hard)
     with pytest.raises(hh.ValidationError, match=r"integrator\.minimiser"):
         _qs(1.0, minimiser="bfgs")
 
@@ -834,14 +840,7 @@ def test_the_stalled_minimiser_runs_once_inside_the_energys_relaxation(monkeypat
     """``minimiser = "stalled"``: L-BFGS-B runs once per attempt, from the relaxation's iterate, after
     ``ENERGY_BLOCK_AFTER`` evaluations of the energy's relaxation without a tenfold fall, and not before
     Newton; the increment ends in the model's equilibrium."""
-    where: list[int] = []
-    plain = qsmod._Increment.minimise_energy
-
-    def counted(self: qsmod._Increment, tr: qsmod._Trial) -> qsmod._Trial:
-        where.append(self.evaluations)
-        return plain(self, tr)
-
-    monkeypatch.setattr(qsmod._Increment, "minimise_energy", counted)
+    where = _record_minimisations(monkeypatch)
     monkeypatch.setattr(QuasiStatic, "ENERGY_BLOCK_AFTER", 20)
     params = {"newton_iterations": 2, "newton_every": 50, "max_iterations": 20000, "relaxation": "energy"}
     sim = _from_loaded(loaded_die, minimiser="stalled", **params)
@@ -857,14 +856,7 @@ def test_a_run_with_the_minimiser_restarts_exactly(monkeypatch: pytest.MonkeyPat
     from hedgehog.errors import CheckpointError
     from hedgehog.io import checkpoint
 
-    used = [0]
-    plain = qsmod._Increment.minimise_energy
-
-    def counted(self: qsmod._Increment, tr: qsmod._Trial) -> qsmod._Trial:
-        used[0] += 1
-        return plain(self, tr)
-
-    monkeypatch.setattr(qsmod._Increment, "minimise_energy", counted)
+    used = _record_minimisations(monkeypatch)
 
     def lbfgs() -> hh.Simulation:
         return _die(speed=0.1, integrator=_qs(1.0, minimiser="lbfgs", relaxation="energy"))
@@ -877,10 +869,10 @@ def test_a_run_with_the_minimiser_restarts_exactly(monkeypatch: pytest.MonkeyPat
         whole.step()
     again = lbfgs()
     checkpoint.restore_snapshot(snap, again)
-    used[0] = 0
+    used.clear()
     for _ in range(4):
         again.step()
-    assert used[0] > 0
+    assert used
     for a, b in ((whole.state.center, again.state.center), (whole.state.rotation, again.state.rotation),
                  (whole.state.length, again.state.length),
                  (whole.state.plastic_strain, again.state.plastic_strain)):
