@@ -13,6 +13,7 @@
     python benchmarks/qs_near_jamming.py relax-cost               # ms per relaxation iteration
     python benchmarks/qs_near_jamming.py lbfgs-cost --start CKPT  # ms per L-BFGS-B evaluation, explicit step
     python benchmarks/qs_near_jamming.py newton-cost --start CKPT # ms per Newton iteration, same iterates
+    python benchmarks/qs_near_jamming.py hold --start CKPT [--move 0.05] [--explicit CONFIG]  # walls held
     python benchmarks/qs_near_jamming.py newton-cost --start CKPT --tangents numpy,compiled  # both tangents
     python benchmarks/qs_near_jamming.py increments -n 4 --start RUN/checkpoint.npz [--keep]
     python benchmarks/qs_near_jamming.py paired --start RUN/checkpoint.npz -n 6 \
@@ -387,6 +388,51 @@ def lbfgs_cost(args: argparse.Namespace) -> None:
           f"ratio (medians) {float(np.median(lb)) / float(np.median(ex)):.2f}")
 
 
+def hold(args: argparse.Namespace) -> None:
+    """The model's own dynamics with the walls held: the explicit scheme of ``--explicit`` (laws committed
+    every step, background ``"none"``) from ``--start``, after the punch has moved ``--move`` m, with the
+    energy books ``source = dE_el + dW_p + dW_f + drag`` (J/m): zero for contact forces with a potential,
+    and what the forces did on the particles' moves otherwise (docs/quasistatic.md 4.5.14)."""
+    sim = build_simulation(load_config(args.explicit))
+    sim = studies.restore_state(args.start or args.work / "qs_start.npz", sim)
+    walls, st = sim.boundary, sim.state
+    top = walls.require_die("hold").top
+    walls.override_background("none")
+    if args.move > 0:
+        y0 = walls.p0[top, 1]
+        walls.set_velocity(top, np.array([0.0, -abs(args.velocity)]))
+        while y0 - walls.p0[top, 1] < args.move - 1e-12:
+            sim.step()
+    for w in range(len(walls)):
+        walls.set_velocity(w, np.zeros(2))
+    sim.integrator = attrs.evolve(sim.integrator, dt=sim.integrator.dt * args.dt_factor)
+    integ = sim.integrator
+    rt, rr, dt = integ.translational_resistance, integ.rotational_resistance, integ.dt
+    f_ref = sim.problem.reference_force
+    print(f"{sim.n_particles} particles, D = {measures.relative_density(sim):.4f}, dt = {dt:.4g} s, "
+          f"r_t = {rt:.4g} N s/m^2, r_r = {rr:.4g} N s; the walls held")
+    c0, r0 = st.center.copy(), st.rotation.copy()
+    books0 = (st.elastic_energy, st.plastic_work, st.friction_work)
+    drag = 0.0
+    t0 = time.process_time()
+    for i in range(args.steps + 1):
+        ev = sim.step()
+        if i == 0:
+            books0 = (st.elastic_energy, st.plastic_work, st.friction_work)
+        else:
+            drag += float(np.sum(ev.particle_force ** 2) / rt + np.sum(ev.moment ** 2) / rr) * dt
+        if i % args.every == 0:
+            r = qs.residuals(ev, f_ref)
+            de, dp, df = (st.elastic_energy - books0[0], st.plastic_work - books0[1],
+                          st.friction_work - books0[2])
+            turned = np.percentile(np.abs(st.rotation - r0), 99)
+            print(f"{i:7d} steps ({i * dt:8.1f} s): worst {r.max():.3g} f_ref, {(r > 1e-3).sum():4d} above "
+                  f"1e-3; punch {walls.force[top, 1]:8.4g} N/m; E_el {st.elastic_energy:.4g} (d {de:+.3g}), "
+                  f"dW_p {dp:.3g}, dW_f {df:.3g}, drag {drag:.3g}, source {de + dp + df + drag:+.3g} J/m; "
+                  f"moved <= {np.abs(st.center - c0).max():.3g} m, turned {turned:.3g} rad "
+                  f"(99th percentile); {time.process_time() - t0:.0f} s CPU", flush=True)
+
+
 START_HELP = "a checkpoint of the die to start from (default: qs_start.npz)"
 
 
@@ -428,6 +474,15 @@ def main() -> None:
     lcost.add_argument("--start", type=Path, help=START_HELP)
     lcost.add_argument("--rounds", type=int, default=5)
     lcost.add_argument("--steps", type=int, default=200, help="explicit steps per round")
+    held = sub.add_parser("hold")
+    held.add_argument("--start", type=Path, help=START_HELP)
+    held.add_argument("--explicit", type=Path, default=EXAMPLES / "die_1000_explicit.toml",
+                      help="the explicit config of the same die (default: die_1000_explicit.toml)")
+    held.add_argument("--move", type=float, default=0.0, help="m the punch moves before it is held")
+    held.add_argument("--velocity", type=float, default=0.01, help="m/s of the punch while it moves")
+    held.add_argument("--steps", type=int, default=20000)
+    held.add_argument("--every", type=int, default=2000)
+    held.add_argument("--dt-factor", type=float, default=1.0, help="the explicit dt times this")
     cost = sub.add_parser("relax-cost")
     cost.add_argument("--rounds", type=int, default=3)
     cost.add_argument("--iterations", type=int, default=400)
@@ -436,7 +491,7 @@ def main() -> None:
     args.work.mkdir(parents=True, exist_ok=True)
     commands = {"prepare": prepare, "increments": increments, "newton-probe": newton_probe,
                 "relax-cost": relax_cost, "paired": paired, "newton-cost": newton_cost,
-                "lbfgs-cost": lbfgs_cost}
+                "lbfgs-cost": lbfgs_cost, "hold": hold}
     commands[args.what](args)
 
 
