@@ -14,6 +14,7 @@
     python benchmarks/qs_near_jamming.py lbfgs-cost --start CKPT  # ms per L-BFGS-B evaluation, explicit step
     python benchmarks/qs_near_jamming.py newton-cost --start CKPT # ms per Newton iteration, same iterates
     python benchmarks/qs_near_jamming.py hold --start CKPT [--move 0.05] [--explicit CONFIG]  # walls held
+    python benchmarks/qs_near_jamming.py stability --start CKPT   # eigenvalues of the dynamics there
     python benchmarks/qs_near_jamming.py newton-cost --start CKPT --tangents numpy,compiled  # both tangents
     python benchmarks/qs_near_jamming.py increments -n 4 --start RUN/checkpoint.npz [--keep]
     python benchmarks/qs_near_jamming.py paired --start RUN/checkpoint.npz -n 6 \
@@ -390,19 +391,21 @@ def lbfgs_cost(args: argparse.Namespace) -> None:
 
 def hold(args: argparse.Namespace) -> None:
     """The model's own dynamics with the walls held: the explicit scheme of ``--explicit`` (laws committed
-    every step, background ``"none"``) from ``--start``, after the punch has moved ``--move`` m, with the
+    every step, background ``"none"``) from ``--start``, after the punch has moved ``--move`` m (by the
+    punch alone, or with ``--affine`` the die's affine flow carrying the particles along), with the
     energy books ``source = dE_el + dW_p + dW_f + drag`` (J/m): zero for contact forces with a potential,
     and what the forces did on the particles' moves otherwise (docs/quasistatic.md 4.5.14)."""
     sim = build_simulation(load_config(args.explicit))
     sim = studies.restore_state(args.start or args.work / "qs_start.npz", sim)
     walls, st = sim.boundary, sim.state
     top = walls.require_die("hold").top
-    walls.override_background("none")
+    walls.override_background("die" if args.affine else "none")
     if args.move > 0:
         y0 = walls.p0[top, 1]
         walls.set_velocity(top, np.array([0.0, -abs(args.velocity)]))
         while y0 - walls.p0[top, 1] < args.move - 1e-12:
             sim.step()
+    walls.override_background("none")
     for w in range(len(walls)):
         walls.set_velocity(w, np.zeros(2))
     sim.integrator = attrs.evolve(sim.integrator, dt=sim.integrator.dt * args.dt_factor)
@@ -431,6 +434,39 @@ def hold(args: argparse.Namespace) -> None:
                   f"dW_p {dp:.3g}, dW_f {df:.3g}, drag {drag:.3g}, source {de + dp + df + drag:+.3g} J/m; "
                   f"moved <= {np.abs(st.center - c0).max():.3g} m, turned {turned:.3g} rad "
                   f"(99th percentile); {time.process_time() - t0:.0f} s CPU", flush=True)
+
+
+def stability(args: argparse.Namespace) -> None:
+    """The linear stability of ``--start``'s committed state under the model's overdamped dynamics
+    ``dq/dt = M R(q)`` (``M = diag(1/r_t, 1/r_t, 1/r_r)`` of ``--explicit``), the lengths slaved to the
+    positions (``l = G(q, l)``, as at convergence): the eigenvalues (1/s) of ``M J``, ``J`` the exact
+    Jacobian of :mod:`hedgehog.stiffness` with the lengths eliminated, with the laws' own tangent and with
+    every loaded spike elastic. An equilibrium is stable where every real part is negative (rattlers
+    give zeros); docs/quasistatic.md 4.5.14."""
+    import scipy.linalg as la
+    import scipy.sparse.linalg as spla
+
+    from hedgehog import stiffness
+
+    sim = load_quasi_static(args.start or args.work / "qs_start.npz")
+    explicit = build_simulation(load_config(args.explicit)).integrator
+    rt, rr = explicit.translational_resistance, explicit.rotational_resistance
+    ev = sim.evaluate()
+    t = sim.topology
+    nq = 3 * t.n_particles
+    print(f"{t.n_particles} particles, D = {measures.relative_density(sim):.4f}, worst residual "
+          f"{qs.residuals(ev, sim.problem.reference_force).max():.3g} f_ref, r_t = {rt:.4g}, r_r = {rr:.4g}")
+    modulus = float(np.max(sim.problem.spike_stiffness * t.ref_length / t.cross_section))
+    for label, tangent in (("the laws' tangent", sim.tangent(ev)), ("elastic", np.full(t.n_spikes, modulus))):
+        jac = stiffness.jacobian(t, ev, tangent).tocsc()
+        j_qq, j_ql = jac[:nq, :nq].toarray(), jac[:nq, nq:]
+        j_lq, j_ll = jac[nq:, :nq], jac[nq:, nq:]
+        reduced = j_qq - (j_ql @ spla.spsolve(j_ll.tocsc(), j_lq.tocsc())).toarray()
+        mobility = np.tile([1.0 / rt, 1.0 / rt, 1.0 / rr], t.n_particles)
+        w = la.eigvals(mobility[:, None] * reduced)
+        w = w[np.argsort(-w.real)]
+        print(f"  {label}: the largest real parts {', '.join(f'{x.real:.3g}' for x in w[:4])} 1/s; "
+              f"{int(np.sum(w.real > 1e-9))} above 1e-9; the most negative {w.real.min():.3g}")
 
 
 START_HELP = "a checkpoint of the die to start from (default: qs_start.npz)"
@@ -480,9 +516,17 @@ def main() -> None:
                       help="the explicit config of the same die (default: die_1000_explicit.toml)")
     held.add_argument("--move", type=float, default=0.0, help="m the punch moves before it is held")
     held.add_argument("--velocity", type=float, default=0.01, help="m/s of the punch while it moves")
+    held.add_argument("--affine", action="store_true",
+                      help="move the particles with the die's affine flow while the punch moves (as the "
+                           "quasi-static first iterate does), not by the punch alone")
     held.add_argument("--steps", type=int, default=20000)
     held.add_argument("--every", type=int, default=2000)
     held.add_argument("--dt-factor", type=float, default=1.0, help="the explicit dt times this")
+    stab = sub.add_parser("stability")
+    stab.add_argument("--start", type=Path, help=START_HELP)
+    stab.add_argument("--explicit", type=Path, default=EXAMPLES / "die_1000_explicit.toml",
+                      help="the explicit config whose r_t, r_r give the mobility "
+                           "(default: die_1000_explicit.toml)")
     cost = sub.add_parser("relax-cost")
     cost.add_argument("--rounds", type=int, default=3)
     cost.add_argument("--iterations", type=int, default=400)
@@ -491,7 +535,8 @@ def main() -> None:
     args.work.mkdir(parents=True, exist_ok=True)
     commands = {"prepare": prepare, "increments": increments, "newton-probe": newton_probe,
                 "relax-cost": relax_cost, "paired": paired, "newton-cost": newton_cost,
-                "lbfgs-cost": lbfgs_cost, "hold": hold}
+                "lbfgs-cost": lbfgs_cost, "hold": hold,
+                "stability": stability}
     commands[args.what](args)
 
 
