@@ -15,6 +15,7 @@
     python benchmarks/qs_near_jamming.py newton-cost --start CKPT # ms per Newton iteration, same iterates
     python benchmarks/qs_near_jamming.py hold --start CKPT [--move 0.05] [--explicit CONFIG]  # walls held
     python benchmarks/qs_near_jamming.py stability --start CKPT   # eigenvalues of the dynamics there
+    python benchmarks/qs_near_jamming.py lag --start CKPT [--explicit CONFIG] [--hold]  # period-2 lengths
     python benchmarks/qs_near_jamming.py newton-cost --start CKPT --tangents numpy,compiled  # both tangents
     python benchmarks/qs_near_jamming.py increments -n 4 --start RUN/checkpoint.npz [--keep]
     python benchmarks/qs_near_jamming.py paired --start RUN/checkpoint.npz -n 6 \
@@ -469,6 +470,36 @@ def stability(args: argparse.Namespace) -> None:
               f"{int(np.sum(w.real > 1e-9))} above 1e-9; the most negative {w.real.min():.3g}")
 
 
+def lag(args: argparse.Namespace) -> None:
+    """The explicit frozen step's period-2 oscillation: the spikes of ``--start`` whose length alternates
+    in sign from step to step by more than 1e-4 m over 12 steps of ``--explicit``, after ``--steps`` steps
+    (the walls moving as the checkpoint's stage moves them, or held with ``--hold``; docs/quasistatic.md
+    4.5.14)."""
+    sim = build_simulation(load_config(args.explicit))
+    sim = studies.restore_state(args.start or args.work / "qs_start.npz", sim)
+    walls = sim.boundary
+    top = walls.require_die("lag").top
+    if args.hold:
+        walls.override_background("none")
+        for w in range(len(walls)):
+            walls.set_velocity(w, np.zeros(2))
+    for _ in range(args.steps):
+        sim.step()
+    lengths, punch = [], []
+    for _ in range(12):
+        sim.step()
+        lengths.append(sim.state.length.copy())
+        punch.append(walls.force[top, 1])
+    d = np.diff(np.array(lengths), axis=0)
+    alternate = np.all(d[1:] * d[:-1] < 0, axis=0) & (np.abs(d).min(axis=0) > 1e-4)
+    indented = int(np.sum((sim.state.partner >= 0) | (sim.state.wall >= 0)))
+    largest = float(np.abs(d[:, alternate]).max()) if alternate.any() else 0.0
+    mode = "held" if args.hold else "moving"
+    print(f"D = {measures.relative_density(sim):.4f} ({mode}): {int(alternate.sum())} of {indented} indented "
+          f"spikes alternate by more than 1e-4 m every step (largest {largest:.3g} m); "
+          f"punch force over the last 6 steps {', '.join(f'{f:.4g}' for f in punch[-6:])} N/m")
+
+
 START_HELP = "a checkpoint of the die to start from (default: qs_start.npz)"
 
 
@@ -527,6 +558,12 @@ def main() -> None:
     stab.add_argument("--explicit", type=Path, default=EXAMPLES / "die_1000_explicit.toml",
                       help="the explicit config whose r_t, r_r give the mobility "
                            "(default: die_1000_explicit.toml)")
+    lagged = sub.add_parser("lag")
+    lagged.add_argument("--start", type=Path, help=START_HELP)
+    lagged.add_argument("--explicit", type=Path, default=EXAMPLES / "die_1000_explicit.toml",
+                        help="the explicit config of the die (default: die_1000_explicit.toml)")
+    lagged.add_argument("--hold", action="store_true", help="hold the walls (background none)")
+    lagged.add_argument("--steps", type=int, default=0, help="steps before the 12 that are looked at")
     cost = sub.add_parser("relax-cost")
     cost.add_argument("--rounds", type=int, default=3)
     cost.add_argument("--iterations", type=int, default=400)
@@ -536,7 +573,7 @@ def main() -> None:
     commands = {"prepare": prepare, "increments": increments, "newton-probe": newton_probe,
                 "relax-cost": relax_cost, "paired": paired, "newton-cost": newton_cost,
                 "lbfgs-cost": lbfgs_cost, "hold": hold,
-                "stability": stability}
+                "stability": stability, "lag": lag}
     commands[args.what](args)
 
 
