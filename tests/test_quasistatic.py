@@ -450,6 +450,7 @@ def test_a_failed_run_names_the_increment_and_keeps_the_last_converged_state(tmp
     msg = str(info.value)
     increment = int(msg.split("load increment ")[1].split()[0])
     assert "found no equilibrium" in msg and "particle " in msg and "f_ref" in msg
+    assert "overdamped_euler" in msg  # the way past an increment that has no reachable equilibrium
     assert f"the last good state (step {increment - 1})" in msg
     assert checkpoint.load(tmp_path / "run" / "checkpoint.npz").step == increment - 1
 

@@ -816,6 +816,8 @@ class QuasiStatic(Integrator):
         if self.fallback_tolerance is not None and best is not None:
             message += (f"; the best trial, {best[0].worst:.3g} f_ref, is above "
                         f"integrator.fallback_tolerance = {self.fallback_tolerance:g}")
+        message += ('; at the jamming of a large die no setting may help (docs/quasistatic.md 4.5.14): '
+                    'integrator.name = "overdamped_euler" crosses it')
         raise ConvergenceError(message, k, tr.particle, tr.worst)
 
     def _accept(self, problem: Problem, tr: _Trial, attempt: _Increment, level: int, first: int,
