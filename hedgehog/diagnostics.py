@@ -32,6 +32,9 @@ if TYPE_CHECKING:
 RATIO_TOLERANCE = 0.2  #: |F_bottom / F_top - 1| above this is "far from 1"
 JITTER_LIMIT = 0.2     #: share of contact-steps with an increment above 0.1 eps_y that is "jitter"
 OVER_YIELD_LIMIT = 1e-3  #: share of contact-steps allowed to jump more than eps_y in one step
+#: share of contact-steps whose strain increment, above 0.1 eps_y, reverses the step before's: the frozen
+#: step's period-2 oscillation of lagged lengths (docs/quasistatic.md 4.5.14)
+ALTERNATING_LIMIT = 0.01
 
 
 @nb.njit(cache=True)
@@ -94,6 +97,17 @@ def _spike_counts(increment: np.ndarray, active: np.ndarray, wall: np.ndarray, f
     return (np.nan if nan else k), n_active, n_jitter, n_over, n_top
 
 
+@nb.njit(cache=True)
+def _alternating(increment: np.ndarray, previous: np.ndarray, active: np.ndarray, threshold: float) -> int:
+    """Active spikes whose strain increment reverses the previous step's, both above ``threshold``."""
+    n = 0
+    for i in range(increment.shape[0]):
+        a, b = increment[i], previous[i]
+        if active[i] and a * b < 0.0 and abs(a) > threshold and abs(b) > threshold:
+            n += 1
+    return n
+
+
 @attrs.define
 class Monitor:
     """Per-step recorder of the diagnostics; returns True (stops the run) when a particle leaves the die."""
@@ -106,6 +120,8 @@ class Monitor:
     contact_steps: int = 0
     jitter_steps: int = 0
     over_yield_steps: int = 0
+    #: contact-steps of an explicit run whose increment reverses the step before's (above 0.1 eps_y)
+    alternating_steps: int = 0
     max_punch_spikes: int = 0
     escaped: np.ndarray = attrs.field(factory=lambda: np.empty(0, dtype=np.int64))
     escaped_step: int = -1
@@ -123,6 +139,8 @@ class Monitor:
     compact_sum: list[float] = attrs.field(factory=list)
     compact_side: list[float] = attrs.field(factory=list)
     _eps_y: float = np.nan
+    #: (S,) the previous explicit step's strain increments (this monitor's own copy)
+    _previous: np.ndarray = attrs.field(factory=lambda: np.empty(0))
 
     def __call__(self, sim: Simulation) -> bool:
         if not math.isfinite(self._eps_y):
@@ -152,6 +170,8 @@ class Monitor:
             self.contact_steps += n_active
             self.jitter_steps += n_jitter
             self.over_yield_steps += n_over
+            if not (inc is not None and inc.iterations):
+                self._count_alternating(data.strain_increment, data.active)
         if compact:
             die = measures.die_walls(sim)
             if die is None:
@@ -173,6 +193,14 @@ class Monitor:
             self.escaped, self.escaped_step = out, sim.timestep
             return True
         return False
+
+    def _count_alternating(self, increment: np.ndarray, active: np.ndarray) -> None:
+        """Count this explicit step's reversals against the last one's, then keep this one's increments."""
+        if self._previous.shape == increment.shape:
+            self.alternating_steps += _alternating(increment, self._previous, active, 0.1 * self._eps_y)
+            np.copyto(self._previous, increment)
+        else:
+            self._previous = increment.copy()
 
     def _record_balance(self, sim: Simulation, die: Any) -> None:
         """The wall forces along the punch normal of an equilibrium increment (docs/model.md §6.6)."""
@@ -222,6 +250,8 @@ class Summary:
     values: dict[str, float] = attrs.field(factory=dict)
     #: the equilibrium increments of a quasi-static run (docs/model.md §6), or None for an explicit one
     equilibrium: dict[str, float] | None = None
+    #: contact-steps whose increment above 0.1 eps_y reverses the step before's (explicit runs)
+    alternating_fraction: float = 0.0
 
     def to_dict(self) -> dict[str, Any]:
         return attrs.asdict(self)
@@ -257,7 +287,8 @@ class Summary:
             f"  F_bottom / F_top (end of compaction) = {self.force_ratio:.3g}   (1 when quasi-static)",
             f"  largest per-step strain increment = {inc:.3g} = {rel:.3g} eps_y; "
             f"{100 * self.jitter_fraction:.3g} % of contact-steps above 0.1 eps_y, "
-            f"{100 * self.over_yield_fraction:.3g} % above eps_y",
+            f"{100 * self.over_yield_fraction:.3g} % above eps_y; {100 * self.alternating_fraction:.3g} % "
+            "reversed the step before's (period two)",
             f"  particles outside the die: {self.particles_outside}",
         ]
         if self.warnings:
@@ -324,6 +355,12 @@ def summarize(sim: Simulation, monitor: Monitor, stages: Sequence[StageRecord], 
     if jitter > JITTER_LIMIT:
         warn.append(f"{100 * jitter:.3g} % of contact-steps got a strain increment above 0.1 eps_y: the "
                     "contact forces jitter (docs/model.md §5); lower integrator.kappa")
+    alternating = monitor.alternating_steps / steps
+    if alternating > ALTERNATING_LIMIT:
+        warn.append(f"{100 * alternating:.3g} % of contact-steps reversed a strain increment above 0.1 eps_y "
+                    "of the step before: the frozen step's lagged lengths oscillate with period two where "
+                    "particles press on each other's vertices (docs/quasistatic.md 4.5.14); a smaller dt "
+                    "slows it but does not remove it; the drag carries it, the wall forces hardly move")
     if over > OVER_YIELD_LIMIT:
         warn.append(f"{100 * over:.3g} % of contact-steps jumped by more than the yield strain "
                     f"{d['yield_strain']:.3g} in one step (largest {inc:.3g} at step "
@@ -338,4 +375,4 @@ def summarize(sim: Simulation, monitor: Monitor, stages: Sequence[StageRecord], 
                    force_ratio=ratio, max_strain_increment=inc, yield_strain=d["yield_strain"],
                    jitter_fraction=jitter, over_yield_fraction=over,
                    particles_outside=len(monitor.escaped), background=background,
-                   warnings=tuple(warn), values=d)
+                   warnings=tuple(warn), values=d, alternating_fraction=alternating)

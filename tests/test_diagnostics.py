@@ -93,3 +93,28 @@ def test_monitor_stops_the_run_when_a_particle_leaves() -> None:
     assert s.particles_outside == 1
     assert any("left the die" in w for w in s.warnings)
     assert np.isnan(s.force_ratio)
+
+
+def test_monitor_counts_strain_increments_that_reverse_the_step_before() -> None:
+    """The explicit frozen step's period-2 oscillation (docs/quasistatic.md 4.5.14): a contact-step counts
+    where its strain increment and the step before's are both above 0.1 eps_y and of opposite signs."""
+    from types import SimpleNamespace
+
+    sim = column(0.05, 30.0)
+    mon = Monitor()
+    big, small = 0.2 * 0.05, 0.05 * 0.05  # eps_y = sigma_y / E = 0.05
+    active = np.zeros(sim.topology.n_spikes, dtype=bool)
+    active[:5] = True
+    steps = [[big, big, small, big, -big], [-big, big, -small, -big, -big], [big, big, small, 0.0, big]]
+    for inc in steps:
+        increment = np.zeros(sim.topology.n_spikes)
+        increment[:5] = inc
+        sim.last = SimpleNamespace(strain_increment=increment, active=active)
+        mon(sim)
+    # step 2: spikes 0 and 3 reverse (1 keeps its sign, 2 is small, 4 keeps its sign); step 3: 0 and 4
+    assert mon.alternating_steps == 4
+    assert mon.contact_steps == 15
+    s = summarize(sim, mon, [], 0.02, 4.0)
+    assert s.alternating_fraction == pytest.approx(4 / 15)
+    assert any("period two" in w for w in s.warnings)
+    assert "reversed the step before's" in s.format()
