@@ -2,6 +2,7 @@
 0.1 eps_y, and how many of them reverse the step before's (a period-2 oscillation), docs/model.md §5.
 
     python benchmarks/jitter.py $HHREF_DATA/dense/n1000_s16.dense.txt --steps 1000 --dt-factor 1 0.5 0.25
+    python benchmarks/jitter.py $HHREF_DATA/dense/n1000_s16.dense.txt --length-mixing 1 0.5
 
 Each run loads the state (hhref's scenario format, ``benchmarks/scenario.py``) afresh, runs ``--steps``
 explicit steps (one thread) with the run summary's :class:`~hedgehog.diagnostics.Monitor`, then counts over
@@ -37,10 +38,12 @@ def main() -> None:
     ap.add_argument("state", type=Path, help="a scenario file (make_data.sh's dense/n1000_s16.dense.txt)")
     ap.add_argument("--steps", type=int, default=1000)
     ap.add_argument("--dt-factor", type=float, nargs="+", default=[1.0], help="the scenario's dt times these")
+    ap.add_argument("--length-mixing", type=float, nargs="+", default=[1.0],
+                    help="OverdampedEuler.length_mixing values (1: the paper's frozen step)")
     args = ap.parse_args()
-    for factor in args.dt_factor:
+    for factor, alpha in ((f, a) for f in args.dt_factor for a in args.length_mixing):
         sim = scenario.simulation(scenario.load(args.state))
-        sim.integrator = attrs.evolve(sim.integrator, dt=sim.integrator.dt * factor)
+        sim.integrator = attrs.evolve(sim.integrator, dt=sim.integrator.dt * factor, length_mixing=alpha)
         mon = Monitor()
         sim.run(args.steps, [mon])
         lengths, coords = [], []
@@ -50,7 +53,7 @@ def main() -> None:
             coords.append(np.column_stack([sim.state.center, sim.state.rotation]).ravel())
         steps = max(mon.contact_steps, 1)
         above, reversing = 100 * mon.jitter_steps / steps, 100 * mon.alternating_steps / steps
-        print(f"{args.state.name}, dt x {factor:g}: {above:.3g} % of "
+        print(f"{args.state.name}, dt x {factor:g}, length_mixing {alpha:g}: {above:.3g} % of "
               f"{mon.contact_steps} contact-steps above 0.1 eps_y, {reversing:.3g} % "
               f"reversing the step before's; alternating over 6 steps: {alternating(lengths, 1e-4)} spike "
               f"lengths (by > 1e-4 m), {alternating(coords, 1e-6)} of {coords[0].size} particle coordinates")

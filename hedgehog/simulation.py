@@ -293,7 +293,7 @@ class Simulation:
         ev = inc.evaluation
         s = self.state
         s.center, s.rotation = inc.center, inc.rotation
-        s.length = ev.length
+        s.length = ev.length if inc.length is None else inc.length
         s.plastic_strain = ev.plastic_strain
         s.law_state = ev.spikes.law_state
         s.force = ev.force

@@ -140,6 +140,9 @@ class Increment:
     #: row converged there without a cut (``QuasiStatic.grow_after``; 0 and 0 otherwise)
     level: int = 0
     streak: int = 0
+    #: (S,) the edge lengths to commit (m) where the integrator mixes them with the committed ones
+    #: (``OverdampedEuler.length_mixing``); None: the evaluation's
+    length: NDArray[np.float64] | None = None
 
 
 #: The former name of :class:`Evaluation` (what ``Simulation.last`` holds).

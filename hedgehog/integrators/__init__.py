@@ -93,13 +93,19 @@ class Integrator(abc.ABC):
 class ExplicitIntegrator(Integrator):
     """An integrator of the frozen step: one evaluation at the committed configuration per step."""
 
+    #: ``alpha``: the step commits the edge lengths ``l + alpha (l_new - l)`` (1: the evaluation's)
+    length_mixing: float = 1.0
+
     def increment(self, problem: Problem) -> Increment:
         cfg = problem.configuration
         ev = problem.evaluate(cfg, self.dt)
         center, rotation = self.advance(cfg.center, cfg.rotation, ev.particle_force, ev.moment,
                                         problem.boundary)
         p0, p1 = problem.boundary.moved(cfg.wall_p0, cfg.wall_p1, self.dt)
-        return Increment(evaluation=ev, center=center, rotation=rotation, wall_p0=p0, wall_p1=p1, dt=self.dt)
+        alpha = self.length_mixing
+        length = None if alpha == 1.0 else cfg.length + alpha * (ev.length - cfg.length)
+        return Increment(evaluation=ev, center=center, rotation=rotation, wall_p0=p0, wall_p1=p1, dt=self.dt,
+                         length=length)
 
     @abc.abstractmethod
     def advance(self, center: np.ndarray, rotation: np.ndarray, force: np.ndarray,

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from typing import TYPE_CHECKING, Any, ClassVar, Literal
 
 import attrs
@@ -10,6 +11,7 @@ import numpy as np
 
 from hedgehog._validate import number, one_of, positive_finite
 from hedgehog.compiled import pick, twins
+from hedgehog.errors import ValidationError
 from hedgehog.integrators import ExplicitIntegrator
 
 if TYPE_CHECKING:
@@ -32,6 +34,15 @@ def _check_positive(instance: object, attribute: attrs.Attribute, value: float) 
     positive_finite(f"integrator.{attribute.name}", value)
 
 
+def _to_length_mixing(value: Any) -> float:
+    return float(number("integrator.length_mixing", value))
+
+
+def _check_mixing(instance: object, attribute: attrs.Attribute, value: float) -> None:
+    if not (math.isfinite(value) and 0.0 < value <= 1.0):
+        raise ValidationError("integrator.length_mixing", f"must be in (0, 1], got {value!r}")
+
+
 @attrs.frozen
 class OverdampedEuler(ExplicitIntegrator):
     """``c += (v_bg(c) + F / r_t) dt`` and ``phi += m / r_r dt`` (eq. (7), docs/model.md §2.5).
@@ -44,6 +55,11 @@ class OverdampedEuler(ExplicitIntegrator):
             (the die's affine flow ``v_bg(c) = v_punch (y - y_bottom) / (y_punch - y_bottom)``
             in the pressing direction, Ball and Melrose). ``"die"`` needs a die
             (:attr:`Boundary.die <hedgehog.boundary.Boundary.die>`), as :class:`~hedgehog.walls.Die` makes.
+        length_mixing: ``alpha`` in ``(0, 1]``: the edge lengths a step commits are ``l + alpha (l_new - l)``
+            instead of the evaluation's ``l_new`` (1, the default: the paper's frozen step, docs/model.md
+            §2.3). The frozen step's lag makes the lengths of particles pressing on each other's vertices
+            oscillate with period two, most of the jitter of docs/model.md §5; ``alpha = 0.5`` damps it and
+            keeps every rest state (where ``l_new = l``). A departure from the paper's scheme.
     """
 
     dt: float = attrs.field(converter=_to_dt, validator=_check_positive)
@@ -53,9 +69,10 @@ class OverdampedEuler(ExplicitIntegrator):
                                                validator=_check_positive)
     background: Literal["none", "die"] = attrs.field(
         default="none", validator=one_of("integrator.background", "none", "die"))
+    length_mixing: float = attrs.field(default=1.0, converter=_to_length_mixing, validator=_check_mixing)
 
     units: ClassVar[dict[str, str]] = {"dt": "s", "translational_resistance": "N s/m^2",
-                                       "rotational_resistance": "N s", "background": ""}
+                                       "rotational_resistance": "N s", "background": "", "length_mixing": ""}
 
     def flow(self, walls: Boundary) -> str:
         """This step's background flow: the boundary's override where a stage set one, else ``background``."""
