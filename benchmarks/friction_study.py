@@ -7,7 +7,7 @@ wall-friction law, the density gradient, and the explicit scheme's contact jitte
     HEDGEHOG_THREADS=1 python benchmarks/friction_study.py profile   # from the janssen runs' final states
     HEDGEHOG_THREADS=1 python benchmarks/friction_study.py gradient [--mus 0 0.3] [--mus-wall 0 0.3] \
         [--widths 80 40] [--layers 8 6 10] [--jobs 2]   # 1,000 particles, explicit scheme
-    HEDGEHOG_THREADS=1 python benchmarks/friction_study.py jitter [--mus 0 0.05 0.1]
+    HEDGEHOG_THREADS=1 python benchmarks/friction_study.py jitter [--mus 0 0.05 0.1] [--length-mixing 1 0.5]
     HEDGEHOG_THREADS=1 python benchmarks/friction_study.py switch [--grow-after 4] [--start CKPT]
 
 Results go to benchmarks/results/friction_<name>.json, the figures to
@@ -798,7 +798,8 @@ def increment_counts(forces: np.ndarray, f_y: np.ndarray) -> dict[str, Any]:
 
 
 def jitter_case(
-    mu: float, windows: tuple[int, ...] = (1, 3, 10), kappa: float | None = None, seed: int | None = None
+    mu: float, windows: tuple[int, ...] = (1, 3, 10), kappa: float | None = None, seed: int | None = None,
+    length_mixing: float = 1.0,
 ) -> dict[str, Any]:
     from hedgehog.config import parse_config
     from hedgehog.runner.build import build_simulation
@@ -810,6 +811,8 @@ def jitter_case(
         doc["integrator"]["kappa"] = float(kappa)
     if seed is not None:
         doc["particles"]["seed"] = int(seed)
+    if length_mixing != 1.0:
+        doc["integrator"]["length_mixing"] = float(length_mixing)
     doc["die"]["stages"] = [doc["die"]["stages"][0]]  # the compaction only
     cfg = parse_config(doc, source=f"friction jitter mu={mu}")
     sim = build_simulation(cfg)
@@ -828,6 +831,7 @@ def jitter_case(
         "mu": mu,
         "mu_wall": mu,
         "kappa": doc["integrator"].get("kappa"),
+        "length_mixing": float(length_mixing),
         "seed": doc["particles"]["seed"],
         "steps": len(rows),
         "final_density": None,
@@ -849,7 +853,8 @@ def jitter_case(
     f_y = _per_spike(sim.groups, sim.topology, "yield_stress") * sim.topology.cross_section
     rec["increments"] = increment_counts(forces, f_y)
     print(
-        f"  seed={rec['seed']} kappa={rec['kappa']} mu={mu:g}: {len(rows)} steps, "
+        f"  seed={rec['seed']} kappa={rec['kappa']} mu={mu:g} length_mixing={length_mixing:g}: "
+        f"{len(rows)} steps, "
         + ", ".join(f"window {c['window']}: {c['fraction']:.2e}" for c in rec["counts"])
         + f", |df|>0.1 f_y {rec['increments']['big_increment_fraction']:.4f}, reversals "
         f"{rec['increments']['reversal_fraction']:.4f}",
@@ -859,20 +864,20 @@ def jitter_case(
 
 
 def _jitter_summary(cases: list[dict[str, Any]]) -> list[dict[str, Any]]:
-    """Per (kappa, mu): the mean and range over the seeds of the three jitter fractions."""
+    """Per (kappa, mu, length_mixing): the mean and range over the seeds of the three jitter fractions."""
     rows = []
-    for k in sorted({c["kappa"] for c in cases}):
-        for mu in sorted({c["mu"] for c in cases}):
-            cs = [c for c in cases if c["kappa"] == k and c["mu"] == mu]
-            row: dict[str, Any] = {"kappa": k, "mu": mu, "seeds": [c["seed"] for c in cs]}
-            for key, get in (
-                ("drop_fraction", lambda c: c["counts"][1]["fraction"]),
-                ("big_increment_fraction", lambda c: c["increments"]["big_increment_fraction"]),
-                ("reversal_fraction", lambda c: c["increments"]["reversal_fraction"]),
-            ):
-                v = np.array([get(c) for c in cs])
-                row[key] = {"mean": float(v.mean()), "min": float(v.min()), "max": float(v.max())}
-            rows.append(row)
+    keys = sorted({(c["kappa"], c["mu"], c.get("length_mixing", 1.0)) for c in cases})
+    for k, mu, alpha in keys:
+        cs = [c for c in cases if (c["kappa"], c["mu"], c.get("length_mixing", 1.0)) == (k, mu, alpha)]
+        row: dict[str, Any] = {"kappa": k, "mu": mu, "length_mixing": alpha, "seeds": [c["seed"] for c in cs]}
+        for key, get in (
+            ("drop_fraction", lambda c: c["counts"][1]["fraction"]),
+            ("big_increment_fraction", lambda c: c["increments"]["big_increment_fraction"]),
+            ("reversal_fraction", lambda c: c["increments"]["reversal_fraction"]),
+        ):
+            v = np.array([get(c) for c in cs])
+            row[key] = {"mean": float(v.mean()), "min": float(v.min()), "max": float(v.max())}
+        rows.append(row)
     return rows
 
 
@@ -882,11 +887,12 @@ def jitter(args: argparse.Namespace) -> None:
         "config": "examples/paper_poc.toml (compaction stage only; integrator.kappa as listed)",
         "definition": jitter_counts.__doc__,
         "cases": [
-            jitter_case(mu, kappa=k, seed=sd) for sd in args.seeds for k in args.kappas for mu in args.mus
+            jitter_case(mu, kappa=k, seed=sd, length_mixing=a)
+            for sd in args.seeds for k in args.kappas for mu in args.mus for a in args.length_mixing
         ],
     }
     out["summary"] = _jitter_summary(out["cases"])
-    S.write_json("friction_jitter", out)
+    S.write_json("friction_jitter" if args.length_mixing == [1.0] else "friction_jitter_mixing", out)
 
 
 # -- 5. exact restart with friction ---------------------------------------------------------------
@@ -1178,6 +1184,9 @@ def main(argv: list[str] | None = None) -> None:
         help="integrator.kappa (paper_poc.toml: 0.25)",
     )
     ji.add_argument("--seeds", type=int, nargs="+", default=[7, 8, 9], help="particles.seed (paper_poc: 7)")
+    ji.add_argument("--length-mixing", type=float, nargs="+", default=[1.0],
+                    help="integrator.length_mixing (1: the paper's frozen step); other than [1] writes "
+                         "friction_jitter_mixing.json")
     gr = sub.add_parser("gradient", help="the density gradient in the 1,000-particle explicit die")
     gr.add_argument("--mus", type=float, nargs="+", default=[0.0], help="friction.particle")
     gr.add_argument("--mus-wall", type=float, nargs="+", default=[0.0, 0.3], help="friction.wall")
