@@ -354,13 +354,14 @@ def summarize(sim: Simulation, monitor: Monitor, stages: Sequence[StageRecord], 
     jitter, over = monitor.jitter_steps / steps, monitor.over_yield_steps / steps
     if jitter > JITTER_LIMIT:
         warn.append(f"{100 * jitter:.3g} % of contact-steps got a strain increment above 0.1 eps_y: the "
-                    "contact forces jitter (docs/model.md §5); lower integrator.kappa")
+                    "contact forces jitter (docs/model.md §5); set integrator.length_mixing = 0.5 or lower "
+                    "integrator.kappa")
     alternating = monitor.alternating_steps / steps
     if alternating > ALTERNATING_LIMIT:
         warn.append(f"{100 * alternating:.3g} % of contact-steps reversed a strain increment above 0.1 eps_y "
                     "of the step before: the frozen step's lagged lengths oscillate with period two where "
-                    "particles press on each other's vertices (docs/quasistatic.md 4.5.14); a smaller dt "
-                    "slows it but does not remove it; the drag carries it, the wall forces hardly move")
+                    "particles press on each other's vertices (docs/model.md §5); integrator.length_mixing "
+                    "= 0.5 removes it (a smaller dt only slows it)")
     if over > OVER_YIELD_LIMIT:
         warn.append(f"{100 * over:.3g} % of contact-steps jumped by more than the yield strain "
                     f"{d['yield_strain']:.3g} in one step (largest {inc:.3g} at step "
