@@ -12,7 +12,7 @@ from hedgehog import registry
 from hedgehog._validate import numeric_array
 from hedgehog.boundary import Boundary, DieRoles, die_roles_from_names
 from hedgehog.broadphase import BroadPhase
-from hedgehog.constraints import Constraint
+from hedgehog.constraints import Constraint, NoConstraint
 from hedgehog.errors import ValidationError
 from hedgehog.friction import Friction
 from hedgehog.integrators import Integrator
@@ -262,6 +262,10 @@ class SimulationBuilder:
         integrator = registry.create("integrator", self._integrator[0], **self._integrator[1])
         broad = registry.create("broad_phase", self._broad_phase[0], **self._broad_phase[1])
         constraint = registry.create("constraint", self._constraint[0], **self._constraint[1])
+        if getattr(integrator, "length_mixing", 1.0) != 1.0 and not isinstance(constraint, NoConstraint):
+            raise ValidationError("integrator.length_mixing", f"must be 1 with the constraint "
+                                  f"{type(constraint).__name__}, which sets the spike lengths itself (got "
+                                  f"{integrator.length_mixing!r})")
         laws = [p.law if p.law is not None else self._law for p in self._particles]
         for i, (p, law) in enumerate(zip(self._particles, laws, strict=True)):
             _check_particle(i, p, law)

@@ -59,3 +59,13 @@ def test_mixing_damps_the_period_two_oscillation_of_the_lengths() -> None:
 def test_length_mixing_outside_its_range_is_refused(alpha: float) -> None:
     with pytest.raises(hh.ValidationError, match=r"integrator.length_mixing: must be in \(0, 1\]"):
         boxed(alpha)
+
+
+def test_length_mixing_is_refused_with_a_constraint_that_sets_the_lengths() -> None:
+    ps = scenes.random_particles(1, 4, spacing=2.5, law=LAW)
+    b = (hh.SimulationBuilder().add_particles(ps)
+         .integrator("overdamped_euler", dt=0.01, translational_resistance=50.0, rotational_resistance=50.0,
+                     length_mixing=0.5)
+         .constraint("area_plastic"))
+    with pytest.raises(hh.ValidationError, match=r"integrator.length_mixing: must be 1 with the constraint"):
+        b.build()
