@@ -151,6 +151,53 @@ def test_stationary_input_never_rebuilds_and_reset_forces_it() -> None:
     assert cl.n_builds == 2
 
 
+def _jostled(c: np.ndarray, r: np.ndarray, k: int, amplitude: float) -> np.ndarray:
+    """``c`` with every particle moved ``amplitude`` (m) in a direction that changes with ``k``."""
+    angle = np.random.default_rng(k).uniform(0.0, 2.0 * np.pi, len(c))
+    return c + amplitude * np.column_stack([np.cos(angle), np.sin(angle)])
+
+
+def test_skin_grows_where_lists_are_rebuilt_early_and_pairs_stay_exact() -> None:
+    """Jostling by 0.2 mean radii a call: each list of skin 0.3 lasts one call, so the skin grows by
+    1.5 a build (0.3, 0.45, 0.675, 1.0125) until a list lasts ``min_reuse`` calls; the pairs are
+    NSquared's at every call, and ``reset()`` returns to ``skin``."""
+    c, r = uniform(300, np.random.default_rng(11))
+    amplitude = 0.2 * float(r.mean())
+    grown, fixed = CellList(min_reuse=3), CellList(max_skin=0.3, min_reuse=3)
+    skins = []
+    for k in range(40):
+        ck = _jostled(c, r, k, amplitude)
+        expected = brute_force_pairs(ck, r)
+        assert np.array_equal(grown.particle_pairs(ck, r), expected)
+        assert np.array_equal(fixed.particle_pairs(ck, r), expected)
+        skins.append(grown.current_skin)
+    assert skins[0] == 0.3
+    assert sorted(set(skins)) == pytest.approx([0.3, 0.45, 0.675, 1.0125])
+    assert fixed.current_skin == 0.3 and fixed.n_builds == 40
+    assert grown.n_builds == 4
+    grown.reset()
+    assert grown.current_skin == 0.3
+
+
+def test_skin_growth_stops_at_max_skin() -> None:
+    c, r = uniform(200, np.random.default_rng(12))
+    cl = CellList(skin=0.2, max_skin=0.25)
+    for k in range(10):
+        cl.particle_pairs(_jostled(c, r, k, 0.5 * float(r.mean())), r)
+    assert cl.current_skin == 0.25
+
+
+@pytest.mark.parametrize(("field", "kwargs", "message"), [
+    ("max_skin", {"skin": 0.5, "max_skin": 0.4}, ">= skin = 0.5"),
+    ("max_skin", {"max_skin": float("inf")}, "finite"),
+    ("min_reuse", {"min_reuse": 0}, ">= 1"),
+    ("min_reuse", {"min_reuse": 2.5}, "integer"),
+])
+def test_skin_growth_validation(field: str, kwargs: dict, message: str) -> None:
+    with pytest.raises(ValidationError, match=f"broad_phase.{field}.*{message}"):
+        CellList(**kwargs)
+
+
 def test_registered_name_and_validation() -> None:
     assert isinstance(registry.create("broad_phase", "cell_list", skin=0.5), CellList)
     with pytest.raises(ValidationError, match="skin"):

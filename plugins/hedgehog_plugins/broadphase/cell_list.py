@@ -23,6 +23,9 @@ _MAX_CELLS_PER_AXIS = 2**30
 SLOT_WEIGHT = 4
 #: The same for one particle of the compiled skin test (a square root and the running top two).
 PARTICLE_WEIGHT = 8
+#: The default largest skin (mean radii): on die_1000's packing at D = 0.78 it lists 1.9 times the
+#: pairs whose discs overlap (the default 0.3: 1.12 times; docs/broadphase.md).
+MAX_SKIN = 1.2
 _DENSE_CELLS_PER_PARTICLE = 4
 _DENSE_CELLS_MIN = 1024
 
@@ -31,6 +34,19 @@ def _check_skin(instance: object, attribute: attrs.Attribute, value: float) -> N
     if not (np.isfinite(value) and value >= 0.0):
         raise ValidationError("broad_phase.skin",
                               f"must be finite and >= 0 (multiples of the mean radius), got {value!r}")
+
+
+def _check_max_skin(instance: CellList, attribute: attrs.Attribute, value: float | None) -> None:
+    if value is not None and not (isinstance(value, int | float) and np.isfinite(value)
+                                  and value >= instance.skin):
+        raise ValidationError("broad_phase.max_skin",
+                              f"must be None or finite and >= skin = {instance.skin:g} "
+                              f"(multiples of the mean radius), got {value!r}")
+
+
+def _check_min_reuse(instance: object, attribute: attrs.Attribute, value: int) -> None:
+    if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
+        raise ValidationError("broad_phase.min_reuse", f"must be an integer >= 1 (calls), got {value!r}")
 
 
 def _dot(a: np.ndarray, b: np.ndarray) -> float:
@@ -66,7 +82,14 @@ class CellList(BroadPhase):
             >= 0). The neighbour list holds every pair with ``|c_p - c_q| <= R_p + R_q + s``
             (``s = skin * mean(R)``, m) and is rebuilt only when the two largest values of
             ``|c_p - c_p^build| + (R_p - R_p^build)`` sum to more than ``s`` (and the affine
-            variant below fails too). 0 rebuilds on any motion.
+            variant below fails too). 0 rebuilds on any motion. The skin of the first build.
+        max_skin: the largest skin the list grows to (mean radii, >= ``skin``; ``= skin``: fixed;
+            None: the larger of ``skin`` and :data:`MAX_SKIN`).
+            Where a list is rebuilt before ``min_reuse`` calls have used it, the next build's skin
+            is 1.5 times the last one's, up to ``max_skin``: a quasi-static relaxation moves many
+            particles by more than ``s / 2`` in a few iterations, and a build costs about as much
+            as the iterations between. It never shrinks (``reset()`` returns it to ``skin``).
+        min_reuse: calls a list must serve for its skin to be kept (>= 1).
         n_builds: number of neighbour-list builds so far (diagnostic).
 
     Every call returns the cached candidates filtered by the exact criterion
@@ -82,8 +105,13 @@ class CellList(BroadPhase):
     """
 
     skin: float = attrs.field(default=0.3, converter=float, validator=_check_skin)
-    units: ClassVar[dict[str, str]] = {"skin": "mean radii"}
+    max_skin: float | None = attrs.field(default=None, validator=_check_max_skin)
+    min_reuse: int = attrs.field(default=10, validator=_check_min_reuse)
+    units: ClassVar[dict[str, str]] = {"skin": "mean radii", "max_skin": "mean radii", "min_reuse": "calls"}
     n_builds: int = attrs.field(default=0, init=False)
+    #: the skin of the next build (mean radii): ``skin``, grown where lists are rebuilt early
+    current_skin: float = attrs.field(default=0.0, init=False)
+    _uses: int = attrs.field(default=0, init=False, repr=False)
     _ref_center: np.ndarray | None = attrs.field(default=None, init=False, repr=False)
     _ref_radius: np.ndarray | None = attrs.field(default=None, init=False, repr=False)
     _skin_abs: float = attrs.field(default=0.0, init=False, repr=False)
@@ -100,7 +128,12 @@ class CellList(BroadPhase):
         """Number of pairs in the cached Verlet list (within ``R_p + R_q + s`` at the last build)."""
         return len(self._i)
 
+    def __attrs_post_init__(self) -> None:
+        self.current_skin = self.skin
+
     def reset(self) -> None:
+        self.current_skin = self.skin
+        self._uses = 0
         self._ref_center = None
         self._ref_radius = None
         self._ref_offset = None
@@ -114,6 +147,7 @@ class CellList(BroadPhase):
         radii = np.asarray(radii, dtype=float)
         if self._stale(centers, radii):
             self._build(centers, radii)
+        self._uses += 1
         i, j = self._i, self._j
         if len(i) == 0:
             return np.empty((0, 2), dtype=np.int64)
@@ -146,6 +180,7 @@ class CellList(BroadPhase):
                                                                  self._skin_abs)))
         if not fresh and self._stale(centers, radii):
             self._build(centers, radii)
+        self._uses += 1
 
     def compiled_particle_lists(self, centers: np.ndarray, radii: np.ndarray
                                 ) -> tuple[np.ndarray, np.ndarray, np.ndarray, np.ndarray]:
@@ -245,7 +280,11 @@ class CellList(BroadPhase):
         if not (np.all(np.isfinite(centers)) and np.all(np.isfinite(radii))):
             bad = int(np.flatnonzero(~(np.isfinite(centers).all(axis=1) & np.isfinite(radii)))[0])
             raise SimulationError(f"cell list: particle {bad} has a non-finite centre or radius")
+        if self._ref_center is not None and self._uses < self.min_reuse:
+            top = max(self.skin, MAX_SKIN) if self.max_skin is None else self.max_skin
+            self.current_skin = min(top, 1.5 * self.current_skin)
         self.n_builds += 1
+        self._uses = 0
         self._lists = None
         self._ref_center = centers.copy()
         self._ref_radius = radii.copy()
@@ -259,7 +298,7 @@ class CellList(BroadPhase):
         gram = np.array([[_dot(ox, ox), _dot(ox, oy)], [_dot(ox, oy), _dot(oy, oy)]])
         det = float(np.linalg.det(gram))
         self._gram_inv = np.linalg.inv(gram) if det > 1e-12 * float(np.trace(gram)) ** 2 else None
-        skin_abs = self.skin * float(radii.mean())
+        skin_abs = self.current_skin * float(radii.mean())
         extent = float(np.ptp(centers, axis=0).max())
         tol = (1e-9 * (2.0 * float(radii.max()) + skin_abs)
                + 1e-12 * (float(np.abs(centers).max()) + extent))
