@@ -2,6 +2,15 @@
 
     python benchmarks/bench_quasistatic.py                 # 1,000 x 16 spikes, packing 0.8
     python benchmarks/bench_quasistatic.py --n 200 --increments 5
+    python benchmarks/bench_quasistatic.py --start RUN/checkpoint.npz --increments 10 --rounds 2
+
+With ``--start``, the state of a checkpoint of ``--config`` (default ``examples/die_1000.toml``)
+instead: in each of ``--rounds`` interleaved rounds, ``--steps`` explicit steps of
+``--explicit-config`` (default ``examples/die_1000_explicit.toml``) from that state, then
+``--increments`` quasi-static increments from it, with a clock on the parts of an iteration
+(the evaluations, the broad phase's builds inside them, Newton's linearisations and linear
+solves; the rest is the solver's own vector work). Written to
+``benchmarks/results/quasistatic_cost_checkpoint.json``.
 
 On a dense die state of ``benchmarks/dense.py`` (every particle in contact), one thread
 (``HEDGEHOG_THREADS=1``), in one process:
@@ -69,7 +78,12 @@ class _Clock:
                 self.total[name] += time.perf_counter() - t0
                 self.calls[name] += 1
 
+        timed.__wrapped__ = inner  # type: ignore[attr-defined]
         setattr(module, name, timed)
+
+    def zero(self) -> None:
+        for name in self.total:
+            self.total[name], self.calls[name] = 0.0, 0
 
     def mean(self, name: str) -> float:
         return self.total[name] / self.calls[name] if self.calls[name] else float("nan")
@@ -135,6 +149,78 @@ def measure(n: int, spikes: int, increments: int, steps: int, warm_increments: i
     }
 
 
+def _parts_clock() -> _Clock:
+    """A clock on the parts of a quasi-static iteration (module attributes replaced in place)."""
+    from hedgehog_plugins.broadphase.cell_list import CellList
+
+    import hedgehog.integrators.quasistatic as qs
+    from hedgehog.simulation import Simulation
+
+    clock = _Clock()
+    clock.wrap(Simulation, "evaluate")
+    clock.wrap(CellList, "_build")
+    clock.wrap(qs._Increment, "linearise")
+    clock.wrap(qs._Linear, "least_squares")
+    return clock
+
+
+def measure_checkpoint(start: Path, config: Path, explicit_config: Path, increments: int, steps: int,
+                       rounds: int) -> dict:
+    """Explicit steps and quasi-static increments from one checkpoint's state, interleaved in rounds."""
+    import studies
+
+    from hedgehog import measures
+    from hedgehog.config import load_config
+    from hedgehog.runner import build_simulation
+
+    out = []
+    for r in range(rounds):
+        ex = studies.restore_state(start, build_simulation(load_config(explicit_config)))
+        ex.step()
+        t0 = time.process_time()
+        for _ in range(steps):
+            ex.step()
+        t_step = (time.process_time() - t0) / steps
+        clock = _parts_clock()  # before the build: the integrator's problem binds ``evaluate`` there
+        sim = studies.restore_state(start, build_simulation(load_config(config)))
+        sim.step()  # compiles what the first increment needs; its evaluations are not counted
+        clock.zero()
+        t0, its, rows = time.process_time(), 0, []
+        for _ in range(increments):
+            sim.step()
+            inc = sim.last_increment
+            its += int(inc.iterations)
+            rows.append({"iterations": int(inc.iterations), "cuts": int(inc.cuts)})
+        total = time.process_time() - t0
+        solver = clock.total["linearise"] + clock.total["least_squares"]
+        out.append({
+            "round": r, "explicit_step_s": t_step, "iterations": its, "increments": rows,
+            "seconds": total, "iteration_s": total / its, "iteration_over_step": total / its / t_step,
+            "evaluation_s": clock.total["evaluate"] / its, "builds": clock.calls["_build"],
+            "build_s": clock.total["_build"] / its, "newton_algebra_s": solver / its,
+            "linearisations": clock.calls["linearise"], "solves": clock.calls["least_squares"],
+            "rest_s": (total - clock.total["evaluate"] - solver) / its,
+            "relative_density": float(measures.relative_density(sim)),
+        })
+        del clock
+        _unwrap()
+    return {"start": str(start), "config": str(config), "explicit_config": str(explicit_config),
+            "threads": 1, "load_average": [round(x, 2) for x in os.getloadavg()], "rounds": out}
+
+
+def _unwrap() -> None:
+    """Undo :func:`_parts_clock` (each wrapper keeps the original in its closure)."""
+    from hedgehog_plugins.broadphase.cell_list import CellList
+
+    import hedgehog.integrators.quasistatic as qs
+    from hedgehog.simulation import Simulation
+
+    for owner, name in ((Simulation, "evaluate"), (CellList, "_build"), (qs._Increment, "linearise"),
+                        (qs._Linear, "least_squares")):
+        fn = getattr(owner, name)
+        setattr(owner, name, fn.__wrapped__)
+
+
 def main() -> None:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--n", type=int, default=1000)
@@ -143,7 +229,28 @@ def main() -> None:
     ap.add_argument("--warm", type=int, default=2,
                     help="increments first run untimed (the dense state is not in equilibrium)")
     ap.add_argument("--steps", type=int, default=50, help="explicit steps timed")
+    ap.add_argument("--start", type=Path, help="a checkpoint of --config: measure on its state instead")
+    ap.add_argument("--config", type=Path, default=HERE.parent / "examples" / "die_1000.toml")
+    ap.add_argument("--explicit-config", type=Path,
+                    default=HERE.parent / "examples" / "die_1000_explicit.toml")
+    ap.add_argument("--rounds", type=int, default=2)
     args = ap.parse_args()
+    if args.start is not None:
+        res = measure_checkpoint(args.start, args.config, args.explicit_config, args.increments,
+                                 args.steps, args.rounds)
+        out = HERE / "results" / "quasistatic_cost_checkpoint.json"
+        out.parent.mkdir(exist_ok=True)
+        out.write_text(json.dumps(res, indent=1))
+        print(f"{args.start} ({args.config.name}), one thread, load {res['load_average']}")
+        for r in res["rounds"]:
+            print(f"  round {r['round']}: D = {r['relative_density']:.3f}, explicit step "
+                  f"{1e3 * r['explicit_step_s']:.3f} ms; {r['iterations']} quasi-static evaluations in "
+                  f"{r['seconds']:.1f} s CPU: {1e3 * r['iteration_s']:.3f} ms each "
+                  f"({r['iteration_over_step']:.2f} x step) = evaluation {1e3 * r['evaluation_s']:.3f} "
+                  f"(builds {1e3 * r['build_s']:.3f}, {r['builds']}) + Newton algebra "
+                  f"{1e3 * r['newton_algebra_s']:.3f} ({r['linearisations']} linearisations, "
+                  f"{r['solves']} solves) + rest {1e3 * r['rest_s']:.3f}")
+        return
     res = measure(args.n, args.spikes, args.increments, args.steps, args.warm)
     out = HERE / "results" / "quasistatic_cost.json"
     out.parent.mkdir(exist_ok=True)
