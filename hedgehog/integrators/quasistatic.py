@@ -71,7 +71,7 @@ import numpy as np
 
 from hedgehog._validate import number, one_of, positive_finite
 from hedgehog.errors import SimulationError, ValidationError
-from hedgehog.integrators import IncrementProgress, Integrator, Problem
+from hedgehog.integrators import IncrementProgress, Integrator, Problem, kernels
 from hedgehog.state import Configuration, State
 from hedgehog.step import Evaluation, Increment
 
@@ -252,20 +252,14 @@ class _Increment:
         self.mu = integ.MU_START
 
     def trial(self, center: np.ndarray, rotation: np.ndarray, length: np.ndarray) -> _Trial:
-        pb, nq = self.problem, self.nq
+        pb = self.problem
         ev = pb.evaluate(Configuration(center, rotation, length, self.p0, self.p1), self.dt)
         self.evaluations += 1
-        res = np.empty(nq + len(length))
-        res[0:nq:3] = ev.particle_force[:, 0]
-        res[1:nq:3] = ev.particle_force[:, 1]
-        res[2:nq:3] = ev.moment
-        res[nq:] = ev.length - length
-        lerr = res[nq:] / pb.length_tolerance
-        merit = math.sqrt(float(np.sum((res[:nq] / self.scale) ** 2)) + float(np.sum(lerr * lerr)))
-        per = residuals(ev, pb.reference_force)
-        p = int(np.argmax(per)) if len(per) else -1
-        worst = max(float(per[p]) if len(per) else 0.0, float(np.max(np.abs(lerr))) if len(lerr) else 0.0)
-        tr = _Trial(center, rotation, length, ev, res, merit, worst, p)
+        res, merit, worst, p = kernels.trial_measures(
+            np.ascontiguousarray(ev.particle_force), np.ascontiguousarray(ev.moment), ev.geometry.radius,
+            pb.reference_force, np.ascontiguousarray(ev.length), np.ascontiguousarray(length),
+            pb.length_tolerance, self.scale)
+        tr = _Trial(center, rotation, length, ev, res, float(merit), float(worst), int(p))
         if worst < self.best:
             self.best = worst
             if self.integ.fallback_tolerance is not None:
@@ -500,29 +494,19 @@ class _Increment:
                 force, moment = tr.ev.particle_force, tr.ev.moment
                 step_c = force / k[:, :2]
                 step_phi = moment / (k[:, 2] * ratio)
-            k_phi = k[:, 2] * ratio
-            if on_energy:  # a potential's descent: FIRE's restart, particle by particle
-                back = np.sum(force * v_c, axis=1) + moment * v_phi < 0.0
-                v_c[back] = 0.0
-                v_phi[back] = 0.0
-            elif float(np.sum(step_c * v_c * k[:, :2]) + np.sum(step_phi * v_phi * k_phi)) < 0.0:
-                v_c[:] = 0.0
-                v_phi[:] = 0.0
-            m = integ.ENERGY_MOMENTUM if on_energy else momentum
-            v_c = m * v_c + step_c
-            v_phi = m * v_phi + step_phi
-            reach = integ.step_limit * self.r
-            v_c *= np.minimum(1.0, reach / np.maximum(np.hypot(v_c[:, 0], v_c[:, 1]), 1e-300))[:, None]
-            np.clip(v_phi, -integ.step_limit, integ.step_limit, out=v_phi)
-            c, phi = c + v_c, phi + v_phi
+            # on the energy, a potential's descent: FIRE's restart, particle by particle
+            c, phi = kernels.relaxation_step(
+                np.ascontiguousarray(step_c), np.ascontiguousarray(step_phi), k, ratio,
+                np.ascontiguousarray(force), np.ascontiguousarray(moment), on_energy,
+                integ.ENERGY_MOMENTUM if on_energy else momentum, v_c, v_phi,
+                integ.step_limit * self.r, integ.step_limit, c, phi)
             length = length + integ.LENGTH_MIXING * (tr.ev.length - length)
             tr = self.trial(c, phi, length)
             if self.converged(tr):
                 return tr
-            w = integ.AVERAGE
-            mean_c += w * (c - mean_c)
-            mean_phi += w * (phi - mean_phi)
-            mean_l += w * (length - mean_l)
+            kernels.average(mean_c, c, integ.AVERAGE)
+            kernels.average(mean_phi, phi, integ.AVERAGE)
+            kernels.average(mean_l, length, integ.AVERAGE)
             it += 1
             if kick and it % integ.KICK_EVERY == 0:
                 tr = self.newton(tr, max(0, stop - self.evaluations), integ.KICK_ITERATIONS)
