@@ -1,11 +1,11 @@
 """The ``hedgehog`` command: run, check and plot die compactions from a TOML config.
 
-``hedgehog run CONFIG [--out DIR] [--steps N] [--overwrite] [--force]``,
-``hedgehog resume DIR [--steps N] [--previous] [--repair] [--force]``,
+``hedgehog run CONFIG [--out DIR] [--steps N] [--overwrite] [--force] [--no-progress]``,
+``hedgehog resume DIR [--steps N] [--previous] [--repair] [--force] [--no-progress]``,
 ``hedgehog check CONFIG [--place] [--force]``, ``hedgehog plot DIR``,
-``hedgehog paraview DIR [--screenshot PNG]``,
-``hedgehog plugins``, ``hedgehog --version``. Every error a user can cause (a
-:class:`~hedgehog.errors.HedgehogError`, a bad argument, a file system that refuses a
+``hedgehog paraview DIR [--screenshot PNG]``, ``hedgehog sweep SWEEP``,
+``hedgehog calibrate CALIBRATE``, ``hedgehog plugins``, ``hedgehog --version``. Every error
+a user can cause (a :class:`~hedgehog.errors.HedgehogError`, a bad argument, a file system that refuses a
 write, memory that runs out) prints one line ``hedgehog: error: ...`` to stderr, at most
 one more ``hedgehog: suggestion: ...``, and exits with status 1; never a traceback.
 """

@@ -1,4 +1,5 @@
-"""The quasi-static solver's compiled vector work equals the numpy expressions it replaced."""
+"""The quasi-static solver's compiled vector work equals the numpy expressions it replaced (finite input),
+and a NaN anywhere in a trial's residual makes it unconverged."""
 
 from __future__ import annotations
 
@@ -65,6 +66,10 @@ def test_trial_measures_nan_is_never_converged() -> None:
     assert p == 1 and math.isnan(worst) and math.isnan(merit)
     _, _, worst, p = kernels.trial_measures(force[[0, 2]], moment[:2], one[:2], one[:2],
                                             np.array([0.0, np.nan]), np.zeros(2), np.ones(2), np.ones(6))
+    assert p == 1 and math.isnan(worst)
+    nan_moment = np.array([0.0, np.nan])
+    _, _, worst, p = kernels.trial_measures(np.array([[1.0, 0.0], [2.0, 0.0]]), nan_moment, one[:2], one[:2],
+                                            np.zeros(1), np.zeros(1), np.ones(1), np.ones(6))
     assert p == 1 and math.isnan(worst)
 
 

@@ -2,10 +2,12 @@
 
 Between two evaluations the relaxation and each trial's bookkeeping made some forty numpy calls
 on (N,)-sized arrays, each paying its dispatch; each kernel here is one pass with the same
-arithmetic, element by element, as the numpy expressions it replaced (on die_1000 from D = 0.78
-the same path and the same state to the last bit, 0.04 ms less per evaluation of 2.4:
-docs/performance.md). The sums are plain loops, whose rounding may differ from numpy's pairwise
-sums in the last bits; only the merit and the sign of the relaxation's power read them.
+arithmetic, element by element, as the numpy expressions it replaced, for finite input (on
+die_1000 from D = 0.78 the same path and the same state to the last bit, 0.04 ms less per
+evaluation of 2.4: docs/performance.md). Two differences: the sums are plain loops, whose rounding
+may differ from numpy's pairwise sums in the last bits (only the merit and the sign of the
+relaxation's power read them); and a NaN spike-length mismatch makes a trial's worst residual NaN,
+so it is never converged (the numpy code's ``max(per[p], max |lerr|)`` dropped it).
 """
 
 from __future__ import annotations
@@ -16,7 +18,7 @@ import numba as nb
 import numpy as np
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def trial_measures(force: np.ndarray, moment: np.ndarray, radius: np.ndarray, reference_force: np.ndarray,
                    length_out: np.ndarray, length: np.ndarray, length_tolerance: np.ndarray,
                    scale: np.ndarray) -> tuple[np.ndarray, float, float, int]:
@@ -41,7 +43,8 @@ def trial_measures(force: np.ndarray, moment: np.ndarray, radius: np.ndarray, re
         res[3 * i], res[3 * i + 1], res[3 * i + 2] = fx, fy, m
         a, b, c = fx / scale[3 * i], fy / scale[3 * i + 1], m / scale[3 * i + 2]
         sq += a * a + b * b + c * c
-        per = max(math.hypot(fx, fy), abs(m) / radius[i]) / reference_force[i]
+        h, q = math.hypot(fx, fy), abs(m) / radius[i]
+        per = (q if (q > h or q != q) else h) / reference_force[i]  # np.maximum's rule: NaN wins
         if per > top or per != per:
             if not (top != top):
                 top, p = per, i
@@ -60,7 +63,7 @@ def trial_measures(force: np.ndarray, moment: np.ndarray, radius: np.ndarray, re
     return res, math.sqrt(sq), max(worst, lw), p
 
 
-@nb.njit(cache=True)
+@nb.njit(cache=True, error_model="numpy")
 def relaxation_step(step_c: np.ndarray, step_phi: np.ndarray, k: np.ndarray, ratio: float,
                     force: np.ndarray, moment: np.ndarray, fire: bool, momentum: float,
                     v_c: np.ndarray, v_phi: np.ndarray, reach: float, limit: float,
@@ -68,8 +71,9 @@ def relaxation_step(step_c: np.ndarray, step_phi: np.ndarray, k: np.ndarray, rat
     """The relaxation's move: restart, momentum, step limits; ``v_c``, ``v_phi`` updated in place.
 
     ``fire``: restart each particle whose power ``F . v + m omega`` is negative (the energy's
-    descent, FIRE's rule); else restart every particle where the stiffness-weighted power of the
-    step against the velocity, summed over the packing, is negative. Then ``v = momentum v +
+    descent, FIRE's rule); else set every velocity to zero if the stiffness-weighted power
+    ``sum_p (k_x s_x v_x + k_y s_y v_y + ratio k_phi s_phi omega)`` of the step against the
+    velocity is negative. Then ``v = momentum v +
     step``, ``|v_c|`` limited to ``reach`` (m) and ``|v_phi|`` to ``limit`` (rad). Returns the new
     centres (N, 2) and rotations (N,), fresh arrays (a trial keeps the ones it was given).
     """

@@ -37,10 +37,10 @@ def _check_skin(instance: object, attribute: attrs.Attribute, value: float) -> N
 
 
 def _check_max_skin(instance: CellList, attribute: attrs.Attribute, value: float | None) -> None:
-    if value is not None and not (isinstance(value, int | float) and np.isfinite(value)
-                                  and value >= instance.skin):
+    if value is not None and not (isinstance(value, int | float) and not isinstance(value, bool)
+                                  and np.isfinite(value) and value >= instance.skin):
         raise ValidationError("broad_phase.max_skin",
-                              f"must be None or finite and >= skin = {instance.skin:g} "
+                              f"must be omitted (None) or a finite number >= skin = {instance.skin:g} "
                               f"(multiples of the mean radius), got {value!r}")
 
 
@@ -82,13 +82,15 @@ class CellList(BroadPhase):
             >= 0). The neighbour list holds every pair with ``|c_p - c_q| <= R_p + R_q + s``
             (``s = skin * mean(R)``, m) and is rebuilt only when the two largest values of
             ``|c_p - c_p^build| + (R_p - R_p^build)`` sum to more than ``s`` (and the affine
-            variant below fails too). 0 rebuilds on any motion. The skin of the first build.
+            variant below fails too). 0 rebuilds on any non-affine motion. The skin of the first
+            build.
         max_skin: the largest skin the list grows to (mean radii, >= ``skin``; ``= skin``: fixed;
             None: the larger of ``skin`` and :data:`MAX_SKIN`).
-            Where a list is rebuilt before ``min_reuse`` calls have used it, the next build's skin
-            is 1.5 times the last one's, up to ``max_skin``: a quasi-static relaxation moves many
-            particles by more than ``s / 2`` in a few iterations, and a build costs about as much
-            as the iterations between. It never shrinks (``reset()`` returns it to ``skin``).
+            Where a list must be rebuilt after serving fewer than ``min_reuse`` calls (the
+            building call included), the rebuild uses 1.5 times that list's skin, up to
+            ``max_skin`` (``skin = 0`` never grows): a quasi-static relaxation moves many particles
+            by more than ``s / 2`` in a few iterations, and a build costs about as much as the
+            iterations between. It never shrinks (``reset()`` returns it to ``skin``).
         min_reuse: calls a list must serve for its skin to be kept (>= 1).
         n_builds: number of neighbour-list builds so far (diagnostic).
 
@@ -109,7 +111,8 @@ class CellList(BroadPhase):
     min_reuse: int = attrs.field(default=10, validator=_check_min_reuse)
     units: ClassVar[dict[str, str]] = {"skin": "mean radii", "max_skin": "mean radii", "min_reuse": "calls"}
     n_builds: int = attrs.field(default=0, init=False)
-    #: the skin of the next build (mean radii): ``skin``, grown where lists are rebuilt early
+    #: the skin (mean radii) of the cached list: ``skin`` at the first build and after reset(), 1.5
+    #: times the previous list's where that list served fewer than ``min_reuse`` calls (to max_skin)
     current_skin: float = attrs.field(default=0.0, init=False)
     _uses: int = attrs.field(default=0, init=False, repr=False)
     _ref_center: np.ndarray | None = attrs.field(default=None, init=False, repr=False)
