@@ -27,6 +27,7 @@ the mean axial stress ``(P + B) / 2 / W`` instead), ``H`` the punch height, ``W`
 from __future__ import annotations
 
 import argparse
+import itertools
 import sys
 import time
 from pathlib import Path
@@ -68,9 +69,10 @@ def die_case(
 
 
 def case_name(count: int, aspect: float, mu: float, mu_wall: float, until: float = UNTIL,
-              grow_after: int = 0) -> str:
+              grow_after: int = 0, seed: int = 1) -> str:
     grow = f"_g{grow_after}" if grow_after else ""
-    return f"fric_n{count}_a{aspect:g}_mu{mu:g}_mw{mu_wall:g}_D{until:g}{grow}"
+    other = f"_s{seed}" if seed != 1 else ""
+    return f"fric_n{count}_a{aspect:g}_mu{mu:g}_mw{mu_wall:g}_D{until:g}{grow}{other}"
 
 
 def wall_analysis(run_dir: Path | str, width: float, mu_wall: float) -> dict[str, Any]:
@@ -138,14 +140,14 @@ def wall_analysis(run_dir: Path | str, width: float, mu_wall: float) -> dict[str
 
 def run_die(
     count: int, aspect: float, mu: float, mu_wall: float, until: float = UNTIL, analyse_only: bool = False,
-    grow_after: int = 0,
+    grow_after: int = 0, seed: int = 1,
 ) -> dict[str, Any]:
     """Run (or reuse) one die case and analyse it; ``analyse_only``: read what its folder holds
     (a run stopped before ``until`` is analysed at its last recorded increment)."""
     import json
 
-    doc = die_case(count, aspect, mu, mu_wall, until=until, grow_after=grow_after)
-    name = case_name(count, aspect, mu, mu_wall, until, grow_after)
+    doc = die_case(count, aspect, mu, mu_wall, until=until, grow_after=grow_after, seed=seed)
+    name = case_name(count, aspect, mu, mu_wall, until, grow_after, seed)
     if analyse_only:
         rd = S.RUNS / name
         rec = {"name": name, "dir": str(rd), "reused": True}
@@ -163,7 +165,7 @@ def run_die(
     else:
         rec = S.run_case(name, doc)
     rec.update(count=count, aspect=aspect, mu=mu, mu_wall=mu_wall, until=until, tolerance=TOLERANCE,
-               grow_after=grow_after)
+               grow_after=grow_after, seed=seed)
     if Path(rec["dir"], "history.csv").exists():
         rec.update(wall_analysis(rec["dir"], doc["die"]["width"], mu_wall))
     if Path(rec["dir"], "checkpoint.npz").exists() and rec.get("status") != "running":
@@ -223,26 +225,25 @@ def janssen(args: argparse.Namespace) -> None:
         import json
 
         rows = json.loads(path.read_text()).get("rows", [])
-    for aspect in args.aspects:
-        for mw in args.mus:
-            rec = run_die(args.count, aspect, args.mu, mw, analyse_only=args.analyse_only)
-            rows = [r for r in rows if r.get("name") != rec["name"]] + [rec]
-            print(
-                f"  a={aspect:g} mu_wall={mw:g}: ratio {rec.get('ratio')}, janssen {rec.get('janssen')}, "
-                f"K {rec.get('K')}, H/W {rec.get('H_over_W')}, imbalance {rec.get('max_imbalance')}",
-                flush=True,
-            )
-            S.write_json(
-                "friction_janssen",
-                {
-                    "stamp": S.stamp(),
-                    "count": args.count,
-                    "mu": args.mu,
-                    "until": UNTIL,
-                    "tolerance": TOLERANCE,
-                    "rows": rows,
-                },
-            )
+    for aspect, mw, seed in itertools.product(args.aspects, args.mus, args.seeds):
+        rec = run_die(args.count, aspect, args.mu, mw, analyse_only=args.analyse_only, seed=seed)
+        rows = [r for r in rows if r.get("name") != rec["name"]] + [rec]
+        print(
+            f"  a={aspect:g} mu_wall={mw:g}: ratio {rec.get('ratio')}, janssen {rec.get('janssen')}, "
+            f"K {rec.get('K')}, H/W {rec.get('H_over_W')}, imbalance {rec.get('max_imbalance')}",
+            flush=True,
+        )
+        S.write_json(
+            "friction_janssen",
+            {
+                "stamp": S.stamp(),
+                "count": args.count,
+                "mu": args.mu,
+                "until": UNTIL,
+                "tolerance": TOLERANCE,
+                "rows": rows,
+            },
+        )
 
 
 # -- 3. density profile ------------------------------------------------------------------------
@@ -1164,6 +1165,7 @@ def main(argv: list[str] | None = None) -> None:
     j.add_argument("--mu", type=float, default=0.0)
     j.add_argument("--aspects", type=float, nargs="+", default=[0.5, 1.0, 2.0])
     j.add_argument("--mus", type=float, nargs="+", default=[0.0, 0.1, 0.3])
+    j.add_argument("--seeds", type=int, nargs="+", default=[1], help="particles.seed of the packing")
     j.add_argument(
         "--analyse-only",
         action="store_true",
