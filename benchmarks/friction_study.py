@@ -979,20 +979,22 @@ def tables(args: argparse.Namespace) -> None:
     if ja:
         print(f"Janssen ({ja['stamp']}):\n")
         print(
-            "| H0/W | mu_wall | D | sigma_a (Pa) | H/W | K | B/P | Janssen | Janssen, K_mean | "
+            "| N | seed | H0/W | mu_wall | D | sigma_a (Pa) | H/W | K | B/P | Janssen | Janssen, K_mean | "
             "last 10: B/P mean (std) | last 10: Janssen | max imbalance | CPU s (wall s) |"
         )
-        print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
+        print("| --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- | --- |")
         walls = []
-        rows = sorted(ja["rows"], key=lambda r: (r["aspect"], r["mu_wall"]))
+        rows = sorted(ja["rows"],
+                      key=lambda r: (r.get("count", 40), r["aspect"], r["mu_wall"], r.get("seed", 1)))
         for r in rows:
+            head = f"| {r.get('count', 40)} | {r.get('seed', 1)} | {r['aspect']:g} | {r['mu_wall']:g} |"
             if "ratio" not in r:
-                print(f"| {r['aspect']:g} | {r['mu_wall']:g} | {r.get('status')} | | | | | | | | | |")
+                print(f"{head} {r.get('status')} | | | | | | | | | |")
                 continue
             cpu = r.get("cpu_time")
             done = "" if r.get("status") == "finished" else f" ({r.get('status')})"
             print(
-                f"| {r['aspect']:g} | {r['mu_wall']:g} | {r['density']:.3f}{done} | "
+                f"{head} {r['density']:.3f}{done} | "
                 f"{r['axial_stress']:.2f} | "
                 f"{r['H_over_W']:.2f} | {r['K']:.2f} | **{r['ratio']:.3f}** | {r['janssen']:.3f} | "
                 f"{r['janssen_K_mean']:.3f} | {r['ratio_mean10']:.3f} ({r['ratio_std10']:.3f}) | "
