@@ -18,8 +18,9 @@ On a dense die state of ``benchmarks/dense.py`` (every particle in contact), one
 1. the explicit step (``overdamped_euler``, background ``die``): time per ``Simulation.step``;
 2. one trial evaluation at that state (``Simulation.evaluate``, docs/model.md §2.1-§2.4,
    commits nothing): a relaxation iteration is one evaluation, a Newton iteration one
-   evaluation, the exact Jacobian (``hedgehog.stiffness.jacobian``) and a sparse LU solve
-   (SciPy's ``spsolve`` of the reduced system), both timed in place while the solver runs;
+   evaluation, the exact Jacobian's triplets (``jacobian_split`` of the implementation
+   ``QuasiStatic.TANGENT`` names) and the damped step's solve (SciPy's ``spsolve`` for the shifted
+   step, QDLDL's augmented system for Levenberg-Marquardt), both timed in place while the solver runs;
 3. after ``--warm`` untimed increments (the dense state, relaxed by the explicit scheme, is
    not in equilibrium: the first increment finds it), ``--increments`` quasi-static load
    increments (``quasi_static``, the punch moving a
@@ -118,9 +119,13 @@ def measure(n: int, spikes: int, increments: int, steps: int, warm_increments: i
         t0 = time.perf_counter()
         qs.step()
         warm.append({"seconds": time.perf_counter() - t0, "iterations": int(qs.last_increment.iterations)})
+    import hedgehog.integrators.quasistatic as qsm
+    from hedgehog.stiffness import compiled
+
     clock = _Clock()
-    clock.wrap(stiffness, "jacobian")
+    clock.wrap(stiffness if qsm.QuasiStatic.TANGENT == "numpy" else compiled, "jacobian_split")
     clock.wrap(spla, "spsolve")
+    clock.wrap(qsm._Linear, "least_squares")
     rows = []
     for _ in range(increments):
         t0 = time.perf_counter()
@@ -130,16 +135,21 @@ def measure(n: int, spikes: int, increments: int, steps: int, warm_increments: i
                      "cuts": int(inc.cuts), "residual": float(inc.residual)})
     its = np.array([r["iterations"] for r in rows], dtype=float)
     secs = np.array([r["seconds"] for r in rows])
+    jac, n_jac = clock.total["jacobian_split"], clock.calls["jacobian_split"]
+    solve = clock.total["spsolve"] + clock.total["least_squares"]
+    n_solve = clock.calls["spsolve"] + clock.calls["least_squares"]
+    t_jac = jac / n_jac if n_jac else float("nan")
+    t_solve = solve / n_solve if n_solve else float("nan")
     return {
         "N": n, "spikes": spikes, "packing": round(float(st.packing), 3), "threads": 1,
         "load_average": [round(x, 2) for x in os.getloadavg()],
         "explicit_step_s": t_step, "evaluation_s": t_eval,
-        "jacobian_s": clock.mean("jacobian"), "jacobian_calls": clock.calls["jacobian"],
-        "lu_solve_s": clock.mean("spsolve"), "lu_solve_calls": clock.calls["spsolve"],
-        "newton_share": (clock.total["jacobian"] + clock.total["spsolve"]) / float(secs.sum()),
-        "newton_iteration_s": t_eval + clock.mean("jacobian") + clock.mean("spsolve"),
+        "jacobian_s": t_jac, "jacobian_calls": n_jac,
+        "lu_solve_s": t_solve, "lu_solve_calls": n_solve,
+        "newton_share": (jac + solve) / float(secs.sum()),
+        "newton_iteration_s": t_eval + t_jac + t_solve,
         "relaxation_iteration_over_step": t_eval / t_step,
-        "newton_iteration_over_step": (t_eval + clock.mean("jacobian") + clock.mean("spsolve")) / t_step,
+        "newton_iteration_over_step": (t_eval + t_jac + t_solve) / t_step,
         "warm_increments": warm, "increments": rows,
         "iterations_per_increment_median": float(np.median(its)),
         "iterations_per_increment_max": float(its.max()),
@@ -260,8 +270,8 @@ def main() -> None:
     print(f"  explicit step            {1e3 * res['explicit_step_s']:9.2f} ms")
     print(f"  trial evaluation         {1e3 * res['evaluation_s']:9.2f} ms  "
           f"({res['relaxation_iteration_over_step']:.2f} x step)")
-    print(f"  Jacobian                 {1e3 * res['jacobian_s']:9.2f} ms")
-    print(f"  sparse LU solve          {1e3 * res['lu_solve_s']:9.2f} ms")
+    print(f"  Jacobian (triplets)      {1e3 * res['jacobian_s']:9.2f} ms")
+    print(f"  damped step's solve      {1e3 * res['lu_solve_s']:9.2f} ms")
     print(f"  Newton's share of the increments' time {100 * res['newton_share']:.0f} % "
           f"({res['jacobian_calls']} Jacobians, {res['lu_solve_calls']} solves)")
     print(f"  Newton iteration         {1e3 * res['newton_iteration_s']:9.2f} ms  "
