@@ -27,6 +27,10 @@ results, so particles run in parallel with no shared writes. For every partner `
 
 The binding crossing is the smallest ``d``; exact ties go to a particle before a wall, then
 the lower index, then the lower edge, so the result does not depend on the order of tests.
+
+The ranges of 1. and 2. (the first spike and edge and their numbers, per list slot) come from
+a pass over the slots before the crossings (:func:`_lens_body`): the narrow phase's loop then
+starts each pair on loads it needs anyway instead of four counts over the spike angles.
 """
 
 from __future__ import annotations
@@ -156,7 +160,8 @@ def _lens_block(wx_: np.ndarray, wy_: np.ndarray, ra_: np.ndarray, rb_: np.ndarr
 
 
 def _lens_body(center: np.ndarray, cos_rotation: np.ndarray, sin_rotation: np.ndarray, radius: np.ndarray,
-               nfirst: np.ndarray, nbr: np.ndarray, lens: np.ndarray) -> None:
+               nfirst: np.ndarray, nbr: np.ndarray, first: np.ndarray, pa: np.ndarray, sector: bool,
+               lens: np.ndarray, ranges: np.ndarray) -> None:
     """Per list slot ``(a, b)``: the padded pseudo-angle ranges that prune the slot's tests.
 
     ``lens[0:2]``: the lens seen from ``c_b`` (in ``b``'s frame: the edges of ``b`` to test);
@@ -165,6 +170,10 @@ def _lens_body(center: np.ndarray, cos_rotation: np.ndarray, sin_rotation: np.nd
     chunk of particles by chunk: their slots' inputs are gathered into contiguous scratch, then
     one loop over them computes the ranges, vectorised (the square roots and divisions of
     different slots run side by side instead of waiting in the narrow phase's loop).
+
+    ``ranges`` (int, per slot): the first spike of ``a`` in the cone and their number, the first
+    edge of ``b`` in the lens and their number, the local indices the narrow phase loops over
+    (counted here, slot after slot, rather than between its dependent loads).
     """
     n = nfirst.shape[0] - 1
     for chunk in nb.prange((n + CHUNK - 1) // CHUNK):
@@ -194,6 +203,34 @@ def _lens_body(center: np.ndarray, cos_rotation: np.ndarray, sin_rotation: np.nd
                 buf[7, ut] = ca_s
                 t += 1
         _lens_block(buf[0], buf[1], buf[2], buf[3], buf[4], buf[5], buf[6], buf[7], lens, o)
+        for a in range(a0, a1):
+            ua = np.uint64(a)
+            fa = first[ua]
+            na = first[ua + np.uint64(1)] - fa
+            for kk in range(nfirst[ua], nfirst[ua + np.uint64(1)]):
+                q = np.uint64(kk)
+                ub = np.uint64(nbr[q])
+                k0 = 0
+                n_k = na
+                lo = lens[2, q]
+                if lo >= 0.0:
+                    k0 = cone(pa, fa, na, lo) + 1
+                    n_k = cone(pa, fa, na, lens[3, q]) + 1 - k0
+                    n_k = n_k + na if n_k < 0 else n_k
+                    k0 = k0 - na if k0 >= na else k0
+                fb = first[ub]
+                nbe = first[ub + np.uint64(1)] - fb
+                j = 0
+                count = nbe
+                lo = lens[0, q]
+                if sector and lo >= 0.0:
+                    j = cone(pa, fb, nbe, lo)
+                    count = cone(pa, fb, nbe, lens[1, q]) - j + 1
+                    count = count + nbe if count <= 0 else count
+                ranges[0, q] = k0
+                ranges[1, q] = n_k
+                ranges[2, q] = j
+                ranges[3, q] = count
 
 
 lens_into = twins(_lens_body, error_model="numpy")
@@ -203,9 +240,9 @@ lens_serial = lens_into[0]
 def _crossings_body(center: np.ndarray, cos_rotation: np.ndarray, sin_rotation: np.ndarray, first: np.ndarray,
                     direction: np.ndarray, probe: np.ndarray, tip: np.ndarray, radius: np.ndarray,
                     nfirst: np.ndarray, nbr: np.ndarray, wfirst: np.ndarray, walls: np.ndarray,
-                    wall_p0: np.ndarray, wall_p1: np.ndarray, pa: np.ndarray, sector: bool, max_spikes: int,
+                    wall_p0: np.ndarray, wall_p1: np.ndarray, max_spikes: int,
                     dist: np.ndarray, partner: np.ndarray, wall: np.ndarray,
-                    edge: np.ndarray, tests: np.ndarray, slot: np.ndarray, lens: np.ndarray) -> None:
+                    edge: np.ndarray, tests: np.ndarray, slot: np.ndarray, ranges: np.ndarray) -> None:
     n = first.shape[0] - 1
     m = max(max_spikes, 1)
     for chunk in nb.prange((n + CHUNK - 1) // CHUNK):
@@ -264,13 +301,8 @@ def _crossings_body(center: np.ndarray, cos_rotation: np.ndarray, sin_rotation: 
                 rb = radius[ub] * (1.0 + _RADIUS_PAD)
                 c0 = ww - rb * rb
                 # the spikes of a pointing into b's disc (a cyclic range), then the circle test, squared
-                k0 = 0
-                n_k = na
-                lo = lens[2, np.uint64(kk)]
-                if lo >= 0.0:
-                    k0 = cone(pa, fa, na, lo) + 1
-                    n_k = cone(pa, fa, na, lens[3, np.uint64(kk)]) + 1 - k0
-                    n_k = n_k + na if n_k < 0 else n_k
+                k0 = ranges[0, np.uint64(kk)]
+                n_k = ranges[1, np.uint64(kk)]
                 n_in = 0
                 for t in range(n_k):
                     k = k0 + t
@@ -285,13 +317,8 @@ def _crossings_body(center: np.ndarray, cos_rotation: np.ndarray, sin_rotation: 
                     continue
                 fb = first[ub]
                 nbe = first[ub + np.uint64(1)] - fb
-                j = 0
-                count = nbe
-                lo = lens[0, np.uint64(kk)]
-                if sector and lo >= 0.0:
-                    j = cone(pa, fb, nbe, lo)
-                    count = cone(pa, fb, nbe, lens[1, np.uint64(kk)]) - j + 1
-                    count = count + nbe if count <= 0 else count
+                j = ranges[2, np.uint64(kk)]
+                count = ranges[3, np.uint64(kk)]
                 for q in range(count):
                     e = fb + j
                     j = j + 1 if j + 1 < nbe else 0
@@ -430,11 +457,12 @@ def compiled_crossings(g: FrozenGeometry, pairs: np.ndarray, wall_pairs: np.ndar
     ints = take((4, s), np.int64)
     tests = np.empty(n, dtype=np.int64)
     lens = np.empty((4, len(nbr)))
-    pick(lens_into, s)(g.center, cr, sr, g.radius, nfirst, nbr, lens)
+    ranges = np.empty((4, len(nbr)), dtype=np.int64)
+    pick(lens_into, s)(g.center, cr, sr, g.radius, nfirst, nbr, g.first, pseudo_angles, bool(sector), lens,
+                       ranges)
     pick(crossings_into, s)(g.center, cr, sr, g.first, g.direction, g.probe_length, g.tip, g.radius, nfirst,
                             nbr, wfirst, walls, _rows(wall_p0, np.float64), _rows(wall_p1, np.float64),
-                            pseudo_angles, bool(sector), int(max_spikes), dist, ints[0], ints[1],
-                            ints[2], tests, ints[3], lens)
+                            int(max_spikes), dist, ints[0], ints[1], ints[2], tests, ints[3], ranges)
     return Crossings(distance=dist, partner=ints[0], wall=ints[1], edge=ints[2], point=None, geometry=g,
                      n_tests=int(tests.sum()),
                      lists=PartnerLists(first=nfirst, partner=nbr, mirror=mirror, slot=ints[3]))

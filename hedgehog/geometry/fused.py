@@ -44,10 +44,12 @@ def _detect(center: np.ndarray, rotation: np.ndarray, cos_rotation: np.ndarray, 
     neighbours._lists_into(walls, n, False, wfirst, wl, wl[:0])
     tests = np.empty(n, dtype=np.int64)
     lens = np.empty((4, nbr.shape[0]))
-    crossing.lens_serial(center, cos_rotation, sin_rotation, radius, nfirst, nbr, lens)
+    ranges = np.empty((4, nbr.shape[0]), dtype=np.int64)
+    crossing.lens_serial(center, cos_rotation, sin_rotation, radius, nfirst, nbr, first, pa, sector, lens,
+                         ranges)
     crossing.crossings_serial(center, cos_rotation, sin_rotation, first, direction, probe, tip, radius,
-                              nfirst, nbr, wfirst, wl, wall_p0, wall_p1, pa, sector, max_spikes, dist,
-                              ints[0], ints[1], ints[2], tests, ints[3], lens)
+                              nfirst, nbr, wfirst, wl, wall_p0, wall_p1, max_spikes, dist,
+                              ints[0], ints[1], ints[2], tests, ints[3], ranges)
     return probe, radius, pairs, walls, tests.sum(), nfirst, nbr, mirror
 
 
