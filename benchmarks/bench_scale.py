@@ -58,10 +58,13 @@ def run_case(data: Path, n: int, steps: int, threads: int) -> dict:
     t0, c0 = time.perf_counter(), time.process_time()
     sim.run(steps)
     wall, cpu = time.perf_counter() - t0, time.process_time() - c0
+    rss_steps = _rss_mib()
     with tempfile.TemporaryDirectory() as tmp:
         t0 = time.perf_counter()
-        vtk.write_frame(Path(tmp) / "frame.vtu", sim)
+        frames = vtk.write_frame(Path(tmp), sim)
         frame = time.perf_counter() - t0
+        frame_mib = sum(p.stat().st_size for p in frames.values()) / 2**20
+        rss_frame = _rss_mib()
         t0 = time.perf_counter()
         checkpoint.save(Path(tmp) / "state.ckpt", sim)
         ckpt = time.perf_counter() - t0
@@ -71,6 +74,7 @@ def run_case(data: Path, n: int, steps: int, threads: int) -> dict:
             "build_s": build, "first_steps_s": first, "step_s": wall / steps, "steps_per_s": steps / wall,
             "particle_steps_per_s": sim.n_particles * steps / wall, "cpu_s_per_step": cpu / steps,
             "us_per_particle_step": 1e6 * wall / steps / sim.n_particles, "frame_s": frame,
+            "frame_mib": frame_mib, "rss_after_steps_mib": rss_steps, "rss_after_frame_mib": rss_frame,
             "checkpoint_s": ckpt, "checkpoint_mib": ckpt_mib, "rss_input_mib": rss_input,
             "rss_built_mib": rss_built, "peak_rss_mib": _rss_mib(),
             "cell_list_builds": sim.broad_phase.n_builds}
@@ -126,13 +130,16 @@ def _all() -> int:
 
 def markdown(rows: list[dict], meta: dict) -> str:
     lines = [f"{meta['date']}, load average {meta['load']} at the start, {meta['load_end']} at the end.", "",
-             "| N | spikes | threads | build s | steps/s | particle-steps/s | us/particle-step | frame s | "
-             "checkpoint s (MiB) | peak RSS MiB |", "|---|---|---|---|---|---|---|---|---|---|"]
+             "| N | spikes | threads | build s | steps/s | particle-steps/s | us/particle-step | "
+             "frame s (MiB) | checkpoint s (MiB) | peak RSS MiB: built, steps, frame, end |",
+             "|---|---|---|---|---|---|---|---|---|---|"]
     for r in rows:
         lines.append(f"| {r['N']:,} | {r['spikes']} | {r['threads']} | {r['build_s']:.1f} | "
                      f"{r['steps_per_s']:.3g} | {r['particle_steps_per_s']:.3g} | "
-                     f"{r['us_per_particle_step']:.3g} | {r['frame_s']:.2f} | "
-                     f"{r['checkpoint_s']:.2f} ({r['checkpoint_mib']:.0f}) | {r['peak_rss_mib']:.0f} |")
+                     f"{r['us_per_particle_step']:.3g} | {r['frame_s']:.2f} ({r['frame_mib']:.0f}) | "
+                     f"{r['checkpoint_s']:.2f} ({r['checkpoint_mib']:.0f}) | {r['rss_built_mib']:.0f}, "
+                     f"{r['rss_after_steps_mib']:.0f}, {r['rss_after_frame_mib']:.0f}, "
+                     f"{r['peak_rss_mib']:.0f} |")
     by = {r["N"]: r for r in rows}
     if len(by) > 1:
         lo, hi = min(by), max(by)

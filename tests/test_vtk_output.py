@@ -395,3 +395,32 @@ def test_quasi_static_frames_carry_the_increment_and_balance_without_the_drag(tm
     drag_free = np.einsum("p,pij->ij", area, sigma)
     assert np.abs(rhs).max() > 1e3 * bound, "loaded well above the tolerance"
     assert np.abs(drag_free - rhs).max() <= bound
+
+
+def test_a_frame_holds_one_dataset_at_a_time(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
+    """``write_frame`` builds each mesh after the previous one is written and released (the peak
+    memory of a frame is its largest dataset's, not the four together: 10^6 particles, docs/performance.md)."""
+    import gc
+    import weakref
+
+    import hedgehog.io.vtk as vtk_io
+    from hedgehog.io import write_frame
+
+    parts = random_particles(3, 6, spacing=1.6)
+    sim = build(parts, box_around(parts, reach=1.0, speed=0.5))
+    sim.run(2)
+    built: list[weakref.ref] = []
+    inner = vtk_io.frame_grid
+
+    def tracked(d: FrameData, name: str) -> Grid:
+        gc.collect()
+        assert all(ref() is None for ref in built), f"a dataset is still held while {name!r} is built"
+        grid = inner(d, name)
+        built.append(weakref.ref(grid))
+        return grid
+
+    monkeypatch.setattr(vtk_io, "frame_grid", tracked)
+    paths = write_frame(tmp_path, sim)
+    assert len(built) == len(SERIES) and sorted(paths) == sorted(SERIES)
+    for name in SERIES:
+        assert read(paths[name]).GetNumberOfPoints() > 0

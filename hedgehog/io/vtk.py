@@ -26,7 +26,7 @@ import numpy as np
 
 from hedgehog.errors import ValidationError
 from hedgehog.io.atomic import atomic_write_bytes, atomic_write_text
-from hedgehog.io.datasets import SERIES, frame_grids
+from hedgehog.io.datasets import SERIES, FrameData, frame_grid
 from hedgehog.io.vtu import COMPRESSORS, VTUError, pvd_text, read_pvd, read_vtu, write_vtu
 
 if TYPE_CHECKING:
@@ -72,12 +72,15 @@ def write_frame(directory: str | os.PathLike[str], sim: Simulation, *, step: int
     """Write every dataset of the current state into ``directory`` as ``<series>_<step:08d>.vtu``.
 
     ``reference``: the centres (N, 2) (m) the displacements are measured from (default: the
-    current ones). Returns the paths by series name.
+    current ones). Returns the paths by series name. The datasets are built and written one at a
+    time, so that only one mesh is held at once.
     """
     k = sim.timestep if step is None else int(step)
     out = Path(directory)
-    return {name: write_vtu(out / f"{name}_{k:08d}.vtu", grid, compression=compression, fsync=fsync)
-            for name, grid in frame_grids(sim, reference).items()}
+    d = FrameData(sim, reference)
+    return {name: write_vtu(out / f"{name}_{k:08d}.vtu", frame_grid(d, name), compression=compression,
+                            fsync=fsync)
+            for name in SERIES}
 
 
 class VTKWriter:
