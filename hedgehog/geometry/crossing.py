@@ -161,19 +161,17 @@ def _lens_block(wx_: np.ndarray, wy_: np.ndarray, ra_: np.ndarray, rb_: np.ndarr
 
 def _lens_body(center: np.ndarray, cos_rotation: np.ndarray, sin_rotation: np.ndarray, radius: np.ndarray,
                nfirst: np.ndarray, nbr: np.ndarray, first: np.ndarray, pa: np.ndarray, sector: bool,
-               lens: np.ndarray, ranges: np.ndarray) -> None:
-    """Per list slot ``(a, b)``: the padded pseudo-angle ranges that prune the slot's tests.
+               ranges: np.ndarray) -> None:
+    """Per list slot ``(a, b)``: the ranges of spikes and edges that prune the slot's tests.
 
-    ``lens[0:2]``: the lens seen from ``c_b`` (in ``b``'s frame: the edges of ``b`` to test);
-    ``lens[2:4]``: the cone of directions from ``c_a`` that meet ``b``'s disc (in ``a``'s frame:
-    the spikes of ``a`` to test). A lower bound of -1 means all. A separate pass over the slots,
-    chunk of particles by chunk: their slots' inputs are gathered into contiguous scratch, then
-    one loop over them computes the ranges, vectorised (the square roots and divisions of
-    different slots run side by side instead of waiting in the narrow phase's loop).
-
-    ``ranges`` (int, per slot): the first spike of ``a`` in the cone and their number, the first
-    edge of ``b`` in the lens and their number, the local indices the narrow phase loops over
-    (counted here, slot after slot, rather than between its dependent loads).
+    ``ranges`` (int, per slot): the first spike of ``a`` in the cone of directions from ``c_a``
+    that meet ``b``'s disc and their number, the first edge of ``b`` in the lens seen from ``c_b``
+    and their number: the local indices the narrow phase loops over (counted here, slot after
+    slot, rather than between its dependent loads). A separate pass over the slots, chunk of
+    particles by chunk: their slots' inputs are gathered into contiguous scratch, one loop over
+    them computes the padded pseudo-angle bounds (:func:`_lens_block`, vectorised: the square
+    roots and divisions of different slots run side by side), then the cones are counted from
+    the chunk's bounds, which never leave its scratch.
     """
     n = nfirst.shape[0] - 1
     for chunk in nb.prange((n + CHUNK - 1) // CHUNK):
@@ -202,30 +200,32 @@ def _lens_body(center: np.ndarray, cos_rotation: np.ndarray, sin_rotation: np.nd
                 buf[6, ut] = ca_c
                 buf[7, ut] = ca_s
                 t += 1
-        _lens_block(buf[0], buf[1], buf[2], buf[3], buf[4], buf[5], buf[6], buf[7], lens, o)
+        lens = np.empty((4, m))
+        _lens_block(buf[0], buf[1], buf[2], buf[3], buf[4], buf[5], buf[6], buf[7], lens, 0)
         for a in range(a0, a1):
             ua = np.uint64(a)
             fa = first[ua]
             na = first[ua + np.uint64(1)] - fa
             for kk in range(nfirst[ua], nfirst[ua + np.uint64(1)]):
                 q = np.uint64(kk)
+                ql = np.uint64(kk - o)
                 ub = np.uint64(nbr[q])
                 k0 = 0
                 n_k = na
-                lo = lens[2, q]
+                lo = lens[2, ql]
                 if lo >= 0.0:
                     k0 = cone(pa, fa, na, lo) + 1
-                    n_k = cone(pa, fa, na, lens[3, q]) + 1 - k0
+                    n_k = cone(pa, fa, na, lens[3, ql]) + 1 - k0
                     n_k = n_k + na if n_k < 0 else n_k
                     k0 = k0 - na if k0 >= na else k0
                 fb = first[ub]
                 nbe = first[ub + np.uint64(1)] - fb
                 j = 0
                 count = nbe
-                lo = lens[0, q]
+                lo = lens[0, ql]
                 if sector and lo >= 0.0:
                     j = cone(pa, fb, nbe, lo)
-                    count = cone(pa, fb, nbe, lens[1, q]) - j + 1
+                    count = cone(pa, fb, nbe, lens[1, ql]) - j + 1
                     count = count + nbe if count <= 0 else count
                 ranges[0, q] = k0
                 ranges[1, q] = n_k
@@ -456,10 +456,8 @@ def compiled_crossings(g: FrozenGeometry, pairs: np.ndarray, wall_pairs: np.ndar
     dist = take(s)
     ints = take((4, s), np.int64)
     tests = np.empty(n, dtype=np.int64)
-    lens = np.empty((4, len(nbr)))
-    ranges = np.empty((4, len(nbr)), dtype=np.int64)
-    pick(lens_into, s)(g.center, cr, sr, g.radius, nfirst, nbr, g.first, pseudo_angles, bool(sector), lens,
-                       ranges)
+    ranges = np.empty((4, len(nbr)), dtype=np.int32)
+    pick(lens_into, s)(g.center, cr, sr, g.radius, nfirst, nbr, g.first, pseudo_angles, bool(sector), ranges)
     pick(crossings_into, s)(g.center, cr, sr, g.first, g.direction, g.probe_length, g.tip, g.radius, nfirst,
                             nbr, wfirst, walls, _rows(wall_p0, np.float64), _rows(wall_p1, np.float64),
                             int(max_spikes), dist, ints[0], ints[1], ints[2], tests, ints[3], ranges)

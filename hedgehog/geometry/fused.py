@@ -43,10 +43,8 @@ def _detect(center: np.ndarray, rotation: np.ndarray, cos_rotation: np.ndarray, 
     wl = np.empty(walls.shape[0], dtype=np.int64)
     neighbours._lists_into(walls, n, False, wfirst, wl, wl[:0])
     tests = np.empty(n, dtype=np.int64)
-    lens = np.empty((4, nbr.shape[0]))
-    ranges = np.empty((4, nbr.shape[0]), dtype=np.int64)
-    crossing.lens_serial(center, cos_rotation, sin_rotation, radius, nfirst, nbr, first, pa, sector, lens,
-                         ranges)
+    ranges = np.empty((4, nbr.shape[0]), dtype=np.int32)
+    crossing.lens_serial(center, cos_rotation, sin_rotation, radius, nfirst, nbr, first, pa, sector, ranges)
     crossing.crossings_serial(center, cos_rotation, sin_rotation, first, direction, probe, tip, radius,
                               nfirst, nbr, wfirst, wl, wall_p0, wall_p1, max_spikes, dist,
                               ints[0], ints[1], ints[2], tests, ints[3], ranges)
