@@ -398,8 +398,9 @@ def test_quasi_static_frames_carry_the_increment_and_balance_without_the_drag(tm
 
 
 def test_a_frame_holds_one_dataset_at_a_time(tmp_path: Path, monkeypatch: pytest.MonkeyPatch) -> None:
-    """``write_frame`` builds each mesh after the previous one is written and released (the peak
-    memory of a frame is its largest dataset's, not the four together: 10^6 particles, docs/performance.md)."""
+    """``write_frame`` builds each mesh after the previous one is written and released (a frame's
+    memory is that of its largest dataset, not of the four together: 10^6 particles,
+    docs/performance.md)."""
     import gc
     import weakref
 

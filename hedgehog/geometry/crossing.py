@@ -114,14 +114,15 @@ def _pseudo_angle_flat(y: float, x: float) -> float:
 
 @nb.njit(cache=True, error_model="numpy")
 def _lens_block(wx_: np.ndarray, wy_: np.ndarray, ra_: np.ndarray, rb_: np.ndarray, cbc_: np.ndarray,
-                cbs_: np.ndarray, cac_: np.ndarray, cas_: np.ndarray, lens: np.ndarray, o: int) -> None:
+                cbs_: np.ndarray, cac_: np.ndarray, cas_: np.ndarray, lens: np.ndarray) -> None:
     """The lens ranges of a run of slots from their gathered inputs (contiguous: the loop vectorises).
 
     ``w = c_a - c_b``, the padded radii, the rotations' cosines and sines of ``b`` and ``a``; writes
-    ``lens[:, o + i]``.
+    ``lens[:, i]``: the lower and upper pseudo-angle bounds of the lens seen from ``c_b`` (rows 0-1)
+    and of the cone from ``c_a`` (rows 2-3), a lower bound of -1 meaning all.
     """
     for i in range(wx_.shape[0]):
-        q = np.uint64(o + i)
+        q = np.uint64(i)
         wx = wx_[i]
         wy = wy_[i]
         ra = ra_[i]
@@ -201,7 +202,7 @@ def _lens_body(center: np.ndarray, cos_rotation: np.ndarray, sin_rotation: np.nd
                 buf[7, ut] = ca_s
                 t += 1
         lens = np.empty((4, m))
-        _lens_block(buf[0], buf[1], buf[2], buf[3], buf[4], buf[5], buf[6], buf[7], lens, 0)
+        _lens_block(buf[0], buf[1], buf[2], buf[3], buf[4], buf[5], buf[6], buf[7], lens)
         for a in range(a0, a1):
             ua = np.uint64(a)
             fa = first[ua]
